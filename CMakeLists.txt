@@ -1,0 +1,34 @@
+# Builds the portable C core (src/) twice, float and double, into two Python
+# extension modules through nanobind. scikit-build-core drives this from
+# `pip install .`.
+cmake_minimum_required(VERSION 3.18)
+project(strapdown LANGUAGES C CXX)
+
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_STANDARD 17)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+                OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
+find_package(nanobind CONFIG REQUIRED)
+
+file(GLOB SD_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/*.c)
+file(GLOB SD_BIND_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/python/bind/*.cpp)
+
+foreach(prec 32 64)
+  add_library(sdcore${prec} STATIC ${SD_CORE_SOURCES})
+  set_target_properties(sdcore${prec} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_include_directories(sdcore${prec} PUBLIC ${CMAKE_SOURCE_DIR}/src)
+  target_compile_options(sdcore${prec} PRIVATE -Wall -Wextra -Werror -O3)
+  if(prec EQUAL 64)
+    target_compile_definitions(sdcore${prec} PUBLIC SD_DOUBLE)
+  endif()
+  nanobind_add_module(_core${prec} NB_STATIC ${SD_BIND_SOURCES})
+  target_compile_definitions(_core${prec} PRIVATE SD_MODULE_NAME=_core${prec})
+  target_link_libraries(_core${prec} PRIVATE sdcore${prec})
+  install(TARGETS _core${prec} LIBRARY DESTINATION strapdown)
+endforeach()

@@ -1,0 +1,49 @@
+// Shared helpers of the nanobind binding. Each binding file is compiled
+// twice (float and double core); sd_real says which.
+#pragma once
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+
+#include <cstddef>
+#include <stdexcept>
+
+extern "C" {
+#include "strapdown.h"
+}
+
+namespace nb = nanobind;
+
+template <typename T>
+using In2 = nb::ndarray<const T, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+template <typename T>
+using In1 = nb::ndarray<const T, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Out = nb::ndarray<nb::numpy, sd_real>;
+using OutU8 = nb::ndarray<nb::numpy, unsigned char>;
+
+// A fresh C-contiguous numpy array owned by Python.
+template <typename T>
+inline nb::ndarray<nb::numpy, T> new_array(size_t rows, size_t cols, T **data)
+{
+    T *p = new T[rows * cols ? rows * cols : 1];
+    nb::capsule owner(p, [](void *v) noexcept { delete[] static_cast<T *>(v); });
+    *data = p;
+    if (cols == 0) {
+        size_t shape[1] = {rows};
+        return nb::ndarray<nb::numpy, T>(p, 1, shape, owner);
+    }
+    size_t shape[2] = {rows, cols};
+    return nb::ndarray<nb::numpy, T>(p, 2, shape, owner);
+}
+
+inline void check_rows(const In2<sd_real> &a, size_t n, size_t cols, const char *name)
+{
+    if (a.shape(0) != n || a.shape(1) != cols)
+        throw std::invalid_argument(std::string(name) + ": expected shape (" + std::to_string(n) +
+                                    ", " + std::to_string(cols) + ")");
+}
+
+inline void check_len(const In1<sd_real> &a, size_t n, const char *name)
+{
+    if (a.shape(0) != n)
+        throw std::invalid_argument(std::string(name) + ": expected length " + std::to_string(n));
+}

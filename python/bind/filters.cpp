@@ -1,0 +1,230 @@
+// Binding of the attitude core: conversions, TRIAD, gyro kinematics, EKFs.
+// Every entry point is a batch loop in C; Python never iterates samples.
+#include "common.h"
+
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/optional.h>
+
+using V = In1<sd_real>;
+using M = In2<sd_real>;
+
+static sd_triad_ref make_ref(const V &acc_ref, const V &mag_ref, int method)
+{
+    check_len(acc_ref, 3, "acc_ref");
+    check_len(mag_ref, 3, "mag_ref");
+    sd_triad_ref ref;
+    int st = sd_triad_ref_init(&ref, acc_ref.data(), mag_ref.data(), (sd_triad_method)method);
+    if (st != SD_OK)
+        throw std::invalid_argument(
+            "reference vectors unusable (zero, NaN or parallel gravity and magnetic field)");
+    return ref;
+}
+
+static size_t inputs(const V &t, const M &gyr, const M &acc, const M &mag)
+{
+    size_t n = t.shape(0);
+    check_rows(gyr, n, 3, "gyr");
+    check_rows(acc, n, 3, "acc");
+    check_rows(mag, n, 3, "mag");
+    return n;
+}
+
+void bind_filters(nb::module_ &m)
+{
+    m.attr("FLAG_NO_MEAS") = SD_FLAG_NO_MEAS;
+    m.attr("FLAG_NOT_INIT") = SD_FLAG_NOT_INIT;
+    m.attr("FLAG_BAD_GYRO") = SD_FLAG_BAD_GYRO;
+    m.attr("FLAG_BAD_DT") = SD_FLAG_BAD_DT;
+    m.attr("FLAG_REJECTED") = SD_FLAG_REJECTED;
+    m.attr("real_bytes") = (int)sizeof(sd_real);
+
+    m.def("quat_to_euler", [](const M &q) {
+        size_t n = q.shape(0);
+        check_rows(q, n, 4, "q");
+        sd_real *o;
+        auto out = new_array<sd_real>(n, 3, &o);
+        for (size_t k = 0; k < n; k++)
+            sd_quat_to_euler(q.data() + 4 * k, o + 3 * k, o + 3 * k + 1, o + 3 * k + 2);
+        return out;
+    }, "(N,4) quaternions -> (N,3) ZYX Euler angles [roll, pitch, yaw] in rad");
+
+    m.def("euler_to_quat", [](const M &e) {
+        size_t n = e.shape(0);
+        check_rows(e, n, 3, "euler");
+        sd_real *o;
+        auto out = new_array<sd_real>(n, 4, &o);
+        for (size_t k = 0; k < n; k++)
+            sd_euler_to_quat(e.data()[3 * k], e.data()[3 * k + 1], e.data()[3 * k + 2], o + 4 * k);
+        return out;
+    });
+
+    m.def("dcm_to_quat", [](const M &R) {
+        size_t n = R.shape(0);
+        check_rows(R, n, 9, "dcm");
+        sd_real *o;
+        auto out = new_array<sd_real>(n, 4, &o);
+        for (size_t k = 0; k < n; k++)
+            sd_dcm_to_quat(R.data() + 9 * k, o + 4 * k);
+        return out;
+    }, "(N,9) row-major body->nav matrices -> (N,4) quaternions, w >= 0");
+
+    m.def("quat_to_dcm", [](const M &q) {
+        size_t n = q.shape(0);
+        check_rows(q, n, 4, "q");
+        sd_real *o;
+        auto out = new_array<sd_real>(n, 9, &o);
+        for (size_t k = 0; k < n; k++)
+            sd_quat_to_dcm(q.data() + 4 * k, o + 9 * k);
+        return out;
+    });
+
+    m.def("quat_mul", [](const M &a, const M &b) {
+        size_t n = a.shape(0);
+        check_rows(a, n, 4, "a");
+        check_rows(b, n, 4, "b");
+        sd_real *o;
+        auto out = new_array<sd_real>(n, 4, &o);
+        for (size_t k = 0; k < n; k++)
+            sd_quat_mul(a.data() + 4 * k, b.data() + 4 * k, o + 4 * k);
+        return out;
+    });
+
+    m.def("kin_step", [](const M &q, const M &w, const V &dt) {
+        size_t n = q.shape(0);
+        check_rows(q, n, 4, "q");
+        check_rows(w, n, 3, "w");
+        check_len(dt, n, "dt");
+        sd_real *o;
+        auto out = new_array<sd_real>(n, 4, &o);
+        for (size_t k = 0; k < n; k++) {
+            for (int i = 0; i < 4; i++)
+                o[4 * k + i] = q.data()[4 * k + i];
+            sd_kin_step(o + 4 * k, w.data() + 3 * k, dt.data()[k]);
+        }
+        return out;
+    }, "One exact kinematics step per row: q (x) exp([0, w dt/2])");
+
+    m.def("triad_one", [](const V &acc, const V &mag, const V &acc_ref, const V &mag_ref, int method) {
+        sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
+        check_len(acc, 3, "acc");
+        check_len(mag, 3, "mag");
+        sd_real *o;
+        auto out = new_array<sd_real>(4, 0, &o);
+        sd_quat_identity(o);
+        int st = sd_triad(&ref, acc.data(), mag.data(), o);
+        return nb::make_tuple(out, st);
+    }, "Single TRIAD: returns (q, status); status 0 is OK");
+
+    m.def("triad", [](const M &acc, const M &mag, const V &acc_ref, const V &mag_ref, int method) {
+        size_t n = acc.shape(0);
+        check_rows(acc, n, 3, "acc");
+        check_rows(mag, n, 3, "mag");
+        sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
+        sd_real *o;
+        unsigned char *fl;
+        auto q = new_array<sd_real>(n, 4, &o);
+        auto flags = new_array<unsigned char>(n, 0, &fl);
+        {
+            nb::gil_scoped_release nogil;
+            sd_batch_triad(&ref, n, acc.data(), mag.data(), o, fl);
+        }
+        return nb::make_tuple(q, flags);
+    });
+
+    m.def("gyro", [](const V &t, const M &gyr, const M &acc, const M &mag, const V &acc_ref,
+                     const V &mag_ref, int method, std::optional<V> q0) {
+        size_t n = inputs(t, gyr, acc, mag);
+        sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
+        if (q0)
+            check_len(*q0, 4, "q0");
+        sd_real *o;
+        unsigned char *fl;
+        auto q = new_array<sd_real>(n, 4, &o);
+        auto flags = new_array<unsigned char>(n, 0, &fl);
+        const sd_real *q0p = q0 ? q0->data() : nullptr;
+        {
+            nb::gil_scoped_release nogil;
+            sd_batch_gyro(&ref, q0p, n, t.data(), gyr.data(), acc.data(), mag.data(), o, fl);
+        }
+        return nb::make_tuple(q, flags);
+    }, nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag"), nb::arg("acc_ref"),
+       nb::arg("mag_ref"), nb::arg("method"), nb::arg("q0").none());
+
+    m.def("ekf", [](const V &t, const M &gyr, const M &acc, const M &mag, const V &acc_ref,
+                    const V &mag_ref, int method, const V &gyr_noise, const V &meas_var, sd_real p0) {
+        size_t n = inputs(t, gyr, acc, mag);
+        sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
+        check_len(gyr_noise, 3, "gyr_noise");
+        check_len(meas_var, 4, "meas_var");
+        sd_ekf_params par;
+        for (int i = 0; i < 3; i++)
+            par.gyr_noise[i] = gyr_noise.data()[i];
+        for (int i = 0; i < 4; i++)
+            par.meas_var[i] = meas_var.data()[i];
+        par.p0 = p0;
+        sd_ekf f;
+        sd_ekf_init(&f, &par);
+        sd_real *o;
+        unsigned char *fl;
+        auto q = new_array<sd_real>(n, 4, &o);
+        auto flags = new_array<unsigned char>(n, 0, &fl);
+        {
+            nb::gil_scoped_release nogil;
+            sd_batch_ekf(&f, &ref, n, t.data(), gyr.data(), acc.data(), mag.data(), o, fl);
+        }
+        return nb::make_tuple(q, flags);
+    });
+
+    m.def("ekf_rw", [](const V &t, const M &gyr, const M &acc, const M &mag, const V &acc_ref,
+                       const V &mag_ref, int method, const V &gyr_noise, const V &bias_rw,
+                       const V &meas_var, sd_real p0, sd_real p0_bias) {
+        size_t n = inputs(t, gyr, acc, mag);
+        sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
+        check_len(gyr_noise, 3, "gyr_noise");
+        check_len(bias_rw, 3, "bias_rw");
+        check_len(meas_var, 4, "meas_var");
+        sd_ekf_rw_params par;
+        for (int i = 0; i < 3; i++) {
+            par.gyr_noise[i] = gyr_noise.data()[i];
+            par.bias_rw[i] = bias_rw.data()[i];
+        }
+        for (int i = 0; i < 4; i++)
+            par.meas_var[i] = meas_var.data()[i];
+        par.p0 = p0;
+        par.p0_bias = p0_bias;
+        sd_ekf_rw f;
+        sd_ekf_rw_init(&f, &par);
+        sd_real *o, *b;
+        unsigned char *fl;
+        auto q = new_array<sd_real>(n, 4, &o);
+        auto bias = new_array<sd_real>(n, 3, &b);
+        auto flags = new_array<unsigned char>(n, 0, &fl);
+        {
+            nb::gil_scoped_release nogil;
+            sd_batch_ekf_rw(&f, &ref, n, t.data(), gyr.data(), acc.data(), mag.data(), o, b, fl);
+        }
+        return nb::make_tuple(q, bias, flags);
+    });
+
+    m.def("ekf_default_params", []() {
+        sd_ekf_params p;
+        sd_ekf_default_params(&p);
+        nb::dict d;
+        d["gyr_noise"] = nb::make_tuple(p.gyr_noise[0], p.gyr_noise[1], p.gyr_noise[2]);
+        d["meas_var"] = nb::make_tuple(p.meas_var[0], p.meas_var[1], p.meas_var[2], p.meas_var[3]);
+        d["p0"] = p.p0;
+        return d;
+    });
+
+    m.def("ekf_rw_default_params", []() {
+        sd_ekf_rw_params p;
+        sd_ekf_rw_default_params(&p);
+        nb::dict d;
+        d["gyr_noise"] = nb::make_tuple(p.gyr_noise[0], p.gyr_noise[1], p.gyr_noise[2]);
+        d["bias_rw"] = nb::make_tuple(p.bias_rw[0], p.bias_rw[1], p.bias_rw[2]);
+        d["meas_var"] = nb::make_tuple(p.meas_var[0], p.meas_var[1], p.meas_var[2], p.meas_var[3]);
+        d["p0"] = p.p0;
+        d["p0_bias"] = p.p0_bias;
+        return d;
+    });
+}

@@ -1,0 +1,1 @@
+"""Analysis: Allan variance, noise identification, evaluation against truth."""

@@ -1,0 +1,1 @@
+"""Attitude estimation: thin Python wrappers over the C core."""

@@ -1,0 +1,1 @@
+"""Calibration: geomagnetic reference field, magnetometer and gyro-bias calibration."""

@@ -1,0 +1,1 @@
+"""The `strapdown` command line: one module per subcommand."""

@@ -1,0 +1,1 @@
+"""Sensor models and trajectory simulation (the paper's test motions)."""

@@ -1,0 +1,116 @@
+#include "sd_batch.h"
+#include "sd_quat.h"
+
+static void put_nan(sd_real *q, int k)
+{
+    /* 0/0 without <math.h> NAN, which avr-libc lacks in some versions */
+    volatile sd_real zero = SD_C(0.0);
+    int i;
+    for (i = 0; i < k; i++)
+        q[i] = zero / zero;
+}
+
+static void put(sd_real *dst, const sd_real *src, int k)
+{
+    int i;
+    for (i = 0; i < k; i++)
+        dst[i] = src[i];
+}
+
+static sd_real step_dt(const sd_real *t, size_t k)
+{
+    return k == 0 ? SD_C(0.0) : t[k] - t[k - 1];
+}
+
+void sd_batch_triad(const sd_triad_ref *ref, size_t n, const sd_real *acc, const sd_real *mag,
+                    sd_real *q, unsigned char *flags)
+{
+    sd_real last[4] = {0, 0, 0, 0};
+    int have = 0;
+    size_t k;
+    for (k = 0; k < n; k++) {
+        sd_real z[4];
+        unsigned char fl = 0;
+        if (sd_triad(ref, acc + 3 * k, mag + 3 * k, z) == SD_OK) {
+            put(last, z, 4);
+            have = 1;
+        } else {
+            fl = SD_FLAG_NO_MEAS;
+        }
+        if (have)
+            put(q + 4 * k, last, 4);
+        else {
+            put_nan(q + 4 * k, 4);
+            fl |= SD_FLAG_NOT_INIT;
+        }
+        flags[k] = fl;
+    }
+}
+
+void sd_batch_gyro(const sd_triad_ref *ref, const sd_real *q0, size_t n, const sd_real *t,
+                   const sd_real *gyr, const sd_real *acc, const sd_real *mag, sd_real *q,
+                   unsigned char *flags)
+{
+    sd_gyro g;
+    size_t k;
+    sd_gyro_init(&g);
+    if (q0)
+        sd_gyro_set(&g, q0);
+    for (k = 0; k < n; k++) {
+        const sd_real *w = gyr + 3 * k;
+        sd_real dt = step_dt(t, k);
+        unsigned char fl = 0;
+        if (!g.initialized) {
+            sd_real z[4];
+            if (sd_triad(ref, acc + 3 * k, mag + 3 * k, z) == SD_OK)
+                sd_gyro_set(&g, z);
+        } else if (!(SD_FINITE(w[0]) && SD_FINITE(w[1]) && SD_FINITE(w[2]))) {
+            fl |= SD_FLAG_BAD_GYRO;
+        } else if (!(dt > SD_C(0.0)) || !SD_FINITE(dt)) {
+            fl |= SD_FLAG_BAD_DT;
+        } else {
+            sd_kin_step(g.q, w, dt);
+        }
+        if (g.initialized)
+            put(q + 4 * k, g.q, 4);
+        else {
+            put_nan(q + 4 * k, 4);
+            fl |= SD_FLAG_NOT_INIT;
+        }
+        flags[k] = fl;
+    }
+}
+
+void sd_batch_ekf(sd_ekf *f, const sd_triad_ref *ref, size_t n, const sd_real *t, const sd_real *gyr,
+                  const sd_real *acc, const sd_real *mag, sd_real *q, unsigned char *flags)
+{
+    size_t k;
+    for (k = 0; k < n; k++) {
+        flags[k] = (unsigned char)sd_ekf_step(f, ref, gyr + 3 * k, acc + 3 * k, mag + 3 * k,
+                                              step_dt(t, k));
+        if (f->initialized)
+            put(q + 4 * k, f->q, 4);
+        else
+            put_nan(q + 4 * k, 4);
+    }
+}
+
+void sd_batch_ekf_rw(sd_ekf_rw *f, const sd_triad_ref *ref, size_t n, const sd_real *t,
+                     const sd_real *gyr, const sd_real *acc, const sd_real *mag, sd_real *q,
+                     sd_real *bias, unsigned char *flags)
+{
+    size_t k;
+    for (k = 0; k < n; k++) {
+        flags[k] = (unsigned char)sd_ekf_rw_step(f, ref, gyr + 3 * k, acc + 3 * k, mag + 3 * k,
+                                                 step_dt(t, k));
+        if (f->initialized) {
+            put(q + 4 * k, f->x, 4);
+            if (bias)
+                put(bias + 3 * k, f->x + 4, 3);
+        } else {
+            put_nan(q + 4 * k, 4);
+            if (bias)
+                put_nan(bias + 3 * k, 3);
+        }
+    }
+}

@@ -1,0 +1,142 @@
+#include "sd_quat.h"
+
+void sd_quat_identity(sd_real q[4])
+{
+    q[0] = SD_C(1.0);
+    q[1] = q[2] = q[3] = SD_C(0.0);
+}
+
+void sd_quat_mul(const sd_real a[4], const sd_real b[4], sd_real out[4])
+{
+    sd_real w = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
+    sd_real x = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
+    sd_real y = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
+    sd_real z = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
+    out[0] = w;
+    out[1] = x;
+    out[2] = y;
+    out[3] = z;
+}
+
+void sd_quat_conj(const sd_real q[4], sd_real out[4])
+{
+    out[0] = q[0];
+    out[1] = -q[1];
+    out[2] = -q[2];
+    out[3] = -q[3];
+}
+
+int sd_quat_normalize(sd_real q[4])
+{
+    sd_real n = SD_SQRT(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    if (!(n > SD_EPS) || !SD_FINITE(n)) {
+        sd_quat_identity(q);
+        return -1;
+    }
+    n = SD_C(1.0) / n;
+    q[0] *= n;
+    q[1] *= n;
+    q[2] *= n;
+    q[3] *= n;
+    return 0;
+}
+
+void sd_quat_to_dcm(const sd_real q[4], sd_real R[9])
+{
+    sd_real w = q[0], x = q[1], y = q[2], z = q[3];
+    R[0] = SD_C(1.0) - SD_C(2.0) * (y * y + z * z);
+    R[1] = SD_C(2.0) * (x * y - w * z);
+    R[2] = SD_C(2.0) * (x * z + w * y);
+    R[3] = SD_C(2.0) * (x * y + w * z);
+    R[4] = SD_C(1.0) - SD_C(2.0) * (x * x + z * z);
+    R[5] = SD_C(2.0) * (y * z - w * x);
+    R[6] = SD_C(2.0) * (x * z - w * y);
+    R[7] = SD_C(2.0) * (y * z + w * x);
+    R[8] = SD_C(1.0) - SD_C(2.0) * (x * x + y * y);
+}
+
+void sd_quat_rotate(const sd_real q[4], const sd_real v[3], sd_real out[3])
+{
+    sd_real R[9];
+    sd_real a = v[0], b = v[1], c = v[2];
+    sd_quat_to_dcm(q, R);
+    out[0] = R[0] * a + R[1] * b + R[2] * c;
+    out[1] = R[3] * a + R[4] * b + R[5] * c;
+    out[2] = R[6] * a + R[7] * b + R[8] * c;
+}
+
+void sd_dcm_to_quat(const sd_real R[9], sd_real q[4])
+{
+    /* Shepperd: pivot on the largest of w, x, y, z so we never divide by a
+     * small number (the paper's eq. 2 divides by q4 and fails near 180 deg). */
+    sd_real tr = R[0] + R[4] + R[8];
+    sd_real s;
+    if (tr >= R[0] && tr >= R[4] && tr >= R[8]) {
+        s = SD_SQRT(SD_C(1.0) + tr) * SD_C(2.0); /* 4w */
+        q[0] = SD_C(0.25) * s;
+        q[1] = (R[7] - R[5]) / s;
+        q[2] = (R[2] - R[6]) / s;
+        q[3] = (R[3] - R[1]) / s;
+    } else if (R[0] >= R[4] && R[0] >= R[8]) {
+        s = SD_SQRT(SD_C(1.0) + R[0] - R[4] - R[8]) * SD_C(2.0); /* 4x */
+        q[0] = (R[7] - R[5]) / s;
+        q[1] = SD_C(0.25) * s;
+        q[2] = (R[1] + R[3]) / s;
+        q[3] = (R[2] + R[6]) / s;
+    } else if (R[4] >= R[8]) {
+        s = SD_SQRT(SD_C(1.0) + R[4] - R[0] - R[8]) * SD_C(2.0); /* 4y */
+        q[0] = (R[2] - R[6]) / s;
+        q[1] = (R[1] + R[3]) / s;
+        q[2] = SD_C(0.25) * s;
+        q[3] = (R[5] + R[7]) / s;
+    } else {
+        s = SD_SQRT(SD_C(1.0) + R[8] - R[0] - R[4]) * SD_C(2.0); /* 4z */
+        q[0] = (R[3] - R[1]) / s;
+        q[1] = (R[2] + R[6]) / s;
+        q[2] = (R[5] + R[7]) / s;
+        q[3] = SD_C(0.25) * s;
+    }
+    if (q[0] < SD_C(0.0)) {
+        q[0] = -q[0];
+        q[1] = -q[1];
+        q[2] = -q[2];
+        q[3] = -q[3];
+    }
+    sd_quat_normalize(q);
+}
+
+void sd_quat_to_euler(const sd_real q[4], sd_real *roll, sd_real *pitch, sd_real *yaw)
+{
+    sd_real w = q[0], x = q[1], y = q[2], z = q[3];
+    sd_real sp = SD_C(2.0) * (w * y - z * x);
+    if (sp > SD_C(1.0))
+        sp = SD_C(1.0);
+    if (sp < SD_C(-1.0))
+        sp = SD_C(-1.0);
+    *roll = SD_ATAN2(SD_C(2.0) * (w * x + y * z), SD_C(1.0) - SD_C(2.0) * (x * x + y * y));
+    *pitch = SD_ASIN(sp);
+    *yaw = SD_ATAN2(SD_C(2.0) * (w * z + x * y), SD_C(1.0) - SD_C(2.0) * (y * y + z * z));
+}
+
+void sd_euler_to_quat(sd_real roll, sd_real pitch, sd_real yaw, sd_real q[4])
+{
+    sd_real cr = SD_COS(roll * SD_C(0.5)), sr = SD_SIN(roll * SD_C(0.5));
+    sd_real cp = SD_COS(pitch * SD_C(0.5)), sp = SD_SIN(pitch * SD_C(0.5));
+    sd_real cy = SD_COS(yaw * SD_C(0.5)), sy = SD_SIN(yaw * SD_C(0.5));
+    q[0] = cr * cp * cy + sr * sp * sy;
+    q[1] = sr * cp * cy - cr * sp * sy;
+    q[2] = cr * sp * cy + sr * cp * sy;
+    q[3] = cr * cp * sy - sr * sp * cy;
+}
+
+int sd_quat_align(const sd_real a[4], sd_real b[4])
+{
+    if (a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] < SD_C(0.0)) {
+        b[0] = -b[0];
+        b[1] = -b[1];
+        b[2] = -b[2];
+        b[3] = -b[3];
+        return 1;
+    }
+    return 0;
+}

@@ -1,0 +1,37 @@
+/* Scalar type of the whole core: float by default (the Uno has no double),
+ * double when compiled with -DSD_DOUBLE. One source, two builds. */
+#ifndef SD_REAL_H
+#define SD_REAL_H
+
+#include <math.h>
+
+#ifdef SD_DOUBLE
+typedef double sd_real;
+#define SD_SQRT sqrt
+#define SD_SIN sin
+#define SD_COS cos
+#define SD_ATAN2 atan2
+#define SD_ASIN asin
+#define SD_ACOS acos
+#define SD_FABS fabs
+#define SD_EPS 1e-12
+#define SD_C(x) (x)
+#else
+typedef float sd_real;
+#define SD_SQRT sqrtf
+#define SD_SIN sinf
+#define SD_COS cosf
+#define SD_ATAN2 atan2f
+#define SD_ASIN asinf
+#define SD_ACOS acosf
+#define SD_FABS fabsf
+#define SD_EPS 1e-6f
+#define SD_C(x) (x##f)
+#endif
+
+#define SD_PI SD_C(3.14159265358979323846)
+
+/* isfinite without relying on C99 classification macros on every libc */
+#define SD_FINITE(x) ((x) == (x) && (x) - (x) == (x) - (x))
+
+#endif

@@ -1,0 +1,21 @@
+/* Status codes and per-sample flags shared by every estimator. */
+#ifndef SD_STATUS_H
+#define SD_STATUS_H
+
+enum sd_status {
+    SD_OK = 0,
+    SD_ERR_NAN = 1,      /* an input component is NaN or infinite */
+    SD_ERR_ZERO_ACC = 2, /* accelerometer vector (or its reference) has no length */
+    SD_ERR_ZERO_MAG = 3, /* magnetometer vector (or its reference) has no length */
+    SD_ERR_PARALLEL = 4, /* the two vectors are (anti)parallel: no attitude */
+    SD_ERR_ARG = 5       /* invalid argument (size, method, dt) */
+};
+
+/* Per-sample flags written by the filters and the batch loops (bit mask). */
+#define SD_FLAG_NO_MEAS 0x01  /* acc/mag unusable: prediction only */
+#define SD_FLAG_NOT_INIT 0x02 /* no attitude yet: output is NaN */
+#define SD_FLAG_BAD_GYRO 0x04 /* gyro unusable: attitude held */
+#define SD_FLAG_BAD_DT 0x08   /* time step <= 0 or not finite: no prediction */
+#define SD_FLAG_REJECTED 0x10 /* measurement gated out by the filter */
+
+#endif

@@ -24,7 +24,8 @@ using OutU8 = nb::ndarray<nb::numpy, unsigned char>;
 template <typename T>
 inline nb::ndarray<nb::numpy, T> new_array(size_t rows, size_t cols, T **data)
 {
-    T *p = new T[rows * cols ? rows * cols : 1];
+    size_t count = cols ? rows * cols : rows;
+    T *p = new T[count ? count : 1];
     nb::capsule owner(p, [](void *v) noexcept { delete[] static_cast<T *>(v); });
     *data = p;
     if (cols == 0) {

@@ -1,1 +1,8 @@
-"""Attitude estimation: thin Python wrappers over the C core."""
+"""Attitude estimation: thin Python wrappers over the C core (src/).
+
+Each filter in `FILTERS` calls one batch entry point of the compiled core;
+no estimator is written in Python."""
+from .estimate import Result, estimate, prepare, run
+from .filters import FILTERS, register
+
+__all__ = ["FILTERS", "Result", "estimate", "prepare", "register", "run"]

@@ -1,0 +1,120 @@
+"""`strapdown.estimate`: run the C filters on whole arrays."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from . import core as _core
+from .filters import FILTERS, TRIAD_METHODS
+from .reference import acc_ref as _acc_ref
+from .reference import check_frame, mag_ref_from_rest, ned_to_frame
+
+
+@dataclass
+class Inputs:
+    """Arrays as the binding takes them (C-contiguous, core dtype)."""
+    t: np.ndarray
+    gyr: np.ndarray
+    acc: np.ndarray
+    mag: np.ndarray
+    acc_ref: np.ndarray
+    mag_ref: np.ndarray
+    method: int
+    precision: str
+
+
+@dataclass
+class Result:
+    name: str
+    q: np.ndarray                 # (N, 4) float64, NaN where no estimate yet
+    flags: np.ndarray             # (N,) uint8 SD_FLAG_* bits
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def euler_deg(self) -> np.ndarray:
+        """(N, 3) ZYX roll, pitch, yaw in degrees (computed by the C core)."""
+        return np.degrees(_core.core("float64").quat_to_euler(np.ascontiguousarray(self.q)))
+
+
+def _validate(gyr, acc, mag, rate, t):
+    gyr, acc, mag = (np.asarray(a, float) for a in (gyr, acc, mag))
+    for name, a in (("gyr", gyr), ("acc", acc), ("mag", mag)):
+        if a.ndim != 2 or a.shape[1] != 3:
+            raise InputError(f"{name} must be an (N, 3) array, got shape {a.shape}")
+    n = len(gyr)
+    if n == 0:
+        raise InputError("no samples")
+    if len(acc) != n or len(mag) != n:
+        raise InputError(f"gyr, acc and mag lengths differ ({n}, {len(acc)}, {len(mag)})")
+    if t is None:
+        if rate is None or not np.isfinite(rate) or rate <= 0:
+            raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
+        t = np.arange(n) / float(rate)
+    else:
+        t = np.asarray(t, float).reshape(-1)
+        if len(t) != n:
+            raise InputError(f"t has {len(t)} samples, sensors have {n}")
+        if not np.all(np.isfinite(t)):
+            raise InputError("time column contains NaN or infinite values")
+        if np.any(np.diff(t) < 0):
+            k = int(np.argmax(np.diff(t) < 0)) + 1
+            raise InputError(f"time goes backwards at sample {k}")
+    return gyr, acc, mag, t
+
+
+def prepare(gyr, acc, mag, rate=None, t=None, frame="ned", mag_ref=None, precision="float64",
+            triad="balanced") -> tuple[Inputs, dict]:
+    frame = check_frame(frame)
+    gyr, acc, mag, t = _validate(gyr, acc, mag, rate, t)
+    info: dict = {"frame": frame}
+    if mag_ref is None:
+        mag_ref, rest = mag_ref_from_rest(t, acc, mag)
+        info["mag_ref_from_data"] = rest
+    mag_ref = np.asarray(mag_ref, float).reshape(-1)
+    if mag_ref.shape != (3,) or not np.all(np.isfinite(mag_ref)) or np.linalg.norm(mag_ref) == 0:
+        raise InputError("mag_ref must be three finite numbers N E D, not all zero")
+    info["mag_ref_ned"] = mag_ref.tolist()
+    if triad not in TRIAD_METHODS:
+        raise InputError(f"unknown TRIAD method {triad!r} (use {', '.join(TRIAD_METHODS)})")
+    p = precision
+    _core.core(p)  # validates precision
+    # time relative to the first sample: float32 cannot hold absolute timestamps
+    inp = Inputs(_core.arr(t - t[0], p), _core.arr(gyr, p), _core.arr(acc, p), _core.arr(mag, p),
+                 _core.arr(_acc_ref(frame), p), _core.arr(ned_to_frame(mag_ref, frame), p),
+                 TRIAD_METHODS[triad], p)
+    return inp, info
+
+
+def run(inp: Inputs, filters=None, params: dict | None = None) -> dict[str, Result]:
+    """Runs each named filter on prepared inputs; params maps filter -> overrides
+    (or is one dict applied to all)."""
+    names = list(FILTERS) if not filters else list(filters)
+    c = _core.core(inp.precision)
+    out = {}
+    for name in names:
+        if name not in FILTERS:
+            raise InputError(f"unknown filter {name!r} (available: {', '.join(FILTERS)})")
+        per = (params or {}).get(name, params or {}) if params and name in params else (params or {})
+        try:
+            r = FILTERS[name][0](c, inp, dict(per))
+        except ValueError as e:  # the binding rejects bad references/shapes
+            raise InputError(str(e)) from None
+        extra = {k: v for k, v in r.items() if k not in ("q", "flags")}
+        out[name] = Result(name, np.asarray(r["q"], np.float64), np.asarray(r["flags"]), extra)
+    return out
+
+
+def estimate(gyr, acc, mag, rate=None, filter="ekf_rw", frame="ned", mag_ref=None,
+             precision="float64", t=None, triad="balanced", **params) -> np.ndarray:
+    """(N, 4) quaternions [w, x, y, z], body -> navigation frame.
+
+    gyr rad/s, acc m/s^2 (specific force), mag any unit (only its direction is
+    used); rate in Hz (or t, per-sample times in s, for non-uniform steps).
+    mag_ref: reference field as north, east, down (any unit); None takes the dip
+    from the first second, assumed at rest (heading then from magnetic north).
+    Extra keyword arguments override the filter's parameters (e.g. meas_var).
+    """
+    inp, _ = prepare(gyr, acc, mag, rate, t, frame, mag_ref, precision, triad)
+    return run(inp, [filter], {filter: params})[filter].q

@@ -91,12 +91,14 @@ def run(inp: Inputs, filters=None, params: dict | None = None) -> dict[str, Resu
     """Runs each named filter on prepared inputs; params maps filter -> overrides
     (or is one dict applied to all)."""
     names = list(FILTERS) if not filters else list(filters)
+    params = params or {}
+    per_filter = any(k in FILTERS for k in params)
     c = _core.core(inp.precision)
     out = {}
     for name in names:
         if name not in FILTERS:
             raise InputError(f"unknown filter {name!r} (available: {', '.join(FILTERS)})")
-        per = (params or {}).get(name, params or {}) if params and name in params else (params or {})
+        per = params.get(name, {}) if per_filter else params
         try:
             r = FILTERS[name][0](c, inp, dict(per))
         except ValueError as e:  # the binding rejects bad references/shapes

@@ -1,0 +1,70 @@
+"""Options and output shared by the commands that run the filters."""
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+
+from .. import attitude
+from ..errors import InputError
+
+
+def add_attitude_options(p) -> None:
+    p.add_argument("--frame", choices=["ned", "enu"], default=None,
+                   help="navigation frame (default: NED, or the data's own, ENU for BROAD)")
+    p.add_argument("--mag-ref", nargs=3, type=float, metavar=("N", "E", "D"),
+                   help="reference magnetic field north, east, down (any unit)")
+    p.add_argument("--lat", type=float, help="latitude (deg) for the geomagnetic model")
+    p.add_argument("--lon", type=float, help="longitude (deg)")
+    p.add_argument("--alt", type=float, default=0.0, help="altitude (km), default 0")
+    p.add_argument("--date", help="date YYYY-MM-DD for the geomagnetic model (default today)")
+    p.add_argument("--model", choices=["wmm", "igrf"], default="wmm", help="geomagnetic model")
+    p.add_argument("--mag-cal", metavar="JSON", help="magnetometer calibration from `strapdown magcal`")
+    p.add_argument("--noise", metavar="JSON", help="noise parameters from `strapdown allan`")
+    p.add_argument("--triad", choices=["balanced", "gravity_first"], default="balanced",
+                   help="TRIAD variant for the measurement (default: the paper's balanced TRIAD3)")
+    p.add_argument("--precision", choices=["float64", "float32"], default="float64")
+
+
+def _mag_ref(args):
+    if args.mag_ref is not None:
+        return np.array(args.mag_ref, float)
+    if args.lat is not None or args.lon is not None:
+        if args.lat is None or args.lon is None:
+            raise InputError("--lat and --lon go together")
+        from ..calibration.field import reference_field
+        f = reference_field(args.lat, args.lon, args.alt, args.date, model=args.model)
+        return np.array([f.north, f.east, f.down], float)
+    return None
+
+
+def attitude_inputs(rec, args):
+    """Prepared inputs, info and per-filter parameters from a Recording and CLI args."""
+    mag = rec.mag
+    if args.mag_cal:
+        from ..calibration import magcal
+        mag = magcal.apply(magcal.load(args.mag_cal), mag)
+    frame = args.frame or rec.frame or "ned"
+    mag_ref = _mag_ref(args)
+    inp, info = attitude.prepare(rec.gyr, rec.acc, mag, t=rec.t, frame=frame, mag_ref=mag_ref,
+                                 precision=args.precision, triad=args.triad)
+    params = {}
+    if args.noise:
+        from ..analysis import noise
+        p = noise.filter_params(noise.load_noise(args.noise), rec.rate,
+                                inp.acc_ref.astype(float), inp.mag_ref.astype(float), frame)
+        params = {"ekf": p, "ekf_rw": p}
+        info["noise_params"] = p
+    return inp, info, params
+
+
+def write_estimates(path, t, results: dict) -> None:
+    """t, then per filter F: F_q_w..F_q_z, F_roll, F_pitch, F_yaw (deg); one row per input."""
+    cols = ["t"]
+    blocks = [np.asarray(t, float)[:, None]]
+    for name, r in results.items():
+        cols += [f"{name}_q_{c}" for c in "wxyz"] + [f"{name}_{a}" for a in ("roll", "pitch", "yaw")]
+        blocks += [r.q, r.euler_deg]
+    with open(path, "w", newline="") as fh:
+        csv.writer(fh).writerow(cols)
+        np.savetxt(fh, np.hstack(blocks), delimiter=",", fmt="%.9g")

@@ -1,0 +1,112 @@
+"""Validation shared by every reader: one place decides what is bad input."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from ..recording import Recording
+
+GAP_FACTOR = 1.5  # a step longer than this times the median step is a gap
+
+
+def _rows(idx: np.ndarray, limit: int = 5) -> str:
+    # 1-based data rows, as a user counts them (header excluded)
+    shown = ", ".join(str(int(i) + 1) for i in idx[:limit])
+    return shown + (", ..." if len(idx) > limit else "")
+
+
+def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="ned",
+           meta: dict | None = None, mag_optional: bool = False) -> Recording:
+    """Checks the arrays and builds the Recording. Raises InputError on bad input.
+
+    Policy: NaN in t is rejected; NaN sensor rows are kept (the filters predict
+    through them) and counted in meta["nan_rows"]; a file without one finite
+    sensor row is rejected; time must not go backwards; gaps are reported.
+    """
+    meta = dict(meta or {})
+    meta.setdefault("source", source)
+    t = np.ascontiguousarray(t, dtype=float).reshape(-1)
+    n = len(t)
+    if n == 0:
+        raise InputError(f"{source}: no data rows")
+    arrays = {"gyr": gyr, "acc": acc, "mag": mag}
+    for k, a in arrays.items():
+        a = np.ascontiguousarray(a, dtype=float)
+        if a.shape != (n, 3):
+            raise InputError(f"{source}: {k} has shape {a.shape}, expected ({n}, 3)")
+        arrays[k] = a
+    bad_t = np.flatnonzero(~np.isfinite(t))
+    if len(bad_t):
+        raise InputError(f"{source}: {len(bad_t)} row(s) with no valid time (rows {_rows(bad_t)})")
+    dt = np.diff(t)
+    back = np.flatnonzero(dt < 0)
+    if len(back):
+        i = back[0]
+        raise InputError(f"{source}: time goes backwards at row {i + 2} ({t[i]:.6g} s -> "
+                         f"{t[i + 1]:.6g} s; {len(back)} such step(s))")
+    nan_any = np.zeros(n, bool)
+    nan_rows = {}
+    for k, a in arrays.items():
+        m = ~np.isfinite(a).all(axis=1)
+        nan_rows[k] = int(m.sum())
+        nan_any |= m
+    ga_ok = np.isfinite(arrays["gyr"]).all(axis=1) & np.isfinite(arrays["acc"]).all(axis=1)
+    if not ga_ok.any() or (nan_any.all() and not mag_optional):
+        raise InputError(f"{source}: no row with finite gyroscope, accelerometer"
+                         f"{'' if mag_optional else ' and magnetometer'} values ({n} rows)")
+    meta["nan_rows"] = {**nan_rows, "any": int(nan_any.sum())}
+    if nan_any.any():
+        meta["nan_row_index"] = np.flatnonzero(nan_any)[:20].tolist()
+    meta["gaps"] = find_gaps(t)
+    meta["duplicate_times"] = int((dt == 0).sum())
+    if q_ref is not None:
+        q_ref = np.ascontiguousarray(q_ref, dtype=float)
+        if q_ref.shape != (n, 4):
+            raise InputError(f"{source}: reference quaternion has shape {q_ref.shape}, expected ({n}, 4)")
+    if movement is not None:
+        movement = np.asarray(movement).reshape(-1).astype(bool)
+        if movement.shape != (n,):
+            raise InputError(f"{source}: movement mask has {movement.size} entries, expected {n}")
+    return Recording(t, arrays["gyr"], arrays["acc"], arrays["mag"], q_ref, movement, frame, meta)
+
+
+def find_gaps(t: np.ndarray, factor: float = GAP_FACTOR) -> dict:
+    """Steps longer than `factor` x the median step: count, size and where."""
+    dt = np.diff(t)
+    if len(dt) == 0:
+        return {"count": 0, "threshold_s": None, "max_dt_s": None, "missing_s": 0.0, "rows": []}
+    med = float(np.median(dt))
+    thr = factor * med
+    idx = np.flatnonzero(dt > thr) if med > 0 else np.flatnonzero(dt > 0)
+    return {
+        "count": int(len(idx)),
+        "threshold_s": thr,
+        "median_dt_s": med,
+        "max_dt_s": float(dt.max()),
+        "missing_s": float((dt[idx] - med).sum()) if len(idx) else 0.0,
+        "rows": [int(i) + 2 for i in idx[:20]],  # 1-based data row after the gap
+    }
+
+
+def summary(rec: Recording) -> str:
+    """One line describing what was read: for the CLI to print to stderr."""
+    m = rec.meta
+    parts = [f"{m.get('source', '?')}: {len(rec)} samples, {rec.t[-1] - rec.t[0]:.2f} s at "
+             f"{rec.rate:.4g} Hz"]
+    if m.get("format"):
+        parts.append(m["format"])
+    if m.get("units"):
+        u = m["units"]
+        parts.append("units " + " ".join(f"{k}={v}" for k, v in u.items()))
+    nr = m.get("nan_rows", {})
+    if nr.get("any"):
+        parts.append(f"{nr['any']} row(s) with NaN kept")
+    g = m.get("gaps", {})
+    if g.get("count"):
+        parts.append(f"{g['count']} gap(s) > {g['threshold_s'] * 1e3:.3g} ms (longest "
+                     f"{g['max_dt_s'] * 1e3:.4g} ms)")
+    if rec.q_ref is not None:
+        parts.append(f"reference quaternion ({rec.frame})")
+    for w in m.get("warnings", []):
+        parts.append(w)
+    return "; ".join(parts)

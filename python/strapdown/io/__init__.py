@@ -77,8 +77,6 @@ def add_input_options(parser: argparse.ArgumentParser) -> argparse._ArgumentGrou
                    help="time unit in the file")
     g.add_argument("--rate", type=float, metavar="HZ",
                    help="sample rate, for a CSV without a time column")
-    g.add_argument("--frame", choices=["ned", "enu"],
-                   help="navigation frame of a reference quaternion in a CSV (BROAD is enu)")
     g.add_argument("--topic", action="append", metavar="TOPIC",
                    help="bag topic(s) to read (sensor_msgs/Imu and sensor_msgs/MagneticField); "
                         "repeat for each; default: the only one of each type")
@@ -86,12 +84,16 @@ def add_input_options(parser: argparse.ArgumentParser) -> argparse._ArgumentGrou
 
 
 def input_kwargs(args: argparse.Namespace) -> dict:
-    keys = ("columns", "gyr_unit", "acc_unit", "mag_unit", "t_unit", "rate", "frame", "topic")
+    # --frame is the attitude options' (cli/common.py); a CSV states its own with '# frame: enu'
+    keys = ("columns", "gyr_unit", "acc_unit", "mag_unit", "t_unit", "rate", "topic")
     return {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
 
 
-def load_from_args(args: argparse.Namespace, path=None, **kw) -> Recording:
-    """load() with the options of add_input_options. `path` defaults to args.input."""
+def load_from_args(args, path=None, **kw) -> Recording:
+    """load() with the options of add_input_options. `path` defaults to args.input.
+    Either order is accepted: load_from_args(args, path) or load_from_args(path, args)."""
+    if not isinstance(args, argparse.Namespace) and isinstance(path, argparse.Namespace):
+        args, path = path, args
     if path is None:
         path = getattr(args, "input", None)
         if isinstance(path, list):

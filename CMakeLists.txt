@@ -16,6 +16,17 @@ execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
                 OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
 find_package(nanobind CONFIG REQUIRED)
 
+# `pip install .` builds from source on the machine that runs it, so tune for
+# its CPU (FMA/AVX: ~1.4x on the EKFs). Turn off to build portable wheels:
+# pip install . -Ccmake.define.SD_NATIVE=OFF
+option(SD_NATIVE "compile the core with -march=native" ON)
+include(CheckCCompilerFlag)
+check_c_compiler_flag(-march=native SD_HAS_MARCH_NATIVE)
+set(SD_ARCH_FLAGS "")
+if(SD_NATIVE AND SD_HAS_MARCH_NATIVE)
+  set(SD_ARCH_FLAGS -march=native)
+endif()
+
 file(GLOB SD_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/*.c)
 file(GLOB SD_BIND_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/python/bind/*.cpp)
 
@@ -23,7 +34,7 @@ foreach(prec 32 64)
   add_library(sdcore${prec} STATIC ${SD_CORE_SOURCES})
   set_target_properties(sdcore${prec} PROPERTIES POSITION_INDEPENDENT_CODE ON)
   target_include_directories(sdcore${prec} PUBLIC ${CMAKE_SOURCE_DIR}/src)
-  target_compile_options(sdcore${prec} PRIVATE -Wall -Wextra -Werror -O3)
+  target_compile_options(sdcore${prec} PRIVATE -Wall -Wextra -Werror -O3 ${SD_ARCH_FLAGS})
   if(prec EQUAL 64)
     target_compile_definitions(sdcore${prec} PUBLIC SD_DOUBLE)
   endif()

@@ -5,70 +5,77 @@
 /* Variance floor: keeps P positive when float32 round-off eats a diagonal. */
 #define SD_KF_VAR_FLOOR SD_C(1e-12)
 
-int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const sd_real r[4])
+/* The body is inlined into two callers with n fixed (4 and 7) so the
+ * compiler unrolls every loop: the update is the hot path of both EKFs.
+ * With S = P[0:4,0:4] + R = L L^T and W = L^-1 P[0:4,:] (4 x n):
+ *   K = W^T L^-1,  x += W^T (L^-1 y),  P -= W^T W,
+ * which is the textbook update without forming K or a back-substitution,
+ * and P stays exactly symmetric. */
+SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_RESTRICT P,
+                              const sd_real *SD_RESTRICT z, const sd_real *SD_RESTRICT r)
 {
-    sd_real L[10]; /* Cholesky factor of S, packed lower triangle */
-    sd_real K[SD_KF_MAX_N * 4], Pt[4 * SD_KF_MAX_N], y[4], zz[4];
+    sd_real L[4][4];
+    sd_real id[4] = {0, 0, 0, 0}; /* 1 / L[j][j]: one division per pivot */
+    sd_real W[4][SD_KF_MAX_N], u[4], zz[4];
     int i, j, k;
 
-    /* S = P[0:4,0:4] + R = L L^T */
     for (i = 0; i < 4; i++) {
         for (j = 0; j <= i; j++) {
             sd_real s = P[i * n + j] + (i == j ? r[i] : SD_C(0.0));
             for (k = 0; k < j; k++)
-                s -= L[i * (i + 1) / 2 + k] * L[j * (j + 1) / 2 + k];
+                s -= L[i][k] * L[j][k];
             if (i == j) {
                 if (!(s > SD_C(0.0)))
                     return -1;
-                L[i * (i + 1) / 2 + i] = SD_SQRT(s);
+                L[i][i] = SD_SQRT(s);
+                id[i] = SD_C(1.0) / L[i][i];
             } else {
-                L[i * (i + 1) / 2 + j] = s / L[j * (j + 1) / 2 + j];
+                L[i][j] = s * id[j];
             }
         }
-    }
-    /* Row i of K solves S K_i^T = P[0:4, i] (P and S symmetric). */
-    for (i = 0; i < n; i++) {
-        sd_real v[4];
-        for (j = 0; j < 4; j++) {
-            sd_real s = P[j * n + i];
-            for (k = 0; k < j; k++)
-                s -= L[j * (j + 1) / 2 + k] * v[k];
-            v[j] = s / L[j * (j + 1) / 2 + j];
-        }
-        for (j = 3; j >= 0; j--) {
-            sd_real s = v[j];
-            for (k = j + 1; k < 4; k++)
-                s -= L[k * (k + 1) / 2 + j] * v[k];
-            v[j] = s / L[j * (j + 1) / 2 + j];
-        }
-        for (j = 0; j < 4; j++)
-            K[i * 4 + j] = v[j];
     }
     /* innovation with the measured quaternion on the prediction's hemisphere */
     for (j = 0; j < 4; j++)
         zz[j] = z[j];
     sd_quat_align(x, zz);
-    for (j = 0; j < 4; j++)
-        y[j] = zz[j] - x[j];
-    for (i = 0; i < n; i++)
-        x[i] += K[i * 4] * y[0] + K[i * 4 + 1] * y[1] + K[i * 4 + 2] * y[2] + K[i * 4 + 3] * y[3];
-    /* P <- P - K P[0:4,:] (= P - K S K^T), upper triangle, mirrored */
-    for (k = 0; k < 4; k++)
-        for (j = 0; j < n; j++)
-            Pt[k * n + j] = P[k * n + j];
+    /* forward substitutions: W = L^-1 P[0:4,:], u = L^-1 (z - x) */
+    for (i = 0; i < 4; i++) {
+        sd_real s = zz[i] - x[i];
+        for (k = 0; k < i; k++)
+            s -= L[i][k] * u[k];
+        u[i] = s * id[i];
+        for (j = 0; j < n; j++) {
+            s = P[i * n + j];
+            for (k = 0; k < i; k++)
+                s -= L[i][k] * W[k][j];
+            W[i][j] = s * id[i];
+        }
+    }
+    for (j = 0; j < n; j++)
+        x[j] += W[0][j] * u[0] + W[1][j] * u[1] + W[2][j] * u[2] + W[3][j] * u[3];
     for (i = 0; i < n; i++) {
         for (j = i; j < n; j++) {
-            sd_real s = P[i * n + j];
-            for (k = 0; k < 4; k++)
-                s -= K[i * 4 + k] * Pt[k * n + j];
-            if (i == j && s < SD_KF_VAR_FLOOR)
-                s = SD_KF_VAR_FLOOR;
+            sd_real s = P[i * n + j] -
+                        (W[0][i] * W[0][j] + W[1][i] * W[1][j] + W[2][i] * W[2][j] + W[3][i] * W[3][j]);
             P[i * n + j] = s;
             P[j * n + i] = s;
         }
+        if (P[i * n + i] < SD_KF_VAR_FLOOR)
+            P[i * n + i] = SD_KF_VAR_FLOOR;
     }
     sd_quat_normalize(x);
     return 0;
+}
+
+int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const sd_real r[4])
+{
+    if (n == 4)
+        return quat_update(4, x, P, z, r);
+    if (n == 7)
+        return quat_update(7, x, P, z, r);
+    if (n < 4 || n > SD_KF_MAX_N)
+        return -1;
+    return quat_update(n, x, P, z, r);
 }
 
 void sd_kf_congruence4(const sd_real A[16], const sd_real P[16], sd_real out[16])

@@ -1,17 +1,20 @@
 #include "sd_kinematics.h"
 #include "sd_quat.h"
 
-/* cos(a) and sin(a)/|w| for a = |w| dt / 2, with a Taylor series near zero so
- * a resting gyro does not divide by ~0. */
+/* cos(a) and sin(a)/|w| for a = |w| dt / 2. Below a = 0.05 (every sample of
+ * a normal IMU) the Taylor series to a^6 is exact to double round-off and
+ * needs no libm call or division; it also avoids dividing by |w| ~ 0. */
 static void half_angle(const sd_real w[3], sd_real dt, sd_real *c, sd_real *s_over_w)
 {
     sd_real n2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
     sd_real n = SD_SQRT(n2);
     sd_real a = SD_C(0.5) * n * dt;
-    if (a < SD_C(1e-4)) {
+    if (a < SD_C(0.05)) {
         sd_real a2 = a * a;
-        *c = SD_C(1.0) - SD_C(0.5) * a2;
-        *s_over_w = SD_C(0.5) * dt * (SD_C(1.0) - a2 / SD_C(6.0));
+        *c = SD_C(1.0) - a2 * (SD_C(0.5) - a2 * (SD_C(1.0) / SD_C(24.0) - a2 / SD_C(720.0)));
+        *s_over_w = SD_C(0.5) * dt *
+                    (SD_C(1.0) - a2 * (SD_C(1.0) / SD_C(6.0) - a2 * (SD_C(1.0) / SD_C(120.0) -
+                                                                    a2 / SD_C(5040.0))));
     } else {
         *c = SD_COS(a);
         *s_over_w = SD_SIN(a) / n;

@@ -70,30 +70,34 @@ void sd_dcm_to_quat(const sd_real R[9], sd_real q[4])
     /* Shepperd: pivot on the largest of w, x, y, z so we never divide by a
      * small number (the paper's eq. 2 divides by q4 and fails near 180 deg). */
     sd_real tr = R[0] + R[4] + R[8];
-    sd_real s;
+    sd_real s, k;
     if (tr >= R[0] && tr >= R[4] && tr >= R[8]) {
         s = SD_SQRT(SD_C(1.0) + tr) * SD_C(2.0); /* 4w */
+        k = SD_C(1.0) / s;
         q[0] = SD_C(0.25) * s;
-        q[1] = (R[7] - R[5]) / s;
-        q[2] = (R[2] - R[6]) / s;
-        q[3] = (R[3] - R[1]) / s;
+        q[1] = (R[7] - R[5]) * k;
+        q[2] = (R[2] - R[6]) * k;
+        q[3] = (R[3] - R[1]) * k;
     } else if (R[0] >= R[4] && R[0] >= R[8]) {
         s = SD_SQRT(SD_C(1.0) + R[0] - R[4] - R[8]) * SD_C(2.0); /* 4x */
-        q[0] = (R[7] - R[5]) / s;
+        k = SD_C(1.0) / s;
+        q[0] = (R[7] - R[5]) * k;
         q[1] = SD_C(0.25) * s;
-        q[2] = (R[1] + R[3]) / s;
-        q[3] = (R[2] + R[6]) / s;
+        q[2] = (R[1] + R[3]) * k;
+        q[3] = (R[2] + R[6]) * k;
     } else if (R[4] >= R[8]) {
         s = SD_SQRT(SD_C(1.0) + R[4] - R[0] - R[8]) * SD_C(2.0); /* 4y */
-        q[0] = (R[2] - R[6]) / s;
-        q[1] = (R[1] + R[3]) / s;
+        k = SD_C(1.0) / s;
+        q[0] = (R[2] - R[6]) * k;
+        q[1] = (R[1] + R[3]) * k;
         q[2] = SD_C(0.25) * s;
-        q[3] = (R[5] + R[7]) / s;
+        q[3] = (R[5] + R[7]) * k;
     } else {
         s = SD_SQRT(SD_C(1.0) + R[8] - R[0] - R[4]) * SD_C(2.0); /* 4z */
-        q[0] = (R[3] - R[1]) / s;
-        q[1] = (R[2] + R[6]) / s;
-        q[2] = (R[5] + R[7]) / s;
+        k = SD_C(1.0) / s;
+        q[0] = (R[3] - R[1]) * k;
+        q[1] = (R[2] + R[6]) * k;
+        q[2] = (R[5] + R[7]) * k;
         q[3] = SD_C(0.25) * s;
     }
     if (q[0] < SD_C(0.0)) {

@@ -31,6 +31,21 @@ typedef float sd_real;
 
 #define SD_PI SD_C(3.14159265358979323846)
 
+/* restrict is C99; C++ (the binding includes these headers) spells it __restrict */
+#if defined(__cplusplus)
+#define SD_RESTRICT __restrict
+#else
+#define SD_RESTRICT restrict
+#endif
+
+/* Forces inlining of small hot kernels on hosts (so loops with a constant
+ * size unroll); on the AVR plain static keeps one copy and saves flash. */
+#if defined(__GNUC__) && !defined(__AVR__)
+#define SD_HOT_INLINE static inline __attribute__((always_inline))
+#else
+#define SD_HOT_INLINE static
+#endif
+
 /* isfinite without relying on C99 classification macros on every libc */
 #define SD_FINITE(x) ((x) == (x) && (x) - (x) == (x) - (x))
 

@@ -30,9 +30,11 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
         return SD_ERR_ZERO_ACC;
     if (!(n2 > SD_EPS))
         return SD_ERR_ZERO_MAG;
+    n1 = SD_C(1.0) / n1;
+    n2 = SD_C(1.0) / n2;
     for (i = 0; i < 3; i++) {
-        u1[i] = v1[i] / n1;
-        u2[i] = v2[i] / n2;
+        u1[i] = v1[i] * n1;
+        u2[i] = v2[i] * n2;
     }
     cross(u1, u2, t3);
     if (!(norm3(t3) > min_sin))
@@ -42,17 +44,17 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
             t1[i] = u2[i] + u1[i];
             t2[i] = u2[i] - u1[i];
         }
-        n = norm3(t1);
-        n2 = norm3(t2);
+        n = SD_C(1.0) / norm3(t1);
+        n2 = SD_C(1.0) / norm3(t2);
         for (i = 0; i < 3; i++) {
-            t1[i] /= n;
-            t2[i] /= n2;
+            t1[i] *= n;
+            t2[i] *= n2;
         }
     } else {
-        n = norm3(t3);
+        n = SD_C(1.0) / norm3(t3);
         for (i = 0; i < 3; i++) {
             t1[i] = u1[i];
-            t2[i] = t3[i] / n;
+            t2[i] = t3[i] * n;
         }
     }
     cross(t1, t2, t3);

@@ -1,0 +1,413 @@
+#include "sd_mekf.h"
+#include "sd_kinematics.h"
+#include "sd_quat.h"
+#include "sd_triad.h"
+
+#define IX(i, j) ((i) * 6 + (j))
+
+void sd_mekf_default_params(sd_mekf_params *p)
+{
+    /* Consumer MEMS IMU (datasheet class of the ICM-20x/BMI160 family);
+     * reasons for each value in docs/filters.md. */
+    p->gyr_noise = SD_C(1e-4);   /* 0.006 deg/s/sqrt(Hz) */
+    p->gyr_scale = SD_C(0.01);   /* 1 % scale factor / misalignment */
+    p->bias_rw = SD_C(1e-5);     /* rad/s/sqrt(s) */
+    p->bias_init = SD_C(0.01);   /* 0.6 deg/s */
+    p->gravity = SD_C(9.81);
+    p->acc_noise = SD_C(0.002);  /* m/s^2/sqrt(Hz) */
+    p->acc_dist = SD_C(1.0);     /* handheld motion, m/s^2 */
+    p->acc_tau = SD_C(0.5);      /* s */
+    p->mag_dist = SD_C(0.05);    /* indoor field inhomogeneity, 5 % */
+    p->mag_tau = SD_C(1.0);      /* s */
+    p->mag_gate = SD_C(0.1);
+    p->mag_ref_tau = SD_C(20.0);
+    p->mag_new_time = SD_C(20.0);
+    p->mag_new_gyr = SD_C(0.35); /* 20 deg/s */
+    p->rest_tau = SD_C(0.5);
+    p->rest_gyr = SD_C(0.035);   /* 2 deg/s */
+    p->rest_acc = SD_C(0.5);
+    p->rest_time = SD_C(1.5);
+    p->tilt_init = SD_C(0.05);
+    p->heading_init = SD_C(0.2);
+}
+
+static sd_real wrap_pi(sd_real a)
+{
+    while (a > SD_PI)
+        a -= SD_C(2.0) * SD_PI;
+    while (a < -SD_PI)
+        a += SD_C(2.0) * SD_PI;
+    return a;
+}
+
+int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], int up)
+{
+    int i;
+    if (up != 1 && up != -1)
+        return SD_ERR_ARG;
+    if (!(SD_FINITE(mag_ref[0]) && SD_FINITE(mag_ref[1])) ||
+        !(mag_ref[0] * mag_ref[0] + mag_ref[1] * mag_ref[1] > SD_EPS * SD_EPS))
+        return SD_ERR_ARG;
+    f->par = *p;
+    f->up = up > 0 ? SD_C(1.0) : SD_C(-1.0);
+    f->head_ref = SD_ATAN2(mag_ref[1], mag_ref[0]);
+    sd_quat_identity(f->q);
+    for (i = 0; i < 3; i++) {
+        f->b[i] = SD_C(0.0);
+        f->gyr_lp[i] = SD_C(0.0);
+        f->acc_lp[i] = SD_C(0.0);
+    }
+    for (i = 0; i < 36; i++)
+        f->P[i] = SD_C(0.0);
+    f->rest_t = SD_C(0.0);
+    f->rest = 0;
+    f->mh_ref = f->mv_ref = f->mh_lp = f->mv_lp = SD_C(0.0);
+    f->mh_cand = f->mv_cand = f->cand_t = SD_C(0.0);
+    f->have_mref = 0;
+    f->mag_ok = 0;
+    f->initialized = 0;
+    return SD_OK;
+}
+
+/* Gravity-first attitude: tilt from acc exactly, heading from the
+ * horizontal part of mag against head_ref. Returns 0 or -1 (degenerate). */
+static int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[3])
+{
+    sd_real ar[3], mr[3], q[4], R[9], mn[3], h, c, s, dq[4];
+    sd_triad_ref ref;
+    ar[0] = ar[1] = SD_C(0.0);
+    ar[2] = f->up;
+    /* any horizontal reference: heading is fixed below against head_ref */
+    mr[0] = SD_C(1.0);
+    mr[1] = SD_C(0.0);
+    mr[2] = SD_C(0.0);
+    if (sd_triad_ref_init(&ref, ar, mr, SD_TRIAD_GRAVITY_FIRST) != SD_OK)
+        return -1;
+    if (sd_triad(&ref, acc, mag, q) != SD_OK)
+        return -1;
+    sd_quat_to_dcm(q, R);
+    mn[0] = R[0] * mag[0] + R[1] * mag[1] + R[2] * mag[2];
+    mn[1] = R[3] * mag[0] + R[4] * mag[1] + R[5] * mag[2];
+    h = SD_ATAN2(mn[1], mn[0]);
+    /* rotate about nav z by head_ref - h */
+    h = SD_C(0.5) * (f->head_ref - h);
+    c = SD_COS(h);
+    s = SD_SIN(h);
+    dq[0] = c;
+    dq[1] = SD_C(0.0);
+    dq[2] = SD_C(0.0);
+    dq[3] = s;
+    sd_quat_mul(dq, q, f->q);
+    sd_quat_normalize(f->q);
+    return 0;
+}
+
+/* Scalar update with H = e_j, optimal gain: dx += K nu, P -= p p^T / s. */
+static void update_scalar(sd_real P[36], sd_real dx[6], int j, sd_real nu, sd_real r)
+{
+    sd_real p[6], s, k;
+    int a, b;
+    for (a = 0; a < 6; a++)
+        p[a] = P[IX(a, j)];
+    s = p[j] + r;
+    if (!(s > SD_C(0.0)))
+        return;
+    k = SD_C(1.0) / s;
+    for (a = 0; a < 6; a++)
+        dx[a] += p[a] * k * nu;
+    for (a = 0; a < 6; a++)
+        for (b = a; b < 6; b++) {
+            sd_real v = P[IX(a, b)] - p[a] * p[b] * k;
+            P[IX(a, b)] = v;
+            P[IX(b, a)] = v;
+        }
+}
+
+/* Heading update, H = e_3, with the tilt gains forced to zero. For a
+ * non-optimal K the Joseph form P' = (I-KH)P(I-KH)^T + K r K^T is needed:
+ * P'_ab = P_ab - K_a p_b - p_a K_b + (p_j + r) K_a K_b, p = P e_j. */
+static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
+{
+    sd_real p[6], K[6], s;
+    int a, b;
+    for (a = 0; a < 6; a++)
+        p[a] = P[IX(a, 2)];
+    s = p[2] + r;
+    if (!(s > SD_C(0.0)))
+        return;
+    K[0] = K[1] = SD_C(0.0);
+    for (a = 2; a < 6; a++)
+        K[a] = p[a] / s;
+    for (a = 2; a < 6; a++)
+        dx[a] += K[a] * nu;
+    for (a = 0; a < 6; a++)
+        for (b = a; b < 6; b++) {
+            sd_real v = P[IX(a, b)] - K[a] * p[b] - p[a] * K[b] + s * K[a] * K[b];
+            P[IX(a, b)] = v;
+            P[IX(b, a)] = v;
+        }
+}
+
+static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt)
+{
+    /* Global error: dtheta' = -R db - R n_g. Phi = [[I, -R dt], [0, I]].
+     * Ptt' = Ptt - dt (C + C^T) + dt^2 A R^T + Qt,  C = R Pbt, A = R Pbb
+     * Ptb' = Ptb - dt A,  Pbb' = Pbb + Qb. */
+    sd_real w[3], R[9], A[9], C[9], wn2, qt, qb;
+    sd_real *P = f->P;
+    int i, j, k;
+    for (i = 0; i < 3; i++)
+        w[i] = gyr[i] - f->b[i];
+    sd_quat_to_dcm(f->q, R);
+    for (i = 0; i < 3; i++)
+        for (j = 0; j < 3; j++) {
+            sd_real sa = SD_C(0.0), sc = SD_C(0.0);
+            for (k = 0; k < 3; k++) {
+                sa += R[i * 3 + k] * P[IX(3 + k, 3 + j)];
+                sc += R[i * 3 + k] * P[IX(3 + k, j)];
+            }
+            A[i * 3 + j] = sa;
+            C[i * 3 + j] = sc;
+        }
+    wn2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+    qt = f->par.gyr_noise * f->par.gyr_noise * dt +
+         f->par.gyr_scale * f->par.gyr_scale * wn2 * dt;
+    qb = f->par.bias_rw * f->par.bias_rw * dt;
+    for (i = 0; i < 3; i++)
+        for (j = i; j < 3; j++) {
+            sd_real s = SD_C(0.0);
+            for (k = 0; k < 3; k++)
+                s += A[i * 3 + k] * R[j * 3 + k];
+            s = P[IX(i, j)] - dt * (C[i * 3 + j] + C[j * 3 + i]) + dt * dt * s;
+            if (i == j)
+                s += qt;
+            P[IX(i, j)] = s;
+            P[IX(j, i)] = s;
+        }
+    for (i = 0; i < 3; i++)
+        for (j = 0; j < 3; j++) {
+            sd_real v = P[IX(i, 3 + j)] - dt * A[i * 3 + j];
+            P[IX(i, 3 + j)] = v;
+            P[IX(3 + j, i)] = v;
+        }
+    for (i = 3; i < 6; i++)
+        P[IX(i, i)] += qb;
+    sd_kin_step(f->q, w, dt);
+}
+
+static void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
+{
+    const sd_mekf_params *p = &f->par;
+    sd_real a = dt / (p->rest_tau + dt), dg = SD_C(0.0), da = SD_C(0.0), gl = SD_C(0.0);
+    int i;
+    for (i = 0; i < 3; i++) {
+        sd_real e;
+        f->gyr_lp[i] += a * (gyr[i] - f->gyr_lp[i]);
+        f->acc_lp[i] += a * (acc[i] - f->acc_lp[i]);
+        e = gyr[i] - f->gyr_lp[i];
+        dg += e * e;
+        e = acc[i] - f->acc_lp[i];
+        da += e * e;
+        gl += f->gyr_lp[i] * f->gyr_lp[i];
+    }
+    /* a slow steady rotation is no rest: |gyr_lp| must also be small */
+    if (dg < p->rest_gyr * p->rest_gyr && da < p->rest_acc * p->rest_acc &&
+        gl < SD_C(4.0) * p->rest_gyr * p->rest_gyr) {
+        f->rest_t += dt;
+        f->rest = f->rest_t >= p->rest_time;
+    } else {
+        f->rest_t = SD_C(0.0);
+        f->rest = 0;
+    }
+}
+
+/* Magnetic reference bookkeeping on the field's heading-invariant parts
+ * (h horizontal, v vertical, both µT): returns 1 when the field agrees with
+ * the learned reference, and sets *d2 to the squared deviation. */
+static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
+{
+    const sd_mekf_params *p = &f->par;
+    sd_real a = dt / (SD_C(0.05) + dt), ar = dt / (p->mag_ref_tau + dt);
+    sd_real dh, dv, n2, gl;
+    int ok;
+    f->mh_lp += a * (h - f->mh_lp);
+    f->mv_lp += a * (v - f->mv_lp);
+    if (!f->have_mref) {
+        f->mh_ref = f->mh_cand = f->mh_lp = h;
+        f->mv_ref = f->mv_cand = f->mv_lp = v;
+        f->cand_t = SD_C(0.0);
+        f->have_mref = 1;
+    }
+    dh = f->mh_lp - f->mh_ref;
+    dv = f->mv_lp - f->mv_ref;
+    n2 = f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref;
+    *d2 = dh * dh + dv * dv;
+    ok = *d2 < p->mag_gate * p->mag_gate * n2;
+    if (ok) {
+        f->mh_ref += ar * dh;
+        f->mv_ref += ar * dv;
+    }
+    /* a new field is adopted once it stayed consistent for mag_new_time of
+     * rotation (a body-fixed disturbance would not stay consistent) */
+    dh = f->mh_lp - f->mh_cand;
+    dv = f->mv_lp - f->mv_cand;
+    n2 = f->mh_cand * f->mh_cand + f->mv_cand * f->mv_cand;
+    if (dh * dh + dv * dv < p->mag_gate * p->mag_gate * n2) {
+        gl = f->gyr_lp[0] * f->gyr_lp[0] + f->gyr_lp[1] * f->gyr_lp[1] +
+             f->gyr_lp[2] * f->gyr_lp[2];
+        if (gl >= p->mag_new_gyr * p->mag_new_gyr)
+            f->cand_t += dt;
+        f->mh_cand += ar * dh;
+        f->mv_cand += ar * dv;
+        if (!ok && f->cand_t >= p->mag_new_time) {
+            f->mh_ref = f->mh_cand;
+            f->mv_ref = f->mv_cand;
+            ok = 1;
+            *d2 = SD_C(0.0);
+        }
+    } else {
+        f->mh_cand = f->mh_lp;
+        f->mv_cand = f->mv_lp;
+        f->cand_t = SD_C(0.0);
+    }
+    f->mag_ok = ok;
+    return ok;
+}
+
+static int vec_ok(const sd_real v[3])
+{
+    return SD_FINITE(v[0]) && SD_FINITE(v[1]) && SD_FINITE(v[2]) &&
+           v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > SD_EPS * SD_EPS;
+}
+
+static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gyr_ok)
+{
+    const sd_mekf_params *p = &f->par;
+    int i;
+    for (i = 0; i < 36; i++)
+        f->P[i] = SD_C(0.0);
+    f->P[IX(0, 0)] = f->P[IX(1, 1)] = p->tilt_init * p->tilt_init;
+    f->P[IX(2, 2)] = p->heading_init * p->heading_init;
+    for (i = 3; i < 6; i++)
+        f->P[IX(i, i)] = p->bias_init * p->bias_init;
+    for (i = 0; i < 3; i++) {
+        f->b[i] = SD_C(0.0);
+        f->gyr_lp[i] = gyr_ok ? gyr[i] : SD_C(0.0);
+        f->acc_lp[i] = acc[i];
+    }
+    f->rest_t = SD_C(0.0);
+    f->rest = 0;
+    f->have_mref = 0;
+    f->initialized = 1;
+}
+
+int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
+                 sd_real dt)
+{
+    const sd_mekf_params *p = &f->par;
+    sd_real dx[6] = {0, 0, 0, 0, 0, 0};
+    sd_real R[9];
+    int acc_ok = vec_ok(acc), mag_ok = vec_ok(mag);
+    int gyr_ok = SD_FINITE(gyr[0]) && SD_FINITE(gyr[1]) && SD_FINITE(gyr[2]);
+    int flags = 0, i;
+
+    if (!f->initialized) {
+        if (!acc_ok || !mag_ok || initial_attitude(f, acc, mag) != 0)
+            return SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
+        reset(f, gyr, acc, gyr_ok);
+        /* learn the magnetic reference from this first sample */
+        sd_quat_to_dcm(f->q, R);
+        {
+            sd_real mn[3], d2;
+            for (i = 0; i < 3; i++)
+                mn[i] = R[i * 3] * mag[0] + R[i * 3 + 1] * mag[1] + R[i * 3 + 2] * mag[2];
+            mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+        }
+        return 0;
+    }
+    if (!(dt > SD_C(0.0)) || !SD_FINITE(dt))
+        return SD_FLAG_BAD_DT;
+    if (gyr_ok) {
+        if (acc_ok)
+            rest_detect(f, gyr, acc, dt);
+        predict(f, gyr, dt);
+    } else {
+        flags |= SD_FLAG_BAD_GYRO;
+        f->rest = 0;
+        f->rest_t = SD_C(0.0);
+    }
+    if (!acc_ok || !mag_ok)
+        flags |= SD_FLAG_NO_MEAS;
+    if (acc_ok || mag_ok)
+        sd_quat_to_dcm(f->q, R);
+
+    if (acc_ok) {
+        /* u = R acc / |acc| = up e_z + up e_z x dtheta: u_y = up dth_x,
+         * u_x = -up dth_y. The variance is that of the motion acceleration
+         * (at least | |acc| - g |), as white noise over the step. */
+        sd_real an = SD_SQRT(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
+        sd_real ux = (R[0] * acc[0] + R[1] * acc[1] + R[2] * acc[2]) / an;
+        sd_real uy = (R[3] * acc[0] + R[4] * acc[1] + R[5] * acc[2]) / an;
+        sd_real dev = an - p->gravity, g2 = p->gravity * p->gravity, r;
+        if (f->rest)
+            r = (p->acc_noise * p->acc_noise + SD_C(2.0) * p->acc_tau * dev * dev) / (dt * g2);
+        else
+            r = SD_C(2.0) * p->acc_tau * (p->acc_dist * p->acc_dist + dev * dev) / (dt * g2);
+        update_scalar(f->P, dx, 0, f->up * uy - dx[0], r);
+        update_scalar(f->P, dx, 1, -f->up * ux - dx[1], r);
+    }
+
+    if (mag_ok) {
+        sd_real mn[3], h2, d2, n2, r;
+        for (i = 0; i < 3; i++)
+            mn[i] = R[i * 3] * mag[0] + R[i * 3 + 1] * mag[1] + R[i * 3 + 2] * mag[2];
+        h2 = mn[0] * mn[0] + mn[1] * mn[1];
+        if (mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2) && h2 > SD_EPS) {
+            /* heading of the field: atan2(mn_y, mn_x) = head_ref - dtheta_z */
+            sd_real nu = wrap_pi(f->head_ref - SD_ATAN2(mn[1], mn[0])) - dx[2];
+            n2 = f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref;
+            r = SD_C(2.0) * p->mag_tau * (p->mag_dist * p->mag_dist * n2 + d2) / (h2 * dt);
+            update_heading(f->P, dx, nu, r);
+        } else {
+            flags |= SD_FLAG_REJECTED;
+        }
+    }
+
+    if (f->rest && gyr_ok) {
+        /* at rest the gyro measures its bias: z = gyr = b + n, r = N^2 / dt */
+        sd_real r = p->gyr_noise * p->gyr_noise / dt;
+        for (i = 0; i < 3; i++)
+            update_scalar(f->P, dx, 3 + i, gyr[i] - f->b[i] - dx[3 + i], r);
+    }
+
+    /* inject: q <- exp(dtheta / 2) (x) q, b <- b + db */
+    {
+        sd_real dq[4];
+        dq[0] = SD_C(1.0);
+        dq[1] = SD_C(0.5) * dx[0];
+        dq[2] = SD_C(0.5) * dx[1];
+        dq[3] = SD_C(0.5) * dx[2];
+        sd_quat_mul(dq, f->q, f->q);
+        sd_quat_normalize(f->q);
+        for (i = 0; i < 3; i++)
+            f->b[i] += dx[3 + i];
+    }
+    return flags;
+}
+
+void sd_batch_mekf(sd_mekf *f, size_t n, const sd_real *t, const sd_real *gyr, const sd_real *acc,
+                   const sd_real *mag, sd_real *q, sd_real *bias, unsigned char *flags)
+{
+    volatile sd_real zero = SD_C(0.0);
+    size_t k;
+    int i;
+    for (k = 0; k < n; k++) {
+        sd_real dt = k == 0 ? SD_C(0.0) : t[k] - t[k - 1];
+        flags[k] = (unsigned char)sd_mekf_step(f, gyr + 3 * k, acc + 3 * k, mag + 3 * k, dt);
+        for (i = 0; i < 4; i++)
+            q[4 * k + i] = f->initialized ? f->q[i] : zero / zero;
+        if (bias)
+            for (i = 0; i < 3; i++)
+                bias[3 * k + i] = f->initialized ? f->b[i] : zero / zero;
+    }
+}

@@ -1,0 +1,95 @@
+/* Multiplicative (error-state) EKF: the recommended filter (docs/filters.md).
+ *
+ * Nominal state: quaternion q (body -> navigation) and gyro bias b (rad/s).
+ * Error state: dx = [dtheta (3, navigation frame), db (3)], 6x6 covariance,
+ * true q = exp(dtheta/2) (x) q. In the navigation frame dtheta_x, dtheta_y
+ * are tilt and dtheta_z is heading, so the two measurements are decoupled:
+ *   - accelerometer: two scalar tilt updates (H = e1, e2);
+ *   - magnetometer: one scalar heading update (H = e3) whose gain on the
+ *     tilt states is forced to zero, so a disturbed field can never tilt
+ *     the estimate (Joseph form keeps P consistent for that gain);
+ *   - at rest: three scalar bias updates from the raw gyro (H = e4..e6).
+ * Measurement variances adapt: | |acc| - g | inflates the tilt variance;
+ * the magnetic field's deviation from a learned reference (horizontal and
+ * vertical components) inflates the heading variance or rejects it.
+ * Every update is scalar: no matrix inverse (cheap on the ATmega328P). */
+#ifndef SD_MEKF_H
+#define SD_MEKF_H
+
+#include <stddef.h>
+
+#include "sd_real.h"
+#include "sd_status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct {
+    /* gyro */
+    sd_real gyr_noise;  /* white-noise density N, rad/s/sqrt(Hz) */
+    sd_real gyr_scale;  /* scale-factor/misalignment error (fraction): adds (s |w| dt)^2 */
+    sd_real bias_rw;    /* bias random-walk density K, rad/s/sqrt(s) */
+    sd_real bias_init;  /* initial bias standard deviation, rad/s */
+    /* accelerometer: gravity g plus motion acceleration (std acc_dist,
+     * correlation time acc_tau), seen as white noise of density
+     * 2 acc_dist^2 acc_tau (m/s^2)^2/Hz */
+    sd_real gravity;    /* m/s^2 */
+    sd_real acc_noise;  /* sensor white-noise density, m/s^2/sqrt(Hz) (at rest) */
+    sd_real acc_dist;   /* m/s^2 */
+    sd_real acc_tau;    /* s */
+    /* magnetometer: heading noise from field deviations of std mag_dist
+     * (fraction of the field) with correlation time mag_tau */
+    sd_real mag_dist;   /* fraction of |B| */
+    sd_real mag_tau;    /* s */
+    sd_real mag_gate;   /* reject when the field deviates by more than this fraction */
+    sd_real mag_ref_tau;  /* s, learning time of the reference field (undisturbed) */
+    sd_real mag_new_time; /* s of a consistent new field, while rotating, to adopt it */
+    sd_real mag_new_gyr;  /* rad/s, rotation needed to count towards mag_new_time */
+    /* rest detection (low-pass tau, thresholds, minimum duration) */
+    sd_real rest_tau;   /* s */
+    sd_real rest_gyr;   /* rad/s */
+    sd_real rest_acc;   /* m/s^2 */
+    sd_real rest_time;  /* s */
+    /* initial attitude standard deviations, rad */
+    sd_real tilt_init;
+    sd_real heading_init;
+} sd_mekf_params;
+
+typedef struct {
+    sd_real q[4];  /* body -> navigation */
+    sd_real b[3];  /* gyro bias, rad/s */
+    sd_real P[36]; /* 6x6 row-major, symmetric: [dtheta (nav), db] */
+    sd_mekf_params par;
+    sd_real up;    /* +1 ENU, -1 NED: sign of the specific force's z at rest */
+    sd_real head_ref; /* atan2(y, x) of the reference field's horizontal part */
+    /* rest detection */
+    sd_real gyr_lp[3], acc_lp[3];
+    sd_real rest_t;
+    int rest;
+    /* magnetic reference, as (horizontal, vertical) components */
+    sd_real mh_ref, mv_ref, mh_lp, mv_lp;
+    sd_real mh_cand, mv_cand, cand_t;
+    int have_mref, mag_ok;
+    int initialized;
+} sd_mekf;
+
+void sd_mekf_default_params(sd_mekf_params *p);
+/* mag_ref: reference field in the navigation frame (only its horizontal
+ * direction is used: it defines north; norm and dip are learned). up: +1 for
+ * ENU, -1 for NED. Returns SD_OK or SD_ERR_ARG. */
+int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], int up);
+/* One sample: predict with gyr over dt, then the updates whose inputs are
+ * usable. Returns SD_FLAG_* bits. Uninitialised until the first usable
+ * acc+mag pair (gravity-first TRIAD). */
+int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
+                 sd_real dt);
+
+/* Batch over n samples (row-major arrays, dt from t). bias may be NULL. */
+void sd_batch_mekf(sd_mekf *f, size_t n, const sd_real *t, const sd_real *gyr, const sd_real *acc,
+                   const sd_real *mag, sd_real *q, sd_real *bias, unsigned char *flags);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,249 @@
+/* TRIAD (paper section 2.2): exact on noise-free vectors with both methods,
+ * errors reported (never NaN, q untouched) on degenerate geometry. */
+#include "check.h"
+#include "sd_batch.h"
+#include "sd_quat.h"
+#include "sd_triad.h"
+
+static void rand_quat(sd_real q[4])
+{
+    int i;
+    for (i = 0; i < 4; i++)
+        q[i] = (sd_real)check_normal();
+    sd_quat_normalize(q);
+}
+
+/* v_body = R(q)^T v_nav * scale */
+static void to_body(const sd_real q[4], const double v[3], double scale, sd_real out[3])
+{
+    sd_real R[9];
+    int i;
+    sd_quat_to_dcm(q, R);
+    for (i = 0; i < 3; i++)
+        out[i] = (sd_real)(scale * ((double)R[i] * v[0] + (double)R[3 + i] * v[1] + (double)R[6 + i] * v[2]));
+}
+
+static void test_exact(sd_triad_method m, sd_frame frame)
+{
+    /* magnetic references: mid-latitude (dip ~65 deg), equator, near a pole */
+    const double mags[3][3] = {{19.5, -1.2, 45.0}, {30.0, 5.0, 1.0}, {2.0, 1.0, 55.0}};
+    sd_real acc_ref[3], mag_ref[3];
+    double ar[3];
+    int r, k, i;
+    sd_frame_acc_ref(frame, acc_ref);
+    for (i = 0; i < 3; i++)
+        ar[i] = acc_ref[i];
+    for (r = 0; r < 3; r++) {
+        sd_triad_ref ref;
+        double mr[3];
+        for (i = 0; i < 3; i++) {
+            mr[i] = frame == SD_FRAME_ENU ? mags[r][i == 0 ? 1 : (i == 1 ? 0 : 2)] * (i == 2 ? -1 : 1)
+                                          : mags[r][i];
+            mag_ref[i] = (sd_real)mr[i];
+        }
+        CHECK_EQ_INT(sd_triad_ref_init(&ref, acc_ref, mag_ref, m), SD_OK);
+        for (k = 0; k < 2000; k++) {
+            sd_real q[4], acc[3], mag[3], est[4], R[9];
+            double e;
+            rand_quat(q);
+            /* any lengths: TRIAD only uses directions */
+            to_body(q, ar, 9.80665 * (0.5 + check_uniform()), acc);
+            to_body(q, mr, 0.5 + check_uniform(), mag);
+            CHECK_EQ_INT(sd_triad(&ref, acc, mag, est), SD_OK);
+            e = check_quat_angle(q, est);
+            if (!(e <= TOL(1e-9, 1e-5)))
+                fprintf(stderr, "  triad method %d frame %d: error %.3g rad\n", (int)m, (int)frame, e);
+            CHECK(e <= TOL(1e-9, 1e-5));
+            CHECK(est[0] >= 0);
+            CHECK_NEAR(est[0] * est[0] + est[1] * est[1] + est[2] * est[2] + est[3] * est[3], 1.0,
+                       TOL(1e-14, 1e-6));
+            /* the matrix form is the same attitude */
+            CHECK_EQ_INT(sd_triad_dcm(&ref, acc, mag, R), SD_OK);
+            {
+                sd_real Rq[9];
+                sd_quat_to_dcm(q, Rq);
+                for (i = 0; i < 9; i++)
+                    CHECK_NEAR(R[i], Rq[i], TOL(1e-9, 1e-5));
+            }
+        }
+    }
+}
+
+/* With a disturbed magnetometer the two methods differ as designed:
+ * gravity-first keeps the accelerometer direction exact; balanced maps the
+ * bisector of the two observations exactly onto the reference bisector. */
+static void test_methods_differ(void)
+{
+    const sd_real acc_ref[3] = {0, 0, -1}, mag_ref[3] = {SD_C(0.4), 0, SD_C(0.9)};
+    sd_triad_ref g, b;
+    int k, i;
+    CHECK_EQ_INT(sd_triad_ref_init(&g, acc_ref, mag_ref, SD_TRIAD_GRAVITY_FIRST), SD_OK);
+    CHECK_EQ_INT(sd_triad_ref_init(&b, acc_ref, mag_ref, SD_TRIAD_BALANCED), SD_OK);
+    for (k = 0; k < 200; k++) {
+        sd_real q[4], acc[3], mag[3], qg[4], qb[4], v[3], u[3];
+        double ar[3] = {0, 0, -1}, mr[3] = {0.4, 0, 0.9}, n1 = 0, n2 = 0, nb = 0, ns = 0;
+        rand_quat(q);
+        to_body(q, ar, 1.0, acc);
+        to_body(q, mr, 1.0, mag);
+        for (i = 0; i < 3; i++)
+            mag[i] += (sd_real)(0.1 * check_normal()); /* ~6 deg of magnetic disturbance */
+        CHECK_EQ_INT(sd_triad(&g, acc, mag, qg), SD_OK);
+        CHECK_EQ_INT(sd_triad(&b, acc, mag, qb), SD_OK);
+        sd_quat_rotate(qg, acc, v);
+        for (i = 0; i < 3; i++)
+            CHECK_NEAR(v[i], acc_ref[i], TOL(1e-12, 2e-6));
+        /* bisector of the unit observations */
+        for (i = 0; i < 3; i++) {
+            n1 += (double)acc[i] * acc[i];
+            n2 += (double)mag[i] * mag[i];
+        }
+        for (i = 0; i < 3; i++)
+            u[i] = (sd_real)(acc[i] / sqrt(n1) + mag[i] / sqrt(n2));
+        sd_quat_rotate(qb, u, v);
+        for (i = 0; i < 3; i++) {
+            double r = acc_ref[i] + mag_ref[i] / sqrt(0.97);
+            nb += (double)v[i] * v[i];
+            ns += r * r;
+        }
+        for (i = 0; i < 3; i++)
+            CHECK_NEAR(v[i] / sqrt(nb), (acc_ref[i] + mag_ref[i] / sqrt(0.97)) / sqrt(ns), TOL(1e-12, 3e-6));
+        /* and the balanced estimate does not keep gravity exact */
+        sd_quat_rotate(qb, acc, v);
+        CHECK(fabs((double)v[2] + 1.0) > 1e-9 || fabs((double)v[0]) > 1e-6);
+    }
+}
+
+/* Every unusable measurement: an error code, q untouched. */
+static void check_bad(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3], int expect)
+{
+    sd_real q[4] = {SD_C(0.1), SD_C(0.2), SD_C(0.3), SD_C(0.4)}, R[9];
+    int st = sd_triad(ref, acc, mag, q), i;
+    CHECK_EQ_INT(st, expect);
+    CHECK(q[0] == SD_C(0.1) && q[1] == SD_C(0.2) && q[2] == SD_C(0.3) && q[3] == SD_C(0.4));
+    for (i = 0; i < 9; i++)
+        R[i] = SD_C(7.0);
+    CHECK_EQ_INT(sd_triad_dcm(ref, acc, mag, R), expect);
+    for (i = 0; i < 9; i++)
+        CHECK(R[i] == SD_C(7.0));
+}
+
+static void test_degenerate(sd_triad_method m)
+{
+    const sd_real acc_ref[3] = {0, 0, -1}, mag_ref[3] = {20, 0, 45};
+    volatile sd_real zero = 0;
+    sd_real nan = zero / zero, inf = 1 / zero;
+    sd_triad_ref ref;
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, acc_ref, mag_ref, m), SD_OK);
+    {
+        sd_real a[3] = {0.1f, -0.2f, -9.8f};
+        sd_real par[3] = {0.2f, -0.4f, -19.6f}, anti[3] = {-0.01f, 0.02f, 0.98f};
+        sd_real z[3] = {0, 0, 0}, tiny[3] = {1e-30f, 0, 0};
+        sd_real good[3] = {20, 0, 45}, n1[3] = {20, 0, 45}, n2[3] = {0.1f, -0.2f, -9.8f};
+        sd_real i1[3] = {20, 0, 45};
+        check_bad(&ref, a, par, SD_ERR_PARALLEL);
+        check_bad(&ref, a, anti, SD_ERR_PARALLEL);
+        check_bad(&ref, a, a, SD_ERR_PARALLEL);
+        check_bad(&ref, z, good, SD_ERR_ZERO_ACC);
+        check_bad(&ref, tiny, good, SD_ERR_ZERO_ACC);
+        check_bad(&ref, a, z, SD_ERR_ZERO_MAG);
+        check_bad(&ref, z, z, SD_ERR_ZERO_ACC);
+        n1[1] = nan;
+        check_bad(&ref, a, n1, SD_ERR_NAN);
+        n2[2] = nan;
+        check_bad(&ref, n2, good, SD_ERR_NAN);
+        i1[0] = inf;
+        check_bad(&ref, a, i1, SD_ERR_NAN);
+        i1[0] = -inf;
+        check_bad(&ref, i1, good, SD_ERR_NAN);
+    }
+    /* just below and above the degeneracy threshold (sin = 1e-3) */
+    {
+        sd_real a[3] = {0, 0, -1}, near[3], ok[3], q[4] = {1, 0, 0, 0};
+        double th = 5e-4;
+        near[0] = (sd_real)sin(th), near[1] = 0, near[2] = (sd_real)-cos(th);
+        check_bad(&ref, a, near, SD_ERR_PARALLEL);
+        th = 0.05;
+        ok[0] = (sd_real)sin(th), ok[1] = 0, ok[2] = (sd_real)-cos(th);
+        CHECK_EQ_INT(sd_triad(&ref, a, ok, q), SD_OK);
+        CHECK(check_quat_finite(q));
+    }
+    /* huge but finite vectors must not overflow into NaN */
+    {
+        sd_real a[3] = {0, 0, (sd_real)-1e18}, mg[3] = {(sd_real)2e18, 0, (sd_real)4.5e18}, q[4] = {0, 0, 0, 0};
+        int st = sd_triad(&ref, a, mg, q);
+        if (st == SD_OK)
+            CHECK(check_quat_finite(q) && check_quat_angle(q, (const sd_real[4]){1, 0, 0, 0}) < 1e-3);
+        else
+            CHECK(q[0] == 0 && q[1] == 0 && q[2] == 0 && q[3] == 0);
+    }
+}
+
+static void test_ref_init(void)
+{
+    sd_triad_ref ref;
+    volatile sd_real zero = 0;
+    const sd_real a[3] = {0, 0, -1}, mg[3] = {20, 0, 45}, z[3] = {0, 0, 0}, par[3] = {0, 0, 5};
+    sd_real n[3] = {20, 0, 45};
+    n[2] = zero / zero;
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, a, mg, SD_TRIAD_BALANCED), SD_OK);
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, a, mg, SD_TRIAD_GRAVITY_FIRST), SD_OK);
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, z, mg, SD_TRIAD_BALANCED), SD_ERR_ZERO_ACC);
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, a, z, SD_TRIAD_BALANCED), SD_ERR_ZERO_MAG);
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, a, par, SD_TRIAD_GRAVITY_FIRST), SD_ERR_PARALLEL);
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, a, n, SD_TRIAD_BALANCED), SD_ERR_NAN);
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, a, mg, (sd_triad_method)7), SD_ERR_ARG);
+    {
+        sd_real r[3];
+        sd_frame_acc_ref(SD_FRAME_NED, r);
+        CHECK(r[0] == 0 && r[1] == 0 && r[2] == -1);
+        sd_frame_acc_ref(SD_FRAME_ENU, r);
+        CHECK(r[0] == 0 && r[1] == 0 && r[2] == 1);
+    }
+}
+
+/* Batch: bad samples hold the last attitude (flagged); before the first good
+ * one the output is NaN with NOT_INIT. */
+static void test_batch(void)
+{
+    enum { N = 5 };
+    const sd_real acc_ref[3] = {0, 0, -1}, mag_ref[3] = {20, 0, 45};
+    sd_triad_ref ref;
+    sd_real acc[N * 3], mag[N * 3], q[N * 4];
+    unsigned char fl[N];
+    volatile sd_real zero = 0;
+    int k;
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, acc_ref, mag_ref, SD_TRIAD_BALANCED), SD_OK);
+    for (k = 0; k < N; k++) {
+        acc[3 * k] = 0, acc[3 * k + 1] = 0, acc[3 * k + 2] = -9.81f;
+        mag[3 * k] = 20, mag[3 * k + 1] = 0, mag[3 * k + 2] = 45;
+    }
+    mag[0] = zero / zero;            /* 0: bad, nothing before */
+    mag[3 * 2] = 0, mag[3 * 2 + 2] = 0; /* 2: zero mag */
+    acc[3 * 3 + 2] = 0;              /* 3: zero acc */
+    sd_batch_triad(&ref, N, acc, mag, q, fl);
+    CHECK_EQ_INT(fl[0], SD_FLAG_NO_MEAS | SD_FLAG_NOT_INIT);
+    CHECK(q[0] != q[0] && q[3] != q[3]);
+    CHECK_EQ_INT(fl[1], 0);
+    CHECK_NEAR(q[4], 1.0, TOL(1e-12, 1e-6));
+    CHECK_EQ_INT(fl[2], SD_FLAG_NO_MEAS);
+    CHECK_EQ_INT(fl[3], SD_FLAG_NO_MEAS);
+    for (k = 0; k < 4; k++) {
+        CHECK(q[8 + k] == q[4 + k]);
+        CHECK(q[12 + k] == q[4 + k]);
+    }
+    CHECK_EQ_INT(fl[4], 0);
+}
+
+int main(void)
+{
+    test_exact(SD_TRIAD_BALANCED, SD_FRAME_NED);
+    test_exact(SD_TRIAD_GRAVITY_FIRST, SD_FRAME_NED);
+    test_exact(SD_TRIAD_BALANCED, SD_FRAME_ENU);
+    test_exact(SD_TRIAD_GRAVITY_FIRST, SD_FRAME_ENU);
+    test_methods_differ();
+    test_degenerate(SD_TRIAD_BALANCED);
+    test_degenerate(SD_TRIAD_GRAVITY_FIRST);
+    test_ref_init();
+    test_batch();
+    return check_done("test_triad");
+}

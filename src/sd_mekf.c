@@ -17,6 +17,7 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->acc_noise = SD_C(0.002);  /* m/s^2/sqrt(Hz) */
     p->acc_dist = SD_C(1.0);     /* handheld motion, m/s^2 */
     p->acc_tau = SD_C(0.5);      /* s */
+    p->acc_lp_tau = SD_C(3.0);   /* s */
     p->mag_dist = SD_C(0.05);    /* indoor field inhomogeneity, 5 % */
     p->mag_tau = SD_C(1.0);      /* s */
     p->mag_gate = SD_C(0.1);
@@ -274,6 +275,16 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
     return ok;
 }
 
+/* v += w x v */
+static void cross_add(const sd_real w[3], sd_real v[3])
+{
+    sd_real c0 = w[1] * v[2] - w[2] * v[1], c1 = w[2] * v[0] - w[0] * v[2],
+            c2 = w[0] * v[1] - w[1] * v[0];
+    v[0] += c0;
+    v[1] += c1;
+    v[2] += c2;
+}
+
 static int vec_ok(const sd_real v[3])
 {
     return SD_FINITE(v[0]) && SD_FINITE(v[1]) && SD_FINITE(v[2]) &&
@@ -295,6 +306,8 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
         f->gyr_lp[i] = gyr_ok ? gyr[i] : SD_C(0.0);
         f->acc_lp[i] = acc[i];
     }
+    f->acc_n[0] = f->acc_n[1] = SD_C(0.0);
+    f->acc_n[2] = f->up * SD_SQRT(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
     f->rest_t = SD_C(0.0);
     f->rest = 0;
     f->have_mref = 0;
@@ -342,19 +355,26 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         sd_quat_to_dcm(f->q, R);
 
     if (acc_ok) {
-        /* u = R acc / |acc| = up e_z + up e_z x dtheta: u_y = up dth_x,
-         * u_x = -up dth_y. The variance is that of the motion acceleration
-         * (at least | |acc| - g |), as white noise over the step. */
-        sd_real an = SD_SQRT(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
-        sd_real ux = (R[0] * acc[0] + R[1] * acc[1] + R[2] * acc[2]) / an;
-        sd_real uy = (R[3] * acc[0] + R[4] * acc[1] + R[5] * acc[2]) / an;
-        sd_real dev = an - p->gravity, g2 = p->gravity * p->gravity, r;
-        if (f->rest)
-            r = (p->acc_noise * p->acc_noise + SD_C(2.0) * p->acc_tau * dev * dev) / (dt * g2);
-        else
+        /* The specific force is low-passed in the navigation frame: motion
+         * acceleration integrates to a bounded velocity, so its mean over
+         * acc_lp_tau is small while gravity stays. u = a_lp / |a_lp| =
+         * up e_z + up e_z x dtheta: u_y = up dth_x, u_x = -up dth_y. */
+        sd_real an[3], n, ux, uy, dev, g2 = p->gravity * p->gravity, r;
+        sd_real al = dt / (p->acc_lp_tau + dt);
+        for (i = 0; i < 3; i++) {
+            an[i] = R[i * 3] * acc[0] + R[i * 3 + 1] * acc[1] + R[i * 3 + 2] * acc[2];
+            f->acc_n[i] += al * (an[i] - f->acc_n[i]);
+        }
+        n = SD_SQRT(f->acc_n[0] * f->acc_n[0] + f->acc_n[1] * f->acc_n[1] +
+                    f->acc_n[2] * f->acc_n[2]);
+        if (n > SD_EPS) {
+            ux = f->acc_n[0] / n;
+            uy = f->acc_n[1] / n;
+            dev = n - p->gravity;
             r = SD_C(2.0) * p->acc_tau * (p->acc_dist * p->acc_dist + dev * dev) / (dt * g2);
-        update_scalar(f->P, dx, 0, f->up * uy - dx[0], r);
-        update_scalar(f->P, dx, 1, -f->up * ux - dx[1], r);
+            update_scalar(f->P, dx, 0, f->up * uy - dx[0], r);
+            update_scalar(f->P, dx, 1, -f->up * ux - dx[1], r);
+        }
     }
 
     if (mag_ok) {
@@ -391,6 +411,8 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         sd_quat_normalize(f->q);
         for (i = 0; i < 3; i++)
             f->b[i] += dx[3 + i];
+        /* the filtered specific force follows the corrected frame */
+        cross_add(dx, f->acc_n);
     }
     return flags;
 }

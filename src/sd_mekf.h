@@ -38,6 +38,7 @@ typedef struct {
     sd_real acc_noise;  /* sensor white-noise density, m/s^2/sqrt(Hz) (at rest) */
     sd_real acc_dist;   /* m/s^2 */
     sd_real acc_tau;    /* s */
+    sd_real acc_lp_tau; /* s, low-pass of the specific force in the navigation frame */
     /* magnetometer: heading noise from field deviations of std mag_dist
      * (fraction of the field) with correlation time mag_tau */
     sd_real mag_dist;   /* fraction of |B| */
@@ -65,6 +66,7 @@ typedef struct {
     sd_real head_ref; /* atan2(y, x) of the reference field's horizontal part */
     /* rest detection */
     sd_real gyr_lp[3], acc_lp[3];
+    sd_real acc_n[3];  /* low-passed specific force, navigation frame */
     sd_real rest_t;
     int rest;
     /* magnetic reference, as (horizontal, vertical) components */

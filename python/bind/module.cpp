@@ -3,6 +3,7 @@
 #include "common.h"
 
 void bind_filters(nb::module_ &m);
+void bind_mekf(nb::module_ &m);
 
 NB_MODULE(SD_MODULE_NAME, m)
 {
@@ -15,4 +16,5 @@ NB_MODULE(SD_MODULE_NAME, m)
         }
     });
     bind_filters(m);
+    bind_mekf(m);
 }

@@ -22,8 +22,6 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import lfilter
-
 from ..errors import InputError
 
 SENSORS = ("gyr", "acc", "mag")
@@ -137,6 +135,7 @@ class SensorModel:
             inc[0] = 0.0
             bias += np.cumsum(inc, axis=0)
         if self.bias_instability is not None and np.any(self.bias_instability > 0):
+            from scipy.signal import lfilter   # here: scipy.signal costs ~1 s to import
             sig = self.gm_sigma()
             phi = np.exp(-dt / self.bias_tau)
             w = rng.standard_normal((n, 3)) * (sig * np.sqrt(1.0 - phi ** 2))

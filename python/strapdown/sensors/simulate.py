@@ -41,7 +41,8 @@ def parse_duration(text) -> float:
             raise InputError("duration is empty (use e.g. 60, 90s, 30min, 4h)")
         while pos < len(s):
             m = _PART.match(s, pos)
-            if not m or m.end() == pos or m.group(2) not in _UNITS:
+            bare_inside = m is not None and not m.group(2) and m.end() < len(s)  # "1.2.3s"
+            if not m or m.end() == pos or m.group(2) not in _UNITS or bare_inside:
                 raise InputError(f"cannot parse duration {text!r} (use e.g. 60, 90s, 30min, 4h)")
             value += float(m.group(1)) * _UNITS[m.group(2)]
             pos = m.end()

@@ -46,7 +46,7 @@ build/ctest/%-f64: tests/c/%.c $(wildcard src/*.c src/*.h tests/c/*.h)
 CTEST_BINS := $(foreach t,$(CTESTS:tests/c/%.c=%),build/ctest/$(t)-f32 build/ctest/$(t)-f64)
 
 ctest: $(CTEST_BINS)
-	@set -e; for b in $(CTEST_BINS); do echo "== $$b"; ./$$b; done
+	@fail=0; for b in $(CTEST_BINS); do echo "== $$b"; ./$$b || fail=1; done; exit $$fail
 
 pytest: install
 	$(PY) -m pytest -q

@@ -64,6 +64,8 @@ void sd_batch_gyro(const sd_triad_ref *ref, const sd_real *q0, size_t n, const s
             sd_real z[4];
             if (sd_triad(ref, acc + 3 * k, mag + 3 * k, z) == SD_OK)
                 sd_gyro_set(&g, z);
+        } else if (k == 0) {
+            /* the initial condition holds at the first sample: nothing to integrate */
         } else if (!(SD_FINITE(w[0]) && SD_FINITE(w[1]) && SD_FINITE(w[2]))) {
             fl |= SD_FLAG_BAD_GYRO;
         } else if (!(dt > SD_C(0.0)) || !SD_FINITE(dt)) {

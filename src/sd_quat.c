@@ -111,15 +111,25 @@ void sd_dcm_to_quat(const sd_real R[9], sd_real q[4])
 
 void sd_quat_to_euler(const sd_real q[4], sd_real *roll, sd_real *pitch, sd_real *yaw)
 {
-    sd_real w = q[0], x = q[1], y = q[2], z = q[3];
-    sd_real sp = SD_C(2.0) * (w * y - z * x);
-    if (sp > SD_C(1.0))
-        sp = SD_C(1.0);
-    if (sp < SD_C(-1.0))
-        sp = SD_C(-1.0);
-    *roll = SD_ATAN2(SD_C(2.0) * (w * x + y * z), SD_C(1.0) - SD_C(2.0) * (x * x + y * y));
-    *pitch = SD_ASIN(sp);
-    *yaw = SD_ATAN2(SD_C(2.0) * (w * z + x * y), SD_C(1.0) - SD_C(2.0) * (y * y + z * z));
+    /* From the matrix entries: pitch from atan2(sin, cos) rather than asin
+     * (exact near +-90 deg and never asin(>1)). At gimbal lock (cos pitch below
+     * ~sqrt(eps)) roll and yaw are not separable: roll := 0, yaw takes all. */
+#ifdef SD_DOUBLE
+    const sd_real lock = 1e-7;
+#else
+    const sd_real lock = 1e-3f;
+#endif
+    sd_real R[9], c;
+    sd_quat_to_dcm(q, R);
+    c = SD_SQRT(R[0] * R[0] + R[3] * R[3]);
+    *pitch = SD_ATAN2(-R[6], c);
+    if (c > lock) {
+        *roll = SD_ATAN2(R[7], R[8]);
+        *yaw = SD_ATAN2(R[3], R[0]);
+    } else {
+        *roll = SD_C(0.0);
+        *yaw = SD_ATAN2(-R[1], R[4]);
+    }
 }
 
 void sd_euler_to_quat(sd_real roll, sd_real pitch, sd_real yaw, sd_real q[4])

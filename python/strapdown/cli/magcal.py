@@ -1,0 +1,73 @@
+"""`strapdown magcal IN -o cal.json [--header cal.h]`: magnetometer hard and soft
+iron from a log in which the sensor is turned through many orientations;
+optionally the gyroscope bias from the initial rest period."""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from .. import io
+from ..errors import InputError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("magcal", help="magnetometer calibration (hard and soft iron)",
+                       description="Ellipsoid fit: calibrated = soft_iron (raw - hard_iron). Turn the "
+                       "sensor through as many orientations as you can while logging.")
+    p.add_argument("input", help="log to calibrate from")
+    p.add_argument("-o", "--output", required=True, help="calibration JSON")
+    p.add_argument("--header", metavar="H", help="also write a C header for the firmware")
+    p.add_argument("--model", choices=["ellipsoid", "sphere"], default="ellipsoid",
+                   help="ellipsoid: hard + symmetric soft iron (default); sphere: hard iron only")
+    p.add_argument("--field-ut", type=float, metavar="UT",
+                   help="radius of the calibrated sphere, uT (default: the data's own scale)")
+    p.add_argument("--lat", type=float, help="with --lon: use the model's total intensity as radius")
+    p.add_argument("--lon", type=float)
+    p.add_argument("--alt", type=float, default=0.0, help="km")
+    p.add_argument("--date", help="YYYY-MM-DD (default today)")
+    p.add_argument("--gyro-bias", action="store_true",
+                   help="also estimate the gyroscope bias from the initial rest period")
+    p.add_argument("--rest", type=float, metavar="S",
+                   help="length of the initial rest period, s (default: detected)")
+    p.add_argument("--force", action="store_true", help="fit even with poor coverage (unreliable)")
+    io.add_input_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..calibration import gyro_bias, magcal
+    rec = io.load_from_args(args)
+    radius = args.field_ut
+    if args.lat is not None or args.lon is not None:
+        if args.lat is None or args.lon is None:
+            raise InputError("--lat and --lon go together")
+        from ..calibration.field import reference_field
+        radius = reference_field(args.lat, args.lon, args.alt, args.date).total / 1000.0
+    cal = magcal.fit(rec.mag, field_uT=radius, model=args.model, force=args.force)
+    cal.meta["input"] = str(args.input)
+    if args.gyro_bias or args.rest is not None:
+        gb = gyro_bias.estimate(rec.t, rec.gyr, rec.acc, rest_s=args.rest)
+        cal.meta["gyro_bias"] = gb.to_dict()
+    magcal.save(cal, args.output)
+    q = cal.quality
+    print(f"{q['distinct_samples']} distinct samples ({q['samples']} rows), {q['outliers']} outliers")
+    print(f"hard iron     {' '.join(f'{v:8.3f}' for v in cal.hard_iron)} uT")
+    for i, row in enumerate(cal.soft_iron):
+        print(f"{'soft iron' if i == 0 else '':13s} {' '.join(f'{v:8.4f}' for v in row)}")
+    print(f"field radius  {cal.field_uT:.3f} uT")
+    print(f"norm residual {q['norm_residual_pct_raw']:.2f} % raw -> {q['norm_residual_pct']:.2f} % "
+          f"calibrated; sphere coverage {q['coverage']:.0%}")
+    if "gyro_bias" in cal.meta:
+        g = cal.meta["gyro_bias"]
+        b = np.degrees(g["bias"])
+        print(f"gyro bias     {' '.join(f'{v:8.4f}' for v in b)} deg/s over {g['rest_s']:.2f} s "
+              f"of rest")
+    for w in cal.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"calibration -> {args.output}")
+    if args.header:
+        with open(args.header, "w") as fh:
+            fh.write(magcal.c_header(cal))
+        print(f"C header -> {args.header}")
+    return 0

@@ -1,0 +1,407 @@
+/* The paper's EKF and augmented EKF (section 3): covariance exactly symmetric
+ * and positive definite over long noisy runs, prediction-only on unusable
+ * samples, quaternion sign invariance, gyro-bias convergence. */
+#include "check.h"
+#include "sd_ekf.h"
+#include "sd_ekf_rw.h"
+#include "sd_kinematics.h"
+#include "sd_quat.h"
+#include "sd_triad.h"
+
+/* ---- truth simulation, in double whatever sd_real is ---- */
+typedef struct {
+    double q[4]; /* body -> NED */
+    double t;
+} truth;
+
+static void dmul(const double a[4], const double b[4], double o[4])
+{
+    double w = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
+    double x = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
+    double y = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
+    double z = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
+    o[0] = w, o[1] = x, o[2] = y, o[3] = z;
+}
+
+/* smooth body rate, rad/s: a few incommensurate sinusoids per axis */
+static void truth_rate(double t, double w[3])
+{
+    w[0] = 0.6 * sin(0.31 * t) + 0.3 * sin(1.7 * t + 1.0);
+    w[1] = 0.5 * sin(0.23 * t + 2.0) + 0.2 * sin(2.3 * t);
+    w[2] = 0.7 * sin(0.17 * t + 0.5) + 0.3 * sin(1.1 * t + 3.0);
+}
+
+static void truth_step(truth *s, double dt, double w[3])
+{
+    double n, a, k, d[4];
+    truth_rate(s->t + 0.5 * dt, w); /* the rate a gyro would average over the step */
+    n = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+    a = 0.5 * n * dt;
+    k = n > 0 ? sin(a) / n : 0.5 * dt;
+    d[0] = cos(a), d[1] = k * w[0], d[2] = k * w[1], d[3] = k * w[2];
+    dmul(s->q, d, s->q);
+    n = sqrt(s->q[0] * s->q[0] + s->q[1] * s->q[1] + s->q[2] * s->q[2] + s->q[3] * s->q[3]);
+    s->q[0] /= n, s->q[1] /= n, s->q[2] /= n, s->q[3] /= n;
+    s->t += dt;
+}
+
+static const double ZERO3[3] = {0, 0, 0};
+static const double G_NED[3] = {0, 0, -9.81};    /* specific force at rest, NED */
+static const double M_NED[3] = {19.5, -1.2, 45.0}; /* µT */
+
+static void body_vec(const double q[4], const double v[3], double sigma, sd_real out[3])
+{
+    /* R(q)^T v */
+    double w = q[0], x = q[1], y = q[2], z = q[3];
+    double R[9];
+    int i;
+    R[0] = 1 - 2 * (y * y + z * z), R[1] = 2 * (x * y - w * z), R[2] = 2 * (x * z + w * y);
+    R[3] = 2 * (x * y + w * z), R[4] = 1 - 2 * (x * x + z * z), R[5] = 2 * (y * z - w * x);
+    R[6] = 2 * (x * z - w * y), R[7] = 2 * (y * z + w * x), R[8] = 1 - 2 * (x * x + y * y);
+    for (i = 0; i < 3; i++)
+        out[i] = (sd_real)(R[i] * v[0] + R[3 + i] * v[1] + R[6 + i] * v[2] + sigma * check_normal());
+}
+
+static void sensors(const truth *s, const double w[3], const double bias[3], sd_real gyr[3],
+                    sd_real acc[3], sd_real mag[3])
+{
+    int i;
+    for (i = 0; i < 3; i++)
+        gyr[i] = (sd_real)(w[i] + bias[i] + 0.003 * check_normal());
+    body_vec(s->q, G_NED, 0.05, acc);
+    body_vec(s->q, M_NED, 0.5, mag);
+}
+
+static double err_to_truth(const sd_real q[4], const truth *s)
+{
+    sd_real t[4];
+    int i;
+    for (i = 0; i < 4; i++)
+        t[i] = (sd_real)s->q[i];
+    return check_quat_angle(q, t);
+}
+
+/* ---- covariance checks ---- */
+static int exactly_symmetric(const sd_real *P, int n)
+{
+    int i, j;
+    for (i = 0; i < n; i++)
+        for (j = i + 1; j < n; j++)
+            if (P[i * n + j] != P[j * n + i])
+                return 0;
+    return 1;
+}
+
+/* Cholesky of the sd_real matrix, in sd_real arithmetic (what the filter
+ * itself would face). Returns 1 when every pivot is positive and finite. */
+static int cholesky_ok(const sd_real *P, int n)
+{
+    sd_real L[49];
+    int i, j, k;
+    for (i = 0; i < n; i++)
+        for (j = 0; j <= i; j++) {
+            sd_real s = P[i * n + j];
+            for (k = 0; k < j; k++)
+                s -= L[i * n + k] * L[j * n + k];
+            if (i == j) {
+                if (!(s > 0) || !isfinite((double)s))
+                    return 0;
+                L[i * n + i] = SD_SQRT(s);
+            } else {
+                L[i * n + j] = s / L[j * n + j];
+            }
+        }
+    return 1;
+}
+
+static void make_ref(sd_triad_ref *ref)
+{
+    sd_real a[3], m[3];
+    int i;
+    sd_frame_acc_ref(SD_FRAME_NED, a);
+    for (i = 0; i < 3; i++)
+        m[i] = (sd_real)M_NED[i];
+    CHECK_EQ_INT(sd_triad_ref_init(ref, a, m, SD_TRIAD_BALANCED), SD_OK);
+}
+
+/* 100k noisy steps at 100 Hz with the occasional unusable sample. */
+static void test_covariance_long(int augmented)
+{
+    const long N = 100000;
+    /* the standard EKF has no bias state (and the paper's tuning trusts the
+     * gyro for minutes), so only the augmented one gets a biased gyro */
+    const double bias_rw[3] = {0.01, -0.02, 0.005};
+    const double *bias = augmented ? bias_rw : ZERO3;
+    const sd_real dt = SD_C(0.01);
+    sd_triad_ref ref;
+    sd_ekf f;
+    sd_ekf_rw g;
+    sd_ekf_params pe;
+    sd_ekf_rw_params pr;
+    truth s = {{1, 0, 0, 0}, 0};
+    long k, bad_sym = 0, bad_pd = 0, bad_state = 0, rejected = 0;
+    volatile sd_real zero = 0;
+    double max_err = 0;
+    make_ref(&ref);
+    sd_ekf_default_params(&pe);
+    sd_ekf_init(&f, &pe);
+    sd_ekf_rw_default_params(&pr);
+    sd_ekf_rw_init(&g, &pr);
+    for (k = 0; k < N; k++) {
+        double w[3];
+        sd_real gyr[3], acc[3], mag[3];
+        const sd_real *P, *x;
+        int n, fl;
+        truth_step(&s, (double)dt, w);
+        sensors(&s, w, bias, gyr, acc, mag);
+        if (k % 997 == 500)
+            acc[1] = zero / zero;
+        if (k % 1499 == 700)
+            mag[0] = mag[1] = mag[2] = 0;
+        /* violent samples (saturated gyro, 0.35 rad kick): early, since the
+         * paper's tuning takes ~140 s (time constant) to shed the error */
+        if (k == 1000 || k == 20000)
+            gyr[0] = SD_C(35.0);
+        if (augmented) {
+            fl = sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+            P = g.P, x = g.x, n = 7;
+        } else {
+            fl = sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
+            P = f.P, x = f.q, n = 4;
+        }
+        if (fl & SD_FLAG_REJECTED)
+            rejected++;
+        if (!exactly_symmetric(P, n))
+            bad_sym++;
+        if (!cholesky_ok(P, n))
+            bad_pd++;
+        {
+            int i, fin = 1;
+            for (i = 0; i < n; i++)
+                fin &= isfinite((double)x[i]);
+            if (!fin || fabs((double)x[0] * x[0] + (double)x[1] * x[1] + (double)x[2] * x[2] +
+                             (double)x[3] * x[3] - 1.0) > TOL(1e-12, 1e-5))
+                bad_state++;
+        }
+        if (k > N - N / 10)
+            max_err = fmax(max_err, err_to_truth(x, &s));
+    }
+    if (bad_sym || bad_pd || bad_state || rejected)
+        fprintf(stderr, "  %s: %ld non-symmetric, %ld not PD, %ld bad state, %ld rejected of %ld\n",
+                augmented ? "ekf_rw" : "ekf", bad_sym, bad_pd, bad_state, rejected, N);
+    CHECK_EQ_INT(bad_sym, 0);
+    CHECK_EQ_INT(bad_pd, 0);
+    CHECK_EQ_INT(bad_state, 0);
+    CHECK_EQ_INT(rejected, 0);
+    /* and it still tracks (measured ~0.006 rad; TRIAD alone ~0.03) */
+    if (!(max_err < 0.02))
+        fprintf(stderr, "  %s: max error over the last 10%% %.3g rad\n", augmented ? "ekf_rw" : "ekf",
+                max_err);
+    CHECK(max_err < 0.02);
+}
+
+/* On the same noisy data the filters beat TRIAD alone (RMS over 60 s). */
+static void test_beats_triad(void)
+{
+    const double nobias[3] = {0, 0, 0};
+    const sd_real dt = SD_C(0.01);
+    sd_triad_ref ref;
+    sd_ekf f;
+    sd_ekf_rw g;
+    sd_ekf_params pe;
+    sd_ekf_rw_params pr;
+    truth s = {{1, 0, 0, 0}, 0};
+    double se_t = 0, se_e = 0, se_r = 0;
+    long k, n = 0;
+    make_ref(&ref);
+    sd_ekf_default_params(&pe);
+    sd_ekf_init(&f, &pe);
+    sd_ekf_rw_default_params(&pr);
+    sd_ekf_rw_init(&g, &pr);
+    for (k = 0; k < 6000; k++) {
+        double w[3];
+        sd_real gyr[3], acc[3], mag[3], z[4];
+        truth_step(&s, (double)dt, w);
+        sensors(&s, w, nobias, gyr, acc, mag);
+        CHECK_EQ_INT(sd_triad(&ref, acc, mag, z), SD_OK);
+        sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
+        sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+        if (k >= 1000) {
+            double e;
+            e = err_to_truth(z, &s), se_t += e * e;
+            e = err_to_truth(f.q, &s), se_e += e * e;
+            e = err_to_truth(g.x, &s), se_r += e * e;
+            n++;
+        }
+    }
+    se_t = sqrt(se_t / n), se_e = sqrt(se_e / n), se_r = sqrt(se_r / n);
+    if (!(se_e < 0.3 * se_t && se_r < 0.3 * se_t))
+        fprintf(stderr, "  rms error: triad %.4g, ekf %.4g, ekf_rw %.4g rad\n", se_t, se_e, se_r);
+    CHECK(se_e < 0.3 * se_t);
+    CHECK(se_r < 0.3 * se_t);
+}
+
+/* An unusable accelerometer sample: the prediction alone, flagged. */
+static void test_nan_acc(void)
+{
+    volatile sd_real zero = 0;
+    const sd_real dt = SD_C(0.01);
+    sd_real gyr[3] = {SD_C(0.1), SD_C(-0.2), SD_C(0.3)}, acc[3], mag[3];
+    sd_triad_ref ref;
+    sd_ekf f, fp;
+    sd_ekf_rw g, gp;
+    sd_ekf_params pe;
+    sd_ekf_rw_params pr;
+    truth s = {{0.9, 0.1, -0.3, 0.3}, 0};
+    double nn = sqrt(0.81 + 0.01 + 0.09 + 0.09);
+    int i, fl;
+    for (i = 0; i < 4; i++)
+        s.q[i] /= nn;
+    make_ref(&ref);
+    sd_ekf_default_params(&pe);
+    sd_ekf_init(&f, &pe);
+    sd_ekf_rw_default_params(&pr);
+    sd_ekf_rw_init(&g, &pr);
+    /* uninitialised + unusable: stays uninitialised */
+    sensors(&s, ZERO3, ZERO3, gyr, acc, mag);
+    acc[0] = zero / zero;
+    CHECK_EQ_INT(sd_ekf_step(&f, &ref, gyr, acc, mag, dt), SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS);
+    CHECK_EQ_INT(f.initialized, 0);
+    CHECK_EQ_INT(sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt), SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS);
+    CHECK_EQ_INT(g.initialized, 0);
+    /* initialise and run a little */
+    for (i = 0; i < 100; i++) {
+        double ww[3];
+        truth_step(&s, (double)dt, ww);
+        sensors(&s, ww, ZERO3, gyr, acc, mag);
+        sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
+        sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+    }
+    CHECK(f.initialized && g.initialized);
+    fp = f, gp = g;
+    acc[2] = zero / zero;
+    fl = sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
+    CHECK_EQ_INT(fl, SD_FLAG_NO_MEAS);
+    sd_ekf_predict(&fp, gyr, dt);
+    for (i = 0; i < 4; i++)
+        CHECK(f.q[i] == fp.q[i] && isfinite((double)f.q[i]));
+    for (i = 0; i < 16; i++)
+        CHECK(f.P[i] == fp.P[i] && isfinite((double)f.P[i]));
+    fl = sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+    CHECK_EQ_INT(fl, SD_FLAG_NO_MEAS);
+    sd_ekf_rw_predict(&gp, gyr, dt);
+    for (i = 0; i < 7; i++)
+        CHECK(g.x[i] == gp.x[i] && isfinite((double)g.x[i]));
+    for (i = 0; i < 49; i++)
+        CHECK(g.P[i] == gp.P[i] && isfinite((double)g.P[i]));
+    /* a NaN gyro: attitude held, measurement still used, nothing NaN */
+    acc[2] = SD_C(-9.81);
+    gyr[1] = zero / zero;
+    fl = sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
+    CHECK(fl & SD_FLAG_BAD_GYRO);
+    CHECK(!(fl & SD_FLAG_NO_MEAS));
+    CHECK(check_quat_finite(f.q));
+    fl = sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+    CHECK(fl & SD_FLAG_BAD_GYRO);
+    CHECK(check_quat_finite(g.x));
+    for (i = 0; i < 3; i++)
+        CHECK(isfinite((double)g.x[4 + i]));
+    /* time going backwards: no prediction, flagged */
+    gyr[1] = SD_C(0.1);
+    fl = sd_ekf_step(&f, &ref, gyr, acc, mag, -dt);
+    CHECK(fl & SD_FLAG_BAD_DT);
+    CHECK(check_quat_finite(f.q));
+}
+
+/* q and -q are one attitude: the update must not care which TRIAD returns. */
+static void test_sign_alignment(void)
+{
+    const sd_real dt = SD_C(0.01);
+    sd_triad_ref ref;
+    sd_ekf f;
+    sd_ekf_rw g;
+    sd_ekf_params pe;
+    sd_ekf_rw_params pr;
+    truth s = {{1, 0, 0, 0}, 0};
+    int k, i;
+    make_ref(&ref);
+    sd_ekf_default_params(&pe);
+    sd_ekf_init(&f, &pe);
+    sd_ekf_rw_default_params(&pr);
+    sd_ekf_rw_init(&g, &pr);
+    for (k = 0; k < 3000; k++) {
+        double w[3];
+        sd_real gyr[3], acc[3], mag[3], z[4], zn[4];
+        sd_ekf f2;
+        sd_ekf_rw g2;
+        truth_step(&s, (double)dt, w);
+        sensors(&s, w, ZERO3, gyr, acc, mag);
+        if (!f.initialized) {
+            sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
+            sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+            continue;
+        }
+        CHECK_EQ_INT(sd_triad(&ref, acc, mag, z), SD_OK);
+        for (i = 0; i < 4; i++)
+            zn[i] = -z[i];
+        sd_ekf_predict(&f, gyr, dt);
+        sd_ekf_rw_predict(&g, gyr, dt);
+        f2 = f, g2 = g;
+        CHECK_EQ_INT(sd_ekf_update(&f, z), 0);
+        CHECK_EQ_INT(sd_ekf_update(&f2, zn), 0);
+        CHECK_EQ_INT(sd_ekf_rw_update(&g, z), 0);
+        CHECK_EQ_INT(sd_ekf_rw_update(&g2, zn), 0);
+        for (i = 0; i < 4; i++)
+            CHECK(f.q[i] == f2.q[i]);
+        for (i = 0; i < 16; i++)
+            CHECK(f.P[i] == f2.P[i]);
+        for (i = 0; i < 7; i++)
+            CHECK(g.x[i] == g2.x[i]);
+        for (i = 0; i < 49; i++)
+            CHECK(g.P[i] == g2.P[i]);
+    }
+    /* the motion crosses w = 0 (TRIAD returns w >= 0, the state does not
+     * flip): the estimate stays on the truth */
+    CHECK(err_to_truth(f.q, &s) < 0.05);
+    CHECK(err_to_truth(g.x, &s) < 0.05);
+}
+
+/* A constant gyro bias is estimated by the augmented filter. */
+static void test_bias_convergence(void)
+{
+    const double bias[3] = {0.02, -0.015, 0.01}; /* rad/s, ~1 deg/s */
+    const sd_real dt = SD_C(0.01);
+    sd_triad_ref ref;
+    sd_ekf_rw g;
+    sd_ekf_rw_params pr;
+    truth s = {{1, 0, 0, 0}, 0};
+    long k;
+    int i;
+    make_ref(&ref);
+    sd_ekf_rw_default_params(&pr);
+    sd_ekf_rw_init(&g, &pr);
+    for (k = 0; k < 60000; k++) { /* 10 min */
+        double w[3];
+        sd_real gyr[3], acc[3], mag[3];
+        truth_step(&s, (double)dt, w);
+        sensors(&s, w, bias, gyr, acc, mag);
+        sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+    }
+    for (i = 0; i < 3; i++) {
+        if (!(fabs((double)g.x[4 + i] - bias[i]) < 1e-3))
+            fprintf(stderr, "  bias[%d]: estimated %.5f, true %.5f rad/s\n", i, (double)g.x[4 + i],
+                    bias[i]);
+        CHECK_NEAR(g.x[4 + i], bias[i], 1e-3); /* measured within 4e-4 */
+    }
+}
+
+int main(void)
+{
+    test_covariance_long(0);
+    test_covariance_long(1);
+    test_beats_triad();
+    test_nan_acc();
+    test_sign_alignment();
+    test_bias_convergence();
+    return check_done("test_ekf");
+}

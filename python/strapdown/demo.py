@@ -1,0 +1,72 @@
+"""The paper's experiment on simulated data (`strapdown demo`, `make demo`).
+
+The paper's test motion (level and north, yaw 90, pitch 45, roll 45 and back)
+with the paper's sensors, every filter run on it, errors against truth, and
+figures like the paper's Fig. 3 and 4. A second run adds a constant gyro bias,
+where the augmented filter's random-walk states pay off.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import attitude
+from .analysis.evaluate import rmse
+from .cli.common import write_estimates
+from .plots import attitude_figure
+from .recording import write_csv
+from .sensors import simulate
+
+SCENARIOS = {
+    # name: (description, extra simulate() arguments)
+    "paper": ("paper's motion, paper's sensors (Tables 1-2, SEN-10724)", {}),
+    "gyro_bias": ("same motion with a constant gyro bias of ~0.6 deg/s per axis",
+                  {"gyr_bias": [0.01, -0.01, 0.008]}),
+}
+
+
+def run_scenario(name: str, outdir: Path, seed: int = 1, rate: float = 40.0) -> list[dict]:
+    desc, extra = SCENARIOS[name]
+    rec = simulate("paper", rate=rate, seed=seed, **extra)
+    write_csv(rec, outdir / f"{name}_sim.csv")
+    inp, _ = attitude.prepare(rec.gyr, rec.acc, rec.mag, t=rec.t, frame=rec.frame,
+                              mag_ref=rec.meta["mag_ref_ned"])
+    results = attitude.run(inp)
+    # the paper's Fig. 3 integrates the gyro from zero, not from TRIAD
+    zero = attitude.run(inp, ["gyro"], {"gyro": {"q0": "zero"}})["gyro"]
+    zero.name = "gyro_zero"
+    results["gyro_zero"] = zero
+    write_estimates(outdir / f"{name}_estimate.csv", rec.t, results)
+    truth = np.degrees(attitude.core.core().quat_to_euler(np.ascontiguousarray(rec.q_ref)))
+    attitude_figure(rec.t, {k: r.euler_deg for k, r in results.items()},
+                    outdir / f"{name}_attitude.png", truth_deg=truth,
+                    title=f"Attitude estimation: {desc}")
+    rows = []
+    for fname, r in results.items():
+        m = rmse(r.q, rec.q_ref)
+        rows.append({"scenario": name, "filter": fname, **m})
+    return rows
+
+
+def format_table(rows: list[dict]) -> str:
+    lines = ["| scenario | filter | total RMSE [deg] | heading RMSE [deg] | inclination RMSE [deg] |",
+             "|---|---|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['scenario']} | {r['filter']} | {r['total_rmse_deg']:.3f} | "
+                     f"{r['heading_rmse_deg']:.3f} | {r['inclination_rmse_deg']:.3f} |")
+    return "\n".join(lines)
+
+
+def run_demo(outdir: str | Path = "results", seed: int = 1) -> list[dict]:
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for name in SCENARIOS:
+        rows += run_scenario(name, out, seed=seed)
+    (out / "errors.json").write_text(json.dumps(rows, indent=2))
+    (out / "errors.md").write_text("# Error of each filter against the simulated truth\n\n" +
+                                   "\n".join(f"- `{k}`: {v[0]}" for k, v in SCENARIOS.items()) +
+                                   "\n\n" + format_table(rows) + "\n")
+    return rows

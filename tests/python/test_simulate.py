@@ -191,7 +191,8 @@ def test_random_walk_and_white_allan():
 
 def test_bias_constant_turn_on_and_gauss_markov():
     r = simulate("static", rate=100, duration=600, seed=4,
-                 noise=only(bias=[0.1, -0.2, 0.0], bias_instability=[1e-3] * 3, bias_tau=0.1))
+                 noise=only(bias=[0.1, -0.2, 0.0], bias_instability=[1e-3] * 3, bias_tau=0.1,
+                            bias_model="gm"))
     b = r.meta["bias"]["gyr"]
     np.testing.assert_allclose(b.mean(axis=0), [0.1, -0.2, 0.0], atol=2e-4)
     sig = 1e-3 * math.sqrt(2 * math.log(2) / math.pi) / sm._GM_PEAK
@@ -210,10 +211,24 @@ def test_bias_constant_turn_on_and_gauss_markov():
 def test_gauss_markov_allan_peak_sits_on_b_floor():
     B, tau_c, rate = 2e-3, 0.5, 50.0
     r = simulate("static", rate=rate, duration="30min", seed=5,
-                 noise=only(bias_instability=[B] * 3, bias_tau=tau_c))
+                 noise=only(bias_instability=[B] * 3, bias_tau=tau_c, bias_model="gm"))
     _, ad, _, _ = allantools.oadev(r.gyr[:, 0], rate=rate, data_type="freq",
                                    taus=np.array([sm.GM_PEAK_TAU * tau_c]))
     assert rel(ad[0], B * math.sqrt(2 * math.log(2) / math.pi)) < 0.1
+
+
+def test_flicker_bias_instability_flat_floor():
+    """The default B model: Allan deviation flat on B sqrt(2 ln2/pi) over two decades."""
+    B, tau_c, rate = 1e-3, 0.5, 50.0
+    r = simulate("static", rate=rate, duration="1h", seed=8,
+                 noise=only(bias_instability=[B] * 3, bias_tau=tau_c))
+    taus = tau_c * np.logspace(np.log10(sm.FLICKER_FLAT[0]), np.log10(sm.FLICKER_FLAT[1]), 6)
+    for i in range(3):
+        _, ad, _, _ = allantools.oadev(r.gyr[:, i], rate=rate, data_type="freq", taus=taus)
+        assert np.all(rel(ad, B * math.sqrt(2 * math.log(2) / math.pi)) < 0.12), ad
+    # outside the band it rolls off (so the band is real, not a constant)
+    _, hi, _, _ = allantools.oadev(r.gyr[:, 0], rate=rate, data_type="freq", taus=[800 * tau_c])
+    assert hi[0] < 0.6 * B * math.sqrt(2 * math.log(2) / math.pi)
 
 
 def test_quantisation_noise_q_allan():
@@ -282,6 +297,7 @@ def test_noise_file_from_allan(tmp_path):
     np.testing.assert_allclose(s.gyr.white, [1e-4, 2e-4, 0.0])
     assert s.gyr.random_walk is None and s.gyr.quant_noise is None
     np.testing.assert_allclose(s.gyr.bias_tau, 20.0)
+    assert s.gyr.bias_model == "flicker"
     np.testing.assert_allclose(s.acc.random_walk, [1e-4, 0, 1e-4])
     assert s.mag.white is None and s.gyr.lsb is None          # identified N already holds the LSB
     r = simulate("static", rate=100, duration=120, noise=str(p), seed=3)
@@ -293,7 +309,8 @@ def test_noise_file_from_allan(tmp_path):
 @pytest.mark.parametrize("text", ["{not json", "[1, 2, 3]", '{"rate": 50}',
                                   '{"gyr": {"N": [1, 2]}}', '{"gyr": {"N": [-1, 0, 0]}}',
                                   '{"gyr": {"N": ["a", 0, 0]}}', '{"gyr": 5}',
-                                  '{"gyr": {"N": [1, 1, 1], "B": [1, 1, 1], "B_tau": -3}}'])
+                                  '{"gyr": {"N": [1, 1, 1], "B": [1, 1, 1], "B_tau": -3}}',
+                                  '{"gyr": {"B": [1, 1, 1], "B_model": "pink"}}'])
 def test_bad_noise_file(tmp_path, text):
     p = tmp_path / "bad.json"
     p.write_text(text)

@@ -4,7 +4,9 @@ Every term is stated in continuous time, so a model means the same at any
 sample rate:
   white          N  unit/sqrt(Hz)     per-sample sigma = N * sqrt(rate)
   random_walk    K  unit/s/sqrt(Hz)   bias increment per sample = K / sqrt(rate)
-  bias_instab.   B  unit (IEEE 952)   first-order Gauss-Markov, tau_c = bias_tau
+  bias_instab.   B  unit (IEEE 952)   flicker approximation (13 Gauss-Markov terms,
+                                      correlation times bias_tau * 10^[-1.5, 1.5]) or
+                                      one Gauss-Markov term of correlation time bias_tau
   quant_noise    Q  unit*s            white "angle" noise, Allan 3 Q^2 / tau^2
   rate_ramp      R  unit/s^2          deterministic drift R * t
 plus a constant bias, a turn-on bias drawn once per run, a 3x3 matrix on the
@@ -35,6 +37,30 @@ _B_FLOOR = math.sqrt(2.0 * math.log(2.0) / math.pi)        # 0.6643
 _GM_PEAK = 0.6173642831444407
 GM_PEAK_TAU = 1.892617680884225
 DEFAULT_B_TAU = 100.0  # s, correlation time when a noise file gives none
+BIAS_MODELS = ("flicker", "gm")
+# Flicker approximation: equal-variance Gauss-Markov terms with log-spaced
+# correlation times tau_c * 10^FLICKER_SPAN; their summed PSD is ~1/f over
+# three decades, and the Allan deviation is flat within ~5 % for tau in
+# FLICKER_FLAT * tau_c.
+FLICKER_SPAN = np.linspace(-1.5, 1.5, 13)
+FLICKER_FLAT = (10 ** -0.9, 10 ** 1.2)
+
+
+def gm_avar(tau, T):
+    """Allan variance of a unit-variance first-order Gauss-Markov process, correlation time T."""
+    x = np.asarray(tau, float) / T
+    return (2.0 / x) * (1.0 - (3.0 - 4.0 * np.exp(-x) + np.exp(-2.0 * x)) / (2.0 * x))
+
+
+def _flicker_unit_adev() -> float:
+    """Mean Allan deviation over the flat band of the 13-term sum with unit variances
+    and tau_c = 1 (geometric mean, so the floor is centred within the ripple)."""
+    taus = np.logspace(np.log10(FLICKER_FLAT[0]), np.log10(FLICKER_FLAT[1]), 50)
+    av = sum(gm_avar(taus, 10 ** e) for e in FLICKER_SPAN)
+    return float(np.exp(np.mean(np.log(np.sqrt(av)))))
+
+
+_FLICKER_UNIT = _flicker_unit_adev()
 
 
 def _vec3(x, name, nonneg=True):
@@ -59,7 +85,8 @@ class SensorModel:
     bias: np.ndarray | None = None             # constant bias (hard iron for mag), unit
     turn_on: np.ndarray | None = None          # sigma of a bias drawn once per run, unit
     bias_instability: np.ndarray | None = None  # B, unit
-    bias_tau: np.ndarray | float = DEFAULT_B_TAU  # s, Gauss-Markov correlation time
+    bias_tau: np.ndarray | float = DEFAULT_B_TAU  # s, (centre) Gauss-Markov correlation time
+    bias_model: str = "flicker"                # "flicker" (flat B floor) or "gm" (one term)
     quant_noise: np.ndarray | None = None      # Q, unit*s
     rate_ramp: np.ndarray | None = None        # R, unit/s^2
     matrix: np.ndarray | None = None           # 3x3 on the true signal (soft iron for mag)
@@ -80,6 +107,9 @@ class SensorModel:
         self.bias_tau = _vec3(self.bias_tau, "bias_tau")
         if np.any(self.bias_tau <= 0):
             raise InputError("bias_tau must be > 0 s")
+        if self.bias_model not in BIAS_MODELS:
+            raise InputError(f"bias_model must be one of {', '.join(BIAS_MODELS)}, "
+                             f"got {self.bias_model!r}")
         if self.lsb is not None and np.any(self.lsb <= 0):
             raise InputError("lsb must be > 0")
         if self.range is not None and np.any(self.range <= 0):
@@ -99,11 +129,17 @@ class SensorModel:
             var = np.maximum(var - self.lsb ** 2 / 12.0, 0.0)
         return np.sqrt(var)
 
-    def gm_sigma(self) -> np.ndarray:
-        """Stationary sigma of the Gauss-Markov process whose Allan peak sits on B's floor."""
+    def gm_terms(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """[(sigma, tau_c)] of the Gauss-Markov terms realising B: one term whose
+        Allan peak touches the floor B sqrt(2 ln2 / pi), or the flicker set whose
+        flat band sits on it."""
         if self.bias_instability is None:
-            return np.zeros(3)
-        return self.bias_instability * _B_FLOOR / _GM_PEAK
+            return []
+        floor = self.bias_instability * _B_FLOOR
+        if self.bias_model == "gm":
+            return [(floor / _GM_PEAK, self.bias_tau)]
+        sig = floor / _FLICKER_UNIT
+        return [(sig, self.bias_tau * 10 ** e) for e in FLICKER_SPAN]
 
     def describe(self) -> dict:
         d = {}
@@ -136,14 +172,12 @@ class SensorModel:
             bias += np.cumsum(inc, axis=0)
         if self.bias_instability is not None and np.any(self.bias_instability > 0):
             from scipy.signal import lfilter   # here: scipy.signal costs ~1 s to import
-            sig = self.gm_sigma()
-            phi = np.exp(-dt / self.bias_tau)
-            w = rng.standard_normal((n, 3)) * (sig * np.sqrt(1.0 - phi ** 2))
-            b0 = rng.standard_normal(3) * sig          # start in the stationary distribution
-            gm = np.empty((n, 3))
-            for i in range(3):                          # 3 axes; lfilter loops samples in C
-                gm[:, i] = lfilter([1.0], [1.0, -phi[i]], w[:, i], zi=[phi[i] * b0[i]])[0]
-            bias += gm
+            for sig, tau_c in self.gm_terms():        # 1 or 13 terms; lfilter loops samples in C
+                phi = np.exp(-dt / tau_c)
+                w = rng.standard_normal((n, 3)) * (sig * np.sqrt(1.0 - phi ** 2))
+                b0 = rng.standard_normal(3) * sig      # start in the stationary distribution
+                for i in range(3):
+                    bias[:, i] += lfilter([1.0], [1.0, -phi[i]], w[:, i], zi=[phi[i] * b0[i]])[0]
         if self.rate_ramp is not None and np.any(self.rate_ramp != 0):
             tt = np.arange(n) * dt if t is None else t - t[0]
             bias += tt[:, None] * self.rate_ramp
@@ -291,9 +325,11 @@ def sensors_from_noise(doc, keep: SensorSet | None = None) -> SensorSet:
         tau = DEFAULT_B_TAU if tau is None else tau
         if isinstance(tau, list):
             tau = [DEFAULT_B_TAU if x is None else x for x in tau]
+        model = d.get("B_model", doc.get("B_model", "flicker"))
         try:
             models[s] = SensorModel(white=_term(d, "N", s), random_walk=_term(d, "K", s),
                                     bias_instability=_term(d, "B", s), bias_tau=tau,
+                                    bias_model=model,
                                     quant_noise=_term(d, "Q", s), rate_ramp=_term(d, "R", s),
                                     range=keep[s].range)
         except InputError as e:

@@ -138,7 +138,7 @@ static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
         return;
     K[0] = K[1] = SD_C(0.0);
     for (a = 2; a < 6; a++)
-        K[a] = p[a] / s;
+        K[a] = a == 2 ? p[a] / s : SD_C(0.0);
     for (a = 2; a < 6; a++)
         dx[a] += K[a] * nu;
     for (a = 0; a < 6; a++)
@@ -308,6 +308,8 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
     }
     f->acc_n[0] = f->acc_n[1] = SD_C(0.0);
     f->acc_n[2] = f->up * SD_SQRT(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
+    for (i = 0; i < 3; i++)
+        f->acc_n1[i] = SD_C(0.0);
     f->rest_t = SD_C(0.0);
     f->rest = 0;
     f->have_mref = 0;
@@ -360,18 +362,30 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
          * acc_lp_tau is small while gravity stays. u = a_lp / |a_lp| =
          * up e_z + up e_z x dtheta: u_y = up dth_x, u_x = -up dth_y. */
         sd_real an[3], n, ux, uy, dev, g2 = p->gravity * p->gravity, r;
-        sd_real al = dt / (p->acc_lp_tau + dt);
+        sd_real al = dt, w0 = SD_C(1.41421356) / p->acc_lp_tau;
         for (i = 0; i < 3; i++) {
             an[i] = R[i * 3] * acc[0] + R[i * 3 + 1] * acc[1] + R[i * 3 + 2] * acc[2];
-            f->acc_n[i] += al * (an[i] - f->acc_n[i]);
+            /* 2nd-order Butterworth, w0 = sqrt(2)/tau, semi-implicit Euler */
+            f->acc_n1[i] += al * (w0 * w0 * (an[i] - f->acc_n[i]) - SD_C(1.41421356) * w0 * f->acc_n1[i]);
+            f->acc_n[i] += al * f->acc_n1[i];
         }
-        n = SD_SQRT(f->acc_n[0] * f->acc_n[0] + f->acc_n[1] * f->acc_n[1] +
-                    f->acc_n[2] * f->acc_n[2]);
-        if (n > SD_EPS) {
+        if (f->rest) {
+            /* at rest there is no motion acceleration: the sensor's own
+             * noise is all, and the raw sample has no low-pass lag */
+            n = SD_SQRT(an[0] * an[0] + an[1] * an[1] + an[2] * an[2]);
+            ux = an[0] / n;
+            uy = an[1] / n;
+            r = p->acc_noise * p->acc_noise / (dt * g2);
+        } else {
+            n = SD_SQRT(f->acc_n[0] * f->acc_n[0] + f->acc_n[1] * f->acc_n[1] +
+                        f->acc_n[2] * f->acc_n[2]);
             ux = f->acc_n[0] / n;
             uy = f->acc_n[1] / n;
             dev = n - p->gravity;
-            r = SD_C(2.0) * p->acc_tau * (p->acc_dist * p->acc_dist + dev * dev) / (dt * g2);
+            r = SD_C(2.0) * p->acc_tau *
+                (p->acc_dist * p->acc_dist + dev * dev) / (dt * g2);
+        }
+        if (n > SD_EPS) {
             update_scalar(f->P, dx, 0, f->up * uy - dx[0], r);
             update_scalar(f->P, dx, 1, -f->up * ux - dx[1], r);
         }
@@ -413,6 +427,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             f->b[i] += dx[3 + i];
         /* the filtered specific force follows the corrected frame */
         cross_add(dx, f->acc_n);
+        cross_add(dx, f->acc_n1);
     }
     return flags;
 }

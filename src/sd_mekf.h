@@ -66,7 +66,7 @@ typedef struct {
     sd_real head_ref; /* atan2(y, x) of the reference field's horizontal part */
     /* rest detection */
     sd_real gyr_lp[3], acc_lp[3];
-    sd_real acc_n[3];  /* low-passed specific force, navigation frame */
+    sd_real acc_n1[3], acc_n[3]; /* specific force low-passed twice, navigation frame */
     sd_real rest_t;
     int rest;
     /* magnetic reference, as (horizontal, vertical) components */

@@ -1,0 +1,247 @@
+"""Accuracy against a reference orientation: the BROAD metrics (Laidig et al.
+2021, "BROAD - A Benchmark for Robust Inertial Orientation Estimation").
+
+    q_err = q_est * q_ref^-1                 (error in the earth frame)
+    total       = 2 acos |w|
+    heading     = 2 atan |z / w|             (about the vertical)
+    inclination = 2 acos sqrt(w^2 + z^2)     (tilt)
+
+RMSE over the `movement` samples (all samples when there is no mask), NaN
+(reference lost, filter not yet initialised) ignored. Works on any Recording
+with q_ref, in its own frame (BROAD: ENU).
+
+Baselines from other projects run on the same data in the same call when
+installed: `vqf` (Laidig & Seel 2023, default parameters, 9D) and `imufusion`
+(x-io Fusion AHRS, default settings).
+"""
+from __future__ import annotations
+
+import importlib.util
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+
+METRICS = ("total", "heading", "inclination")
+BASELINES = ("vqf", "imufusion")
+# ENU -> NED: 180 deg about (1, 1, 0)/sqrt(2); v_ned = q * v_enu * q^-1
+Q_NED_FROM_ENU = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])
+
+
+def _core():
+    from ..attitude import core
+    return core.core("float64")
+
+
+def quat_mul(a, b) -> np.ndarray:
+    """Row-wise Hamilton product through the C core (one implementation)."""
+    a = np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), np.broadcast_shapes(np.shape(a), np.shape(b))))
+    b = np.ascontiguousarray(np.broadcast_to(np.asarray(b, float), a.shape))
+    return np.asarray(_core().quat_mul(a.reshape(-1, 4), b.reshape(-1, 4))).reshape(a.shape)
+
+
+def quat_conj(q) -> np.ndarray:
+    q = np.array(q, float)
+    q[..., 1:] *= -1
+    return q
+
+
+def error_quaternion(q_est, q_ref) -> np.ndarray:
+    """q_est * q_ref^-1, both normalised (earth-frame error); NaN rows stay NaN."""
+    q_est = np.asarray(q_est, float)
+    q_ref = np.asarray(q_ref, float)
+    if q_est.shape != q_ref.shape or q_est.ndim != 2 or q_est.shape[1] != 4:
+        raise InputError(f"estimate {q_est.shape} and reference {q_ref.shape} must both be (N, 4)")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = q_est / np.linalg.norm(q_est, axis=1, keepdims=True)
+        r = q_ref / np.linalg.norm(q_ref, axis=1, keepdims=True)
+        qe = quat_mul(e, quat_conj(r))
+        return qe / np.linalg.norm(qe, axis=1, keepdims=True)
+
+
+def error_angles(q_est, q_ref) -> dict[str, np.ndarray]:
+    """Per-sample total, heading and inclination error in rad (NaN where undefined)."""
+    qe = error_quaternion(q_est, q_ref)
+    w, z = qe[:, 0], qe[:, 3]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {
+            "total": 2 * np.arccos(np.clip(np.abs(w), 0, 1)),
+            "heading": 2 * np.arctan(np.abs(z / w)),
+            "inclination": 2 * np.arccos(np.clip(np.sqrt(w * w + z * z), 0, 1)),
+        }
+
+
+def rmse(q_est, q_ref, movement=None) -> dict:
+    """RMSE in degrees of each metric over the movement samples, NaN ignored;
+    also the number of samples counted and of those skipped as NaN."""
+    ang = error_angles(q_est, q_ref)
+    sel = np.ones(len(q_ref), bool) if movement is None else np.asarray(movement, bool).reshape(-1)
+    if sel.shape != (len(q_ref),):
+        raise InputError(f"movement mask has {sel.size} entries, expected {len(q_ref)}")
+    out = {}
+    valid = sel & np.isfinite(ang["total"])
+    for k, v in ang.items():
+        x = v[valid]
+        out[f"{k}_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(x * x)))) if len(x) else float("nan")
+    out["samples"] = int(valid.sum())
+    out["nan_skipped"] = int((sel & ~valid).sum())
+    return out
+
+
+# ---- baselines ------------------------------------------------------------------------------
+
+def available_baselines() -> list[str]:
+    return [b for b in BASELINES if importlib.util.find_spec(b) is not None]
+
+
+def _frame_from_enu(q_enu: np.ndarray, frame: str) -> np.ndarray:
+    return q_enu if frame == "enu" else quat_mul(Q_NED_FROM_ENU, q_enu)
+
+
+def _clean(a: np.ndarray) -> np.ndarray:
+    # other libraries spread NaN; hold the last finite sample instead (counted by the reader)
+    a = np.array(a, float)
+    bad = ~np.isfinite(a).all(1)
+    if bad.any():
+        idx = np.where(~bad, np.arange(len(a)), 0)
+        np.maximum.accumulate(idx, out=idx)
+        a = a[idx]
+        a[~np.isfinite(a)] = 0.0
+    return np.ascontiguousarray(a)
+
+
+def run_vqf(rec) -> np.ndarray:
+    """VQF 9D with its default parameters; its earth frame is ENU."""
+    import vqf
+    ts = 1.0 / rec.rate
+    v = vqf.VQF(ts)
+    out = v.updateBatch(_clean(rec.gyr), _clean(rec.acc), _clean(rec.mag))
+    return _frame_from_enu(np.asarray(out["quat9D"], float), rec.frame)
+
+
+def run_imufusion(rec) -> np.ndarray:
+    """x-io Fusion AHRS with its default settings (gyro deg/s, acc g)."""
+    import imufusion
+    conv = imufusion.CONVENTION_ENU if rec.frame == "enu" else imufusion.CONVENTION_NED
+    settings = imufusion.AhrsSettings()
+    # attributes, not constructor keywords: imufusion 1.3.3 ignores convention= in the constructor
+    settings.convention = conv
+    settings.sample_rate = rec.rate
+    ahrs = imufusion.Ahrs()
+    ahrs.set_settings(settings)
+    gyr = np.degrees(_clean(rec.gyr))
+    acc = _clean(rec.acc) / 9.80665
+    mag = _clean(rec.mag)
+    dt = np.diff(rec.t, prepend=rec.t[0] - 1.0 / rec.rate)
+    q = np.empty((len(rec), 4))
+    last = 1.0 / rec.rate
+    for i in range(len(rec)):
+        if abs(dt[i] - last) > 1e-9:  # non-uniform steps: tell Fusion each sample's dt
+            last = float(dt[i])
+            ahrs.set_sample_period(last)
+        ahrs.update(gyr[i], acc[i], mag[i])
+        q[i] = ahrs.get_quaternion()
+    return q
+
+
+BASELINE_RUNNERS = {"vqf": run_vqf, "imufusion": run_imufusion}
+
+
+# ---- whole evaluations ------------------------------------------------------------------------
+
+@dataclass
+class Evaluation:
+    trials: dict = field(default_factory=dict)    # trial -> method -> rmse dict
+    mean: dict = field(default_factory=dict)      # method -> metric -> mean over trials
+    methods: list = field(default_factory=list)
+    errors: dict = field(default_factory=dict)    # trial -> method -> per-sample total error (deg)
+    meta: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"metrics": "BROAD (Laidig et al. 2021): RMSE over movement samples, deg",
+                "methods": self.methods, "trials": self.trials, "mean": self.mean, "meta": self.meta}
+
+
+def estimate_all(rec, filters=None, baselines=None, mag_ref=None, precision="float64",
+                 mag_cal=None, params=None) -> dict[str, np.ndarray]:
+    """Quaternions of every requested Strapdown filter and baseline on one Recording."""
+    from .. import attitude
+    names = list(filters) if filters else list(attitude.FILTERS)
+    mag = rec.mag
+    if mag_cal is not None:
+        from ..calibration import magcal
+        mag = magcal.apply(mag_cal, mag)
+    inp, _ = attitude.prepare(rec.gyr, rec.acc, mag, t=rec.t, frame=rec.frame, mag_ref=mag_ref,
+                              precision=precision)
+    out = {k: r.q for k, r in attitude.run(inp, names, params).items()}
+    for b in (available_baselines() if baselines is None else baselines):
+        if b not in BASELINE_RUNNERS:
+            raise InputError(f"unknown baseline {b!r} (known: {', '.join(BASELINES)})")
+        if importlib.util.find_spec(b) is None:
+            continue
+        out[b] = BASELINE_RUNNERS[b](rec.slice(slice(None)) if mag_cal is None else
+                                     _with_mag(rec, mag))
+    return out
+
+
+def _with_mag(rec, mag):
+    r = rec.slice(slice(None))
+    r.mag = mag
+    return r
+
+
+def require_truth(rec) -> None:
+    if rec.q_ref is None:
+        raise InputError(f"{rec.meta.get('source', 'input')}: no reference quaternion to evaluate "
+                         f"against (CSV: q_w,q_x,q_y,q_z columns)")
+    if not np.isfinite(rec.q_ref).all(1).any():
+        raise InputError(f"{rec.meta.get('source', 'input')}: the reference quaternion is all NaN")
+
+
+def score(rec, qs: dict) -> tuple[dict, dict]:
+    """(method -> rmse dict, method -> per-sample total error deg) of given estimates."""
+    require_truth(rec)
+    res, err = {}, {}
+    for name, q in qs.items():
+        res[name] = rmse(q, rec.q_ref, rec.movement)
+        err[name] = np.degrees(error_angles(q, rec.q_ref)["total"])
+    return res, err
+
+
+def evaluate_recording(rec, **kw) -> tuple[dict, dict]:
+    """Runs the filters and baselines (estimate_all keywords) on one Recording and scores them."""
+    require_truth(rec)
+    return score(rec, estimate_all(rec, **kw))
+
+
+def evaluate(recordings, keep_errors: bool = False, **kw) -> Evaluation:
+    """recordings: iterable of (name, Recording). Means are over trials (BROAD's averaging)."""
+    ev = Evaluation()
+    for name, rec in recordings:
+        res, err = evaluate_recording(rec, **kw)
+        add_trial(ev, name, res, err if keep_errors else None)
+    return finish(ev)
+
+
+def add_trial(ev: Evaluation, name: str, res: dict, err: dict | None = None) -> None:
+    ev.trials[name] = res
+    if err is not None:
+        ev.errors[name] = err
+    for m in res:
+        if m not in ev.methods:
+            ev.methods.append(m)
+
+
+def finish(ev: Evaluation) -> Evaluation:
+    """Means over trials, per method."""
+    if not ev.trials:
+        raise InputError("no trials to evaluate")
+    for m in ev.methods:
+        ev.mean[m] = {}
+        for k in METRICS:
+            vals = [t[m][f"{k}_rmse_deg"] for t in ev.trials.values() if m in t]
+            ev.mean[m][f"{k}_rmse_deg"] = float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
+        ev.mean[m]["trials"] = sum(m in t for t in ev.trials.values())
+    return ev

@@ -1,0 +1,181 @@
+"""BROAD metrics against hand-computed cases; evaluation end to end on real and simulated data."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from strapdown.analysis import evaluate as E
+from strapdown.cli.main import main
+from strapdown.errors import InputError
+from strapdown.recording import Recording, write_csv
+
+D = math.radians
+
+
+def qaxis(axis, angle):
+    a = np.asarray(axis, float)
+    a = a / np.linalg.norm(a)
+    return np.r_[math.cos(angle / 2), math.sin(angle / 2) * a]
+
+
+def _random_q(n, seed=0):
+    q = np.random.default_rng(seed).normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _ang(q_est, q_ref):
+    return {k: np.degrees(v) for k, v in E.error_angles(q_est, q_ref).items()}
+
+
+def test_identity_is_zero():
+    q = _random_q(50)
+    a = _ang(q, q)
+    for v in a.values():
+        np.testing.assert_allclose(v, 0, atol=1e-5)
+
+
+@pytest.mark.parametrize("deg", [1.0, 30.0, 90.0, 170.0])
+def test_earth_frame_heading_error(deg):
+    # the estimate is the truth turned about the earth's vertical: pure heading error
+    q_ref = _random_q(20, 1)
+    q_est = E.quat_mul(qaxis([0, 0, 1], D(deg)), q_ref)
+    a = _ang(q_est, q_ref)
+    np.testing.assert_allclose(a["total"], deg, atol=1e-6)
+    np.testing.assert_allclose(a["heading"], deg, atol=1e-6)
+    np.testing.assert_allclose(a["inclination"], 0, atol=1e-5)
+
+
+@pytest.mark.parametrize("axis", [[1, 0, 0], [0, 1, 0], [1, -1, 0]])
+def test_earth_frame_tilt_error(axis):
+    q_ref = _random_q(20, 2)
+    q_est = E.quat_mul(qaxis(axis, D(25.0)), q_ref)
+    a = _ang(q_est, q_ref)
+    np.testing.assert_allclose(a["total"], 25.0, atol=1e-6)
+    np.testing.assert_allclose(a["heading"], 0, atol=1e-5)
+    np.testing.assert_allclose(a["inclination"], 25.0, atol=1e-6)
+
+
+def test_combined_hand_computed():
+    # q_err = Rz(90) * Rx(90): w = cos45 cos45 = 1/2 -> total = 2 acos(1/2) = 120 deg,
+    # heading 2 atan(|z/w|) = 90, inclination 2 acos(sqrt(w^2 + z^2)) = 2 acos(cos45) = 90
+    q_err = E.quat_mul(qaxis([0, 0, 1], D(90)), qaxis([1, 0, 0], D(90)))
+    np.testing.assert_allclose(q_err, [0.5, 0.5, 0.5, 0.5], atol=1e-12)
+    a = _ang(q_err[None, :], np.array([[1.0, 0, 0, 0]]))
+    assert a["total"][0] == pytest.approx(120.0)
+    assert a["heading"][0] == pytest.approx(90.0)
+    assert a["inclination"][0] == pytest.approx(90.0)
+
+
+def test_body_frame_yaw_becomes_tilt_in_the_earth_frame():
+    # truth rolled 90 deg; estimate off by a rotation about the *body* z axis, which now
+    # lies horizontal: in the earth frame that is a tilt error, not a heading error
+    q_ref = qaxis([1, 0, 0], D(90))[None, :]
+    q_est = E.quat_mul(q_ref, qaxis([0, 0, 1], D(10))[None, :])
+    a = _ang(q_est, q_ref)
+    assert a["heading"][0] == pytest.approx(0, abs=1e-6)
+    assert a["inclination"][0] == pytest.approx(10.0)
+
+
+def test_sign_and_scale_invariance():
+    q_ref = _random_q(30, 3)
+    q_est = E.quat_mul(qaxis([0.3, -0.2, 1], D(12)), q_ref)
+    a, b = _ang(q_est, q_ref), _ang(-2.5 * q_est, q_ref)
+    for k in a:
+        np.testing.assert_allclose(a[k], b[k], atol=1e-6)
+
+
+def test_rmse_movement_and_nan():
+    q_ref = np.tile([1.0, 0, 0, 0], (6, 1))
+    deg = [3, 4, 100, 100, 5, 7]
+    q_est = np.array([qaxis([0, 0, 1], D(d)) for d in deg])
+    q_ref[5] = np.nan            # reference lost
+    movement = np.array([1, 1, 0, 0, 1, 1], bool)
+    r = E.rmse(q_est, q_ref, movement)
+    assert r["total_rmse_deg"] == pytest.approx(math.sqrt((9 + 16 + 25) / 3))
+    assert r["heading_rmse_deg"] == pytest.approx(r["total_rmse_deg"])
+    assert r["inclination_rmse_deg"] == pytest.approx(0, abs=1e-5)
+    assert r["samples"] == 3 and r["nan_skipped"] == 1
+    assert E.rmse(q_est[:2], q_ref[:2])["total_rmse_deg"] == pytest.approx(math.sqrt(12.5))
+    with pytest.raises(InputError, match="movement mask"):
+        E.rmse(q_est, q_ref, movement[:3])
+
+
+def test_enu_to_ned_constant():
+    v = np.array([0.0, 1.0, 0.0, 0.0])   # east, as a pure quaternion in ENU
+    out = E.quat_mul(E.quat_mul(E.Q_NED_FROM_ENU, v), E.quat_conj(E.Q_NED_FROM_ENU))
+    np.testing.assert_allclose(out, [0, 0, 1, 0], atol=1e-12)   # east in NED
+    up = E.quat_mul(E.quat_mul(E.Q_NED_FROM_ENU, [0, 0, 0, 1.0]), E.quat_conj(E.Q_NED_FROM_ENU))
+    np.testing.assert_allclose(up, [0, 0, 0, -1], atol=1e-12)   # up = -down
+
+
+def test_broad_trial_with_baselines(broad_dir):
+    import strapdown.io as sio
+    rec = sio.load(broad_dir / "01_undisturbed_slow_rotation_A.mat")
+    res, _ = E.evaluate_recording(rec)
+    assert {"ekf", "ekf_rw", "vqf", "imufusion"} <= set(res)
+    for r in res.values():
+        assert np.isfinite([r["total_rmse_deg"], r["heading_rmse_deg"], r["inclination_rmse_deg"]]).all()
+        assert r["samples"] == int((rec.movement & np.isfinite(rec.q_ref).all(1)).sum())
+    # the published filters on an undisturbed slow trial: a few degrees
+    assert res["vqf"]["total_rmse_deg"] < 3.0
+    assert res["imufusion"]["total_rmse_deg"] < 5.0
+    assert res["ekf_rw"]["total_rmse_deg"] < 10.0
+
+
+MAG_NED = [18.6, 0.0, 46.5]  # no declination: magnetometer-north filters can match true north
+
+
+def _sim_csv(tmp_path, frame="ned", mag_ref=MAG_NED):
+    from strapdown.sensors import simulate
+    rec = simulate("random", rate=100.0, duration=20, seed=3, frame=frame, mag_ref=mag_ref)
+    p = tmp_path / "sim.csv"
+    write_csv(rec, p)
+    if frame == "enu":
+        p.write_text("# frame: enu\n" + p.read_text())
+    return p
+
+
+@pytest.mark.parametrize("frame", ["ned", "enu"])
+def test_any_data_with_truth_and_baseline_frames(tmp_path, frame):
+    import strapdown.io as sio
+    rec = sio.load(_sim_csv(tmp_path, frame))
+    assert rec.frame == frame and rec.movement is None
+    ev = E.evaluate([("sim", rec)], filters=["ekf_rw"])
+    # a NED/ENU mix-up would show as ~180 deg; everything here is within a few degrees
+    for m in ev.methods:
+        assert ev.mean[m]["total_rmse_deg"] < 8.0, (m, ev.mean[m])
+
+
+def test_declination_needs_the_reference(tmp_path):
+    # with declination, heading from magnetic north is off by it unless mag_ref is given
+    import strapdown.io as sio
+    ref = [17.0, -6.5, 46.5]
+    rec = sio.load(_sim_csv(tmp_path, mag_ref=ref))
+    dec = math.degrees(math.atan2(6.5, 17.0))
+    bare = E.evaluate([("s", rec)], filters=["ekf_rw"], baselines=[]).mean["ekf_rw"]
+    told = E.evaluate([("s", rec)], filters=["ekf_rw"], baselines=[], mag_ref=ref).mean["ekf_rw"]
+    assert bare["heading_rmse_deg"] == pytest.approx(dec, abs=3.0)
+    assert told["heading_rmse_deg"] < 3.0
+
+
+def test_cli_json_and_errors(tmp_path, capsys):
+    p = _sim_csv(tmp_path)
+    out = tmp_path / "ev.json"
+    assert main(["evaluate", str(p), str(p), "--filter", "ekf", "--filter", "triad", "--no-baselines",
+                 "--json", str(out), "--plot", str(tmp_path / "e.png")]) == 0
+    d = json.loads(out.read_text())
+    assert d["methods"] == ["ekf", "triad"] and list(d["trials"]) == ["sim"]
+    assert d["mean"]["ekf"]["trials"] == 1 and d["mean"]["ekf"]["total_rmse_deg"] < 8
+    assert (tmp_path / "e.png").stat().st_size > 1000
+    assert "mean over" in capsys.readouterr().out
+    # no reference quaternion: one line, exit 2
+    from strapdown.recording import Recording
+    n = 100
+    write_csv(Recording(np.arange(n) / 100, np.zeros((n, 3)), np.tile([0, 0, -9.81], (n, 1)),
+                        np.tile([20, 0, 40.0], (n, 1))), tmp_path / "noq.csv")
+    assert main(["evaluate", str(tmp_path / "noq.csv"), "--no-baselines"]) == 2
+    err = capsys.readouterr().err
+    assert "no reference quaternion" in err and err.count("\n") == 1
+    assert main(["evaluate", str(p), "--baseline", "madgwick"]) == 2
+    assert "unknown baseline" in capsys.readouterr().err

@@ -1,0 +1,81 @@
+#include "modes.h"
+
+static sd_real pick(float v, sd_real dflt)
+{
+    return v > 0.0f ? (sd_real)v : dflt;
+}
+
+static void set_q(const sd_real *src, int ok, sd_real q[4])
+{
+    int i;
+    for (i = 0; i < 4; i++)
+        q[i] = ok ? src[i] : (sd_real)NAN;
+}
+
+static void ekf_init(fw_filter *f, const sd_proto_config *c)
+{
+    sd_ekf_params p;
+    int i;
+    sd_ekf_default_params(&p);
+    for (i = 0; i < 3; i++)
+        p.gyr_noise[i] = pick(c->gyr_noise[i], p.gyr_noise[i]);
+    for (i = 0; i < 4; i++)
+        p.meas_var[i] = pick(c->meas_var, p.meas_var[i]);
+    p.p0 = pick(c->p0, p.p0);
+    sd_ekf_init(&f->ekf, &p);
+}
+
+static int ekf_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[3],
+                    const sd_real acc[3], const sd_real mag[3], sd_real dt, sd_real q[4])
+{
+    int fl = sd_ekf_step(&f->ekf, ref, gyr, acc, mag, dt);
+    set_q(f->ekf.q, f->ekf.initialized, q);
+    return fl;
+}
+
+static void ekf_rw_init(fw_filter *f, const sd_proto_config *c)
+{
+    sd_ekf_rw_params p;
+    int i;
+    sd_ekf_rw_default_params(&p);
+    for (i = 0; i < 3; i++) {
+        p.gyr_noise[i] = pick(c->gyr_noise[i], p.gyr_noise[i]);
+        p.bias_rw[i] = pick(c->bias_rw[i], p.bias_rw[i]);
+    }
+    for (i = 0; i < 4; i++)
+        p.meas_var[i] = pick(c->meas_var, p.meas_var[i]);
+    p.p0 = pick(c->p0, p.p0);
+    p.p0_bias = pick(c->p0_bias, p.p0_bias);
+    sd_ekf_rw_init(&f->ekf_rw, &p);
+}
+
+static int ekf_rw_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[3],
+                       const sd_real acc[3], const sd_real mag[3], sd_real dt, sd_real q[4])
+{
+    int fl = sd_ekf_rw_step(&f->ekf_rw, ref, gyr, acc, mag, dt);
+    set_q(f->ekf_rw.x, f->ekf_rw.initialized, q);
+    return fl;
+}
+
+const fw_mode fw_modes[] = {
+    {SD_MODE_EKF, ekf_init, ekf_step},
+    {SD_MODE_EKF_RW, ekf_rw_init, ekf_rw_step},
+};
+const uint8_t fw_mode_count = sizeof(fw_modes) / sizeof(fw_modes[0]);
+
+const fw_mode *fw_mode_find(uint8_t id)
+{
+    uint8_t i;
+    for (i = 0; i < fw_mode_count; i++)
+        if (fw_modes[i].id == id)
+            return &fw_modes[i];
+    return 0;
+}
+
+uint8_t fw_mode_mask(void)
+{
+    uint8_t i, m = 1u << SD_MODE_RAW;
+    for (i = 0; i < fw_mode_count; i++)
+        m |= (uint8_t)(1u << fw_modes[i].id);
+    return m;
+}

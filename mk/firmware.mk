@@ -1,0 +1,109 @@
+# Firmware for the Arduino Uno (ATmega328P) + SEN-10724, its simavr harness
+# and the cycle/size report (issue 4). Included by the Makefile.
+#   make firmware                  sketch against Debian's Arduino core, avr-size
+#   make firmware-arduino-builder  same sketch through arduino-builder
+#   make hil-harness               build/firmware/hil_sim (simavr, virtual IMU)
+#   make firmware-report           build/firmware/report.json (cycles, flash, RAM)
+.PHONY: firmware firmware-arduino-builder hil-harness firmware-report
+
+AVR_CORE_DIR ?= /usr/share/arduino/hardware/arduino/avr
+FW_DIR := build/firmware
+FW_SKETCH := examples/strapdown_imu
+FW_ELF := $(FW_DIR)/strapdown_imu.elf
+FW_BENCH := $(FW_DIR)/bench.elf
+HIL_SIM := $(FW_DIR)/hil_sim
+
+AVR_CC := avr-gcc
+AVR_CXX := avr-g++
+AVR_ARCH := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR
+AVR_OPT := -Os -g -ffunction-sections -fdata-sections -flto
+AVR_INC := -I$(AVR_CORE_DIR)/cores/arduino -I$(AVR_CORE_DIR)/variants/standard \
+	-I$(AVR_CORE_DIR)/libraries/Wire/src -I$(AVR_CORE_DIR)/libraries/Wire/src/utility \
+	-Isrc -I$(FW_SKETCH)
+# the core's own files are not warning-clean: built with the Arduino IDE's -w
+AVR_CFLAGS_ARD := $(AVR_ARCH) $(AVR_OPT) -w -std=gnu11 $(AVR_INC)
+AVR_CFLAGS := $(AVR_ARCH) $(AVR_OPT) -Wall -Wextra -pedantic -std=c99 $(AVR_INC)
+AVR_CXXFLAGS := $(AVR_ARCH) $(AVR_OPT) -Wall -std=gnu++11 -fpermissive -fno-exceptions \
+	-fno-threadsafe-statics -DDECIMAL_DIG=9 $(AVR_INC)
+AVR_LDFLAGS := $(AVR_ARCH) -Os -flto -fuse-linker-plugin -Wl,--gc-sections
+
+ARD_C := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.c) $(AVR_CORE_DIR)/libraries/Wire/src/utility/twi.c
+ARD_CXX := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.cpp) $(AVR_CORE_DIR)/libraries/Wire/src/Wire.cpp
+ARD_S := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.S)
+ARD_OBJ := $(patsubst $(AVR_CORE_DIR)/%,$(FW_DIR)/obj/ard/%.o,$(ARD_C) $(ARD_CXX) $(ARD_S))
+CORE_SRC := $(wildcard src/*.c)
+CORE_OBJ := $(CORE_SRC:%=$(FW_DIR)/obj/%.o)
+SKETCH_C := $(wildcard $(FW_SKETCH)/*.c)
+SKETCH_CXX := $(wildcard $(FW_SKETCH)/*.cpp)
+SKETCH_OBJ := $(SKETCH_C:%=$(FW_DIR)/obj/%.o) $(SKETCH_CXX:%=$(FW_DIR)/obj/%.o) \
+	$(FW_DIR)/obj/$(FW_SKETCH)/strapdown_imu.ino.o
+CORE_HDR := $(wildcard src/*.h) $(wildcard $(FW_SKETCH)/*.h)
+
+$(FW_DIR)/obj/ard/%.c.o: $(AVR_CORE_DIR)/%.c
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_CFLAGS_ARD) -c $< -o $@
+$(FW_DIR)/obj/ard/%.cpp.o: $(AVR_CORE_DIR)/%.cpp
+	@mkdir -p $(dir $@)
+	$(AVR_CXX) $(AVR_CXXFLAGS) -w -c $< -o $@
+$(FW_DIR)/obj/ard/%.S.o: $(AVR_CORE_DIR)/%.S
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_ARCH) -x assembler-with-cpp $(AVR_INC) -c $< -o $@
+$(FW_DIR)/obj/%.c.o: %.c $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_CFLAGS) -c $< -o $@
+$(FW_DIR)/obj/%.cpp.o: %.cpp $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(AVR_CXX) $(AVR_CXXFLAGS) -Wextra -c $< -o $@
+# the .ino is C++ with Arduino.h in front (all functions declared before use)
+$(FW_DIR)/obj/%.ino.o: %.ino $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(AVR_CXX) $(AVR_CXXFLAGS) -Wextra -x c++ -include Arduino.h -c $< -o $@
+
+# the Arduino core as an archive (as the IDE does): only the objects the
+# sketch needs are linked, so unused global constructors cost no flash
+$(FW_DIR)/core.a: $(ARD_OBJ)
+	rm -f $@
+	avr-gcc-ar rcs $@ $^
+
+$(FW_ELF): $(CORE_OBJ) $(SKETCH_OBJ) $(FW_DIR)/core.a
+	$(AVR_CC) $(AVR_LDFLAGS) -o $@ $(CORE_OBJ) $(SKETCH_OBJ) $(FW_DIR)/core.a -lm
+	avr-objcopy -O ihex -R .eeprom $@ $(@:.elf=.hex)
+
+firmware: $(FW_ELF)
+	@avr-size $(FW_ELF)
+	@avr-size $(FW_ELF) | awk 'NR==2 {printf "flash %d bytes (of 32256), static RAM %d bytes (of 2048)\n", $$1+$$2, $$2+$$3}'
+
+# The same sketch through arduino-builder (the IDE's build): the repository
+# is the library, linked in as libraries/Strapdown.
+FW_AB := $(FW_DIR)/arduino-builder
+firmware-arduino-builder:
+	@mkdir -p $(FW_AB)/build $(FW_AB)/libraries $(FW_AB)/sketch/strapdown_imu
+	ln -sfn $(CURDIR) $(FW_AB)/libraries/Strapdown
+	cp $(FW_SKETCH)/*.ino $(FW_SKETCH)/*.h $(FW_SKETCH)/*.c $(FW_SKETCH)/*.cpp $(FW_AB)/sketch/strapdown_imu/
+	arduino-builder -compile -hardware /usr/share/arduino/hardware -tools /usr/bin \
+		-libraries $(CURDIR)/$(FW_AB)/libraries -fqbn arduino:avr:uno \
+		-prefs=compiler.cpp.extra_flags=-DDECIMAL_DIG=9 -prefs=compiler.c.elf.extra_flags=-lm \
+		-build-path $(CURDIR)/$(FW_AB)/build $(FW_AB)/sketch/strapdown_imu/strapdown_imu.ino
+	@avr-size $(FW_AB)/build/strapdown_imu.ino.elf
+
+# Bench ELF: the mode table and the core timed between marker calls,
+# interrupts off (no Arduino core: nothing else runs).
+$(FW_BENCH): sim/hil/bench_main.c sim/hil/bench_ids.h $(FW_SKETCH)/modes.c $(CORE_SRC) $(CORE_HDR)
+	@mkdir -p $(FW_DIR)
+	$(AVR_CC) $(AVR_ARCH) -Os -g -ffunction-sections -fdata-sections -Wall -Wextra -std=c99 \
+		-Isrc -I$(FW_SKETCH) -Isim/hil -Wl,--gc-sections -o $@ \
+		sim/hil/bench_main.c $(FW_SKETCH)/modes.c $(CORE_SRC) -lm
+
+HIL_SRC := $(wildcard sim/hil/*.c)
+HIL_SRC := $(filter-out sim/hil/bench_main.c,$(HIL_SRC))
+$(HIL_SIM): $(HIL_SRC) $(wildcard sim/hil/*.h) src/sd_protocol.c src/sd_protocol.h
+	@mkdir -p $(FW_DIR)
+	$(CC) -std=gnu99 -O2 -g -Wall -Wextra -Isrc $(shell pkg-config --cflags simavr) -o $@ \
+		$(HIL_SRC) src/sd_protocol.c $(shell pkg-config --libs simavr) -lelf -lm
+
+hil-harness: $(HIL_SIM) $(FW_BENCH)
+
+firmware-report: $(FW_ELF) $(FW_BENCH) $(HIL_SIM)
+	$(HIL_SIM) --bench $(FW_BENCH) > $(FW_DIR)/bench_cycles.json
+	python3 sim/hil/report.py --elf $(FW_ELF) --cycles $(FW_DIR)/bench_cycles.json \
+		-o $(FW_DIR)/report.json

@@ -1,0 +1,223 @@
+"""strapdown hil: the real firmware on a simulated Uno (simavr) fed from a trajectory.
+
+Builds the sketch and the harness if needed (make firmware hil-harness), sends the
+configuration frame the PC would send (reference field, magnetometer calibration,
+mode, rate), runs, decodes the UART capture, writes what the board read (SI) and
+its quaternions, and compares them with a float64 run of the same C core on the
+same samples at the board's own sample times.
+"""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io import serial_protocol as sp
+
+REPO = Path(__file__).resolve().parents[3]
+FW_DIR = REPO / "build" / "firmware"
+ELF = FW_DIR / "strapdown_imu.elf"
+SIM = FW_DIR / "hil_sim"
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("hil", help="run the firmware on a simulated board (simavr)",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("trajectory", help="trajectory CSV (strapdown simulate output or any loadable log)")
+    p.add_argument("-o", "--output", required=True, help="CSV: what the board read and estimated")
+    p.add_argument("--mode", choices=list(sp.MODES), default="ekf", help="board mode (default ekf)")
+    p.add_argument("--rate", type=int, default=50, help="board sample rate, Hz (default 50)")
+    p.add_argument("--mag-ref", nargs=3, type=float, metavar=("N", "E", "D"),
+                   help="reference field, uT (default: dip from the first second at rest)")
+    p.add_argument("--frame", choices=["ned", "enu"], default="ned")
+    p.add_argument("--triad", choices=["balanced", "gravity_first"], default="balanced")
+    p.add_argument("--mag-offset", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                   help="hard-iron offset sent to the board, uT")
+    p.add_argument("--mag-soft", nargs=9, type=float, metavar="M",
+                   help="soft-iron matrix sent to the board, row-major")
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the trajectory's)")
+    p.add_argument("--uart-dump", metavar="FILE", help="keep the board's UART bytes here")
+    p.add_argument("--no-build", action="store_true", help="do not run make first")
+    p.set_defaults(func=run)
+
+
+def build() -> None:
+    """make firmware hil-harness (incremental); clear errors for missing tools."""
+    if not (REPO / "mk" / "firmware.mk").is_file():
+        raise InputError(f"firmware sources not found under {REPO} (needs the repository checkout)")
+    for tool in ("make", "avr-gcc"):
+        if shutil.which(tool) is None:
+            raise InputError(f"{tool} not found: apt-get install gcc-avr avr-libc simavr "
+                             "libsimavr-dev arduino-core-avr libelf-dev")
+    r = subprocess.run(["make", "-s", "-C", str(REPO), "firmware", "hil-harness"],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
+        raise InputError("firmware build failed: " + " | ".join(tail))
+
+
+def board_config(args, mag_ref_ned) -> dict:
+    from ..attitude.reference import ned_to_frame
+    frame = 1 if args.frame == "enu" else 0
+    cfg = {"mode": args.mode, "rate_hz": args.rate, "frame": frame,
+           "triad_method": 1 if args.triad == "gravity_first" else 0,
+           "mag_ref": ned_to_frame(mag_ref_ned, args.frame).tolist()}
+    if args.mag_offset:
+        cfg["mag_offset"] = list(args.mag_offset)
+    if args.mag_soft:
+        cfg["mag_soft"] = list(args.mag_soft)
+    return cfg
+
+
+def decode(data: bytes):
+    """(rows, decoder, converter) from a UART capture."""
+    dec, conv = sp.Decoder(), sp.SampleConverter()
+    rows = []
+    for fr in dec.feed(data):
+        r = conv.row(fr)
+        if r is not None:
+            rows.append(r)
+    return rows, dec, conv
+
+
+def quat_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle of the rotation between two attitudes, per row (NaN where either is NaN)."""
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=1, keepdims=True)
+    d = np.clip(np.abs(np.sum(a * b, axis=1)), 0.0, 1.0)
+    return np.degrees(2.0 * np.arccos(d))
+
+
+def host_params(ack: dict) -> dict:
+    """The board's filter parameters as overrides of the core's defaults (0 = default)."""
+    p = {}
+    if all(v > 0 for v in ack["gyr_noise"]):
+        p["gyr_noise"] = list(ack["gyr_noise"])
+    if all(v > 0 for v in ack["bias_rw"]):
+        p["bias_rw"] = list(ack["bias_rw"])
+    if ack["meas_var"] > 0:
+        p["meas_var"] = [ack["meas_var"]] * 4
+    for k in ("p0", "p0_bias"):
+        if ack[k] > 0:
+            p[k] = ack[k]
+    return p
+
+
+def host_run(mode: str, t, gyr, acc, mag, frame: str, mag_ref_ned, triad: str, params: dict):
+    """float64 run of the same C filter on the board's samples and sample times."""
+    from .. import attitude
+    inp, _ = attitude.prepare(gyr, acc, mag, t=t, frame=frame, mag_ref=mag_ref_ned,
+                              precision="float64", triad=triad)
+    return attitude.run(inp, [mode], {mode: params})[mode].q
+
+
+def truth_at(rec, t: np.ndarray) -> np.ndarray | None:
+    """Truth quaternion of the trajectory at times t (normalised linear interpolation)."""
+    if rec.q_ref is None:
+        return None
+    q = np.array(rec.q_ref, float)
+    q[1:][np.sum(q[1:] * q[:-1], axis=1) < 0] *= -1  # continuous hemisphere
+    for k in range(1, len(q)):
+        if np.dot(q[k], q[k - 1]) < 0:
+            q[k:] *= -1
+    out = np.column_stack([np.interp(t, rec.t, q[:, i]) for i in range(4)])
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def simulate(args, rec, mag_ref_ned, workdir: Path):
+    """Runs the harness; returns the UART bytes."""
+    from ..recording import Recording, write_csv
+    traj = workdir / "traj.csv"
+    write_csv(Recording(rec.t, rec.gyr, rec.acc, rec.mag), traj)
+    cfg = workdir / "config.bin"
+    cfg.write_bytes(sp.config_frame(board_config(args, mag_ref_ned)))
+    uart = Path(args.uart_dump) if args.uart_dump else workdir / "uart.bin"
+    cmd = [str(SIM), "--firmware", str(ELF), "--traj", str(traj), "--uart-in", str(cfg),
+           "--uart-out", str(uart)]
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise InputError("--duration must be positive")
+        cmd += ["--duration", str(args.duration)]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise InputError("simulator failed: " + (r.stderr.strip().splitlines() or ["?"])[-1])
+    return uart.read_bytes(), r.stderr.strip()
+
+
+def run(args) -> int:
+    from .. import io
+    from ..attitude.reference import mag_ref_from_rest
+    if not 1 <= args.rate <= 500:
+        raise InputError("--rate must be 1..500 Hz")
+    rec = io.load(args.trajectory)
+    if args.mag_ref is not None:
+        mag_ref_ned = np.array(args.mag_ref, float)
+    else:
+        mag_ref_ned, _ = mag_ref_from_rest(rec.t, rec.acc, rec.mag)
+    if not np.linalg.norm(mag_ref_ned) > 0:
+        raise InputError("--mag-ref must not be zero")
+    if not args.no_build:
+        build()
+    t0 = time.time()
+    with tempfile.TemporaryDirectory() as tmp:
+        data, sim_log = simulate(args, rec, mag_ref_ned, Path(tmp))
+    rows, dec, conv = decode(data)
+    st = dec.stats()
+    if conv.config is None:
+        raise InputError(f"the board sent no configuration acknowledgement ({sim_log})")
+    if conv.config["source"] != "frame":
+        raise InputError(f"the board did not take the configuration frame (source "
+                         f"{conv.config['source']})")
+    if not rows:
+        raise InputError("the board sent no samples (trajectory shorter than the start-up?)")
+    t_off = float(rec.t[0])
+    with open(args.output, "w", newline="") as fh:
+        w = sp.LogWriter(fh, t_offset=t_off)
+        for r in rows:
+            w.write(r)
+    t = np.array([r["t"] for r in rows])
+    print(f"strapdown hil: {len(rows)} samples in {t[-1] - t[0]:.2f} s at {args.rate} Hz, mode "
+          f"{args.mode}; frames {st['frames']}, dropped {st['dropped']}, corrupted "
+          f"{st['corrupted']}; missed deadlines {rows[-1]['missed']} ({time.time() - t0:.1f} s wall)")
+    if args.mode == "raw":
+        return 0
+    res = compare(rows, args.mode, args.frame, mag_ref_ned, args.triad, host_params(conv.config),
+                  rec, t_off)
+    busy = np.array([r["busy_us"] for r in rows])
+    print(f"  on-board step {np.median(busy):.0f} us median, {busy.max()} us max "
+          f"(period {1e6 / args.rate:.0f} us)")
+    print(f"  on-board float32 vs host float64: max {res['max_deg']:.4f} deg, "
+          f"rms {res['rms_deg']:.4f} deg over {res['n']} samples")
+    if "truth_rms_deg" in res:
+        print(f"  on-board vs truth: rms {res['truth_rms_deg']:.3f} deg, "
+              f"max {res['truth_max_deg']:.3f} deg (after the first second)")
+    return 0
+
+
+def compare(rows, mode, frame, mag_ref_ned, triad, params, rec=None, t_off=0.0) -> dict:
+    """Board vs host float64 (and vs truth when the trajectory has it)."""
+    t = np.array([r["t"] for r in rows])
+    gyr = np.array([r["gyr"] for r in rows])
+    acc = np.array([r["acc"] for r in rows])
+    mag = np.array([r["mag"] for r in rows])
+    qb = np.array([r["q"] for r in rows])
+    qh = host_run(mode, t, gyr, acc, mag, frame, mag_ref_ned, triad, params)
+    ok = np.all(np.isfinite(qb), axis=1) & np.all(np.isfinite(qh), axis=1)
+    if not ok.any():
+        raise InputError("no sample with both an on-board and a host estimate")
+    ang = quat_angle_deg(qb[ok], qh[ok])
+    out = {"n": int(ok.sum()), "max_deg": float(ang.max()), "rms_deg": float(np.sqrt(np.mean(ang**2))),
+           "angle_deg": ang, "t": t, "q_board": qb, "q_host": qh}
+    if rec is not None:
+        qt = truth_at(rec, t + t_off)
+        if qt is not None:
+            sel = ok & (t + t_off >= rec.t[0] + 1.0)
+            if sel.any():
+                e = quat_angle_deg(qb[sel], qt[sel])
+                out.update(truth_rms_deg=float(np.sqrt(np.mean(e**2))), truth_max_deg=float(e.max()))
+    return out

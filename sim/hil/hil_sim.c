@@ -1,0 +1,263 @@
+/* Hardware-in-the-loop without hardware: runs the real firmware ELF in
+ * simavr (ATmega328P, 16 MHz) with virtual ADXL345 / ITG-3200 / HMC5883L on
+ * the TWI bus fed from a trajectory CSV, captures UART0, and sends the PC's
+ * configuration frame once the board's HELLO has gone out.
+ *
+ *   hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin]
+ *           [--uart-out UART.bin] [--duration S] [--quiet]
+ *   hil_sim --bench BENCH.elf      cycle counts of the bench sections (JSON)
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "avr_uart.h"
+#include "sim_avr.h"
+#include "sim_elf.h"
+
+#include "bench_ids.h"
+#include "imu_models.h"
+#include "sd_protocol.h"
+
+#define F_CPU 16000000UL
+
+typedef struct {
+    FILE *out;
+    sd_proto_parser parser;
+    int hello_seen;
+    unsigned long bytes_out;
+    uint8_t *in;
+    size_t in_len, in_pos;
+    avr_cycle_count_t next_in;
+    avr_irq_t *rx_irq;
+} uart_ctx;
+
+static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    uart_ctx *u = param;
+    uint8_t b = (uint8_t)value;
+    (void)irq;
+    u->bytes_out++;
+    if (u->out)
+        fputc(b, u->out);
+    if (sd_proto_feed(&u->parser, b) && u->parser.type == SD_PT_HELLO)
+        u->hello_seen = 1;
+}
+
+/* sleeping in simavr must not sleep the host: skip ahead instantly */
+static void no_sleep(avr_t *avr, avr_cycle_count_t how_long)
+{
+    (void)avr;
+    (void)how_long;
+}
+
+static avr_t *make_avr(const char *elf, elf_firmware_t *fw)
+{
+    avr_t *avr;
+    memset(fw, 0, sizeof(*fw));
+    if (elf_read_firmware(elf, fw) != 0) {
+        fprintf(stderr, "hil_sim: cannot read %s\n", elf);
+        return NULL;
+    }
+    avr = avr_make_mcu_by_name("atmega328p");
+    if (!avr) {
+        fprintf(stderr, "hil_sim: simavr has no atmega328p\n");
+        return NULL;
+    }
+    avr_init(avr);
+    avr->log = 0; /* simavr's load messages would mix with our stdout */
+    fw->frequency = F_CPU;
+    avr_load_firmware(avr, fw);
+    avr->frequency = F_CPU;
+    avr->sleep = no_sleep;
+    return avr;
+}
+
+static uint32_t find_symbol(elf_firmware_t *fw, const char *name)
+{
+    uint32_t i;
+    for (i = 0; i < fw->symbolcount; i++)
+        if (strcmp(fw->symbol[i]->symbol, name) == 0)
+            return fw->symbol[i]->addr;
+    return 0xFFFFFFFFu;
+}
+
+static int cmp_u32(const void *a, const void *b)
+{
+    uint32_t x = *(const uint32_t *)a, y = *(const uint32_t *)b;
+    return x < y ? -1 : x > y;
+}
+
+#define BENCH_NAME(id, name) [id] = #name,
+static const char *bench_names[BENCH_MAX_ID] = {BENCH_SECTIONS(BENCH_NAME)};
+
+static int run_bench(const char *elf)
+{
+    elf_firmware_t fw;
+    avr_t *avr = make_avr(elf, &fw);
+    uint32_t a_begin, a_end, start[BENCH_MAX_ID] = {0};
+    static uint32_t samples[BENCH_MAX_ID][256];
+    int n[BENCH_MAX_ID] = {0}, seen[BENCH_MAX_ID] = {0}, id, first = 1;
+    double overhead = 0;
+    if (!avr)
+        return 1;
+    a_begin = find_symbol(&fw, "bench_begin");
+    a_end = find_symbol(&fw, "bench_end");
+    if (a_begin == 0xFFFFFFFFu || a_end == 0xFFFFFFFFu) {
+        fprintf(stderr, "hil_sim: %s has no bench_begin/bench_end symbols\n", elf);
+        return 1;
+    }
+    for (;;) {
+        int st = avr_run(avr);
+        if (st == cpu_Done || st == cpu_Crashed)
+            break;
+        if (avr->pc == a_begin) {
+            id = avr->data[24];
+            if (id < BENCH_MAX_ID)
+                start[id] = (uint32_t)avr->cycle;
+        } else if (avr->pc == a_end) {
+            id = avr->data[24];
+            /* the first run of a section is skipped (filter initialisation) */
+            if (id < BENCH_MAX_ID && seen[id]++ && n[id] < 256)
+                samples[id][n[id]++] = (uint32_t)avr->cycle - start[id];
+            else if (id == 0 && n[0] < 256)
+                samples[0][n[0]++] = (uint32_t)avr->cycle - start[0];
+        }
+        if (avr->cycle > 200000000ULL) {
+            fprintf(stderr, "hil_sim: bench did not finish (pc 0x%x, state %d, sections seen %d %d %d)\n", avr->pc, avr->state, seen[1], seen[2], seen[3]);
+            return 1;
+        }
+    }
+    if (n[0])
+        overhead = samples[0][0];
+    printf("{\"f_cpu\": %lu, \"overhead\": %.0f, \"sections\": {", F_CPU, overhead);
+    for (id = 1; id < BENCH_MAX_ID; id++) {
+        uint32_t *s = samples[id];
+        if (!n[id] || !bench_names[id])
+            continue;
+        qsort(s, (size_t)n[id], sizeof(uint32_t), cmp_u32);
+        printf("%s\"%s\": {\"n\": %d, \"min\": %.0f, \"median\": %.0f, \"max\": %.0f}",
+               first ? "" : ", ", bench_names[id], n[id], s[0] - overhead,
+               s[n[id] / 2] - overhead, s[n[id] - 1] - overhead);
+        first = 0;
+    }
+    printf("}}\n");
+    return 0;
+}
+
+static uint8_t *read_file(const char *path, size_t *len)
+{
+    FILE *f = fopen(path, "rb");
+    uint8_t *buf;
+    long n;
+    if (!f)
+        return NULL;
+    fseek(f, 0, SEEK_END);
+    n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    buf = malloc(n > 0 ? (size_t)n : 1);
+    *len = fread(buf, 1, (size_t)(n > 0 ? n : 0), f);
+    fclose(f);
+    return buf;
+}
+
+static void usage(void)
+{
+    fprintf(stderr, "usage: hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin] "
+                    "[--uart-out UART.bin] [--duration S] [--quiet]\n"
+                    "       hil_sim --bench BENCH.elf\n");
+}
+
+int main(int argc, char **argv)
+{
+    const char *elf = NULL, *traj_path = NULL, *uin = NULL, *uout = NULL;
+    double duration = -1;
+    int quiet = 0, i;
+    elf_firmware_t fw;
+    traj_t tr;
+    imu_bus bus;
+    uart_ctx u;
+    avr_t *avr;
+    uint32_t flags = 0;
+    avr_cycle_count_t end, char_cycles = F_CPU * 10 / 115200 + 20;
+    clock_t c0 = clock();
+
+    for (i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--bench") && i + 1 < argc)
+            return run_bench(argv[++i]);
+        else if (!strcmp(argv[i], "--firmware") && i + 1 < argc)
+            elf = argv[++i];
+        else if (!strcmp(argv[i], "--traj") && i + 1 < argc)
+            traj_path = argv[++i];
+        else if (!strcmp(argv[i], "--uart-in") && i + 1 < argc)
+            uin = argv[++i];
+        else if (!strcmp(argv[i], "--uart-out") && i + 1 < argc)
+            uout = argv[++i];
+        else if (!strcmp(argv[i], "--duration") && i + 1 < argc)
+            duration = atof(argv[++i]);
+        else if (!strcmp(argv[i], "--quiet"))
+            quiet = 1;
+        else {
+            usage();
+            return 2;
+        }
+    }
+    if (!elf || !traj_path) {
+        usage();
+        return 2;
+    }
+    if (traj_load(&tr, traj_path) != 0)
+        return 2;
+    if (duration < 0)
+        duration = tr.t[tr.n - 1] - tr.t[0];
+    avr = make_avr(elf, &fw);
+    if (!avr)
+        return 2;
+
+    memset(&u, 0, sizeof(u));
+    sd_proto_parser_init(&u.parser);
+    if (uout && !(u.out = fopen(uout, "wb"))) {
+        fprintf(stderr, "hil_sim: cannot write %s\n", uout);
+        return 2;
+    }
+    if (uin && !(u.in = read_file(uin, &u.in_len))) {
+        fprintf(stderr, "hil_sim: cannot read %s\n", uin);
+        return 2;
+    }
+    /* UART0: capture output, no console echo */
+    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
+    flags &= ~AVR_UART_FLAG_STDIO;
+    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
+                            uart_out_hook, &u);
+    u.rx_irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    imu_bus_init(&bus, avr, &tr);
+
+    end = (avr_cycle_count_t)(duration * F_CPU);
+    while (avr->cycle < end) {
+        int st = avr_run(avr);
+        if (st == cpu_Done || st == cpu_Crashed) {
+            fprintf(stderr, "hil_sim: firmware stopped (%s) at %.6f s\n",
+                    st == cpu_Crashed ? "crashed" : "done", (double)avr->cycle / F_CPU);
+            break;
+        }
+        /* the PC's bytes, one character time apart, after HELLO */
+        if (u.hello_seen && u.in_pos < u.in_len && avr->cycle >= u.next_in) {
+            avr_raise_irq(u.rx_irq, u.in[u.in_pos++]);
+            u.next_in = avr->cycle + char_cycles;
+        }
+    }
+    if (u.out)
+        fclose(u.out);
+    if (!quiet) {
+        double wall = (double)(clock() - c0) / CLOCKS_PER_SEC;
+        fprintf(stderr, "hil_sim: %.3f s simulated in %.2f s, %lu UART bytes, config %s; "
+                        "I2C reads acc %u gyr %u mag %u, saturated %u/%u/%u\n",
+                (double)avr->cycle / F_CPU, wall, u.bytes_out,
+                !u.in ? "none" : (u.in_pos == u.in_len ? "sent" : "NOT sent"),
+                bus.chips[0].reads, bus.chips[1].reads, bus.chips[2].reads,
+                bus.chips[0].saturated, bus.chips[1].saturated, bus.chips[2].saturated);
+    }
+    return 0;
+}

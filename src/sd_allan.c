@@ -28,14 +28,14 @@ static void sizes(const sd_allan_config *c, size_t nfine, size_t *nslots, size_t
 {
     size_t q2 = nfine ? 2 * c->m[nfine - 1] / c->block : 0;
     size_t qc = nfine < c->ntau ? 2 * c->m[c->ntau - 1] / c->block : 0;
-    *nslots = q2 + 3;
-    *nbase = qc + 2 > q2 + 3 ? qc + 2 : q2 + 3;
+    *nslots = q2 + 2 + c->batch;
+    *nbase = qc + 2 > *nslots ? qc + 2 : *nslots;
 }
 
 size_t sd_allan_mem(const sd_allan_config *c)
 {
     size_t i, nf, ns, nb, ch;
-    if (!c || !c->m || c->channels < 1 || c->ntau < 1 || c->block < 1)
+    if (!c || !c->m || c->channels < 1 || c->ntau < 1 || c->block < 1 || c->batch < 1)
         return 0;
     for (i = 0; i < c->ntau; i++) {
         if (c->m[i] < 1 || (i && c->m[i] <= c->m[i - 1]))
@@ -70,29 +70,32 @@ int sd_allan_init(sd_allan *a, const sd_allan_config *cfg, double *mem, size_t m
     for (i = 0; i < need; i++)
         mem[i] = 0.0;
     a->np = 1; /* P[0] = 0: row 0 of block 0, base 0 */
+    a->done = 0;
     return SD_OK;
 }
 
+#define SD_ALLAN_LANES 32
+
 static double sumsq(const double *x0, const double *x1, const double *x2, size_t n, double corr)
 {
-    /* four independent sums: the loop pipelines without reassociation flags */
-    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, d0, d1, d2, d3;
-    size_t r = 0;
-    for (; r + 4 <= n; r += 4) {
-        d0 = ((x0[r] - x1[r]) - (x1[r] - x2[r])) + corr;
-        d1 = ((x0[r + 1] - x1[r + 1]) - (x1[r + 1] - x2[r + 1])) + corr;
-        d2 = ((x0[r + 2] - x1[r + 2]) - (x1[r + 2] - x2[r + 2])) + corr;
-        d3 = ((x0[r + 3] - x1[r + 3]) - (x1[r + 3] - x2[r + 3])) + corr;
-        s0 += d0 * d0;
-        s1 += d1 * d1;
-        s2 += d2 * d2;
-        s3 += d3 * d3;
+    /* independent lanes: the compiler vectorises them (several vector
+     * accumulators hide the add latency) without reassociating anything */
+    double acc[SD_ALLAN_LANES], d, s = 0.0;
+    size_t r = 0, j;
+    for (j = 0; j < SD_ALLAN_LANES; j++)
+        acc[j] = 0.0;
+    for (; r + SD_ALLAN_LANES <= n; r += SD_ALLAN_LANES)
+        for (j = 0; j < SD_ALLAN_LANES; j++) {
+            d = ((x0[r + j] - x1[r + j]) - (x1[r + j] - x2[r + j])) + corr;
+            acc[j] += d * d;
+        }
+    for (j = 0; r < n; r++, j++) {
+        d = ((x0[r] - x1[r]) - (x1[r] - x2[r])) + corr;
+        acc[j] += d * d;
     }
-    for (; r < n; r++) {
-        d0 = ((x0[r] - x1[r]) - (x1[r] - x2[r])) + corr;
-        s0 += d0 * d0;
-    }
-    return (s0 + s1) + (s2 + s3);
+    for (j = 0; j < SD_ALLAN_LANES; j++)
+        s += acc[j];
+    return s;
 }
 
 static size_t clampz(size_t v, size_t lo, size_t hi)
@@ -100,55 +103,62 @@ static size_t clampz(size_t v, size_t lo, size_t hi)
     return v < lo ? lo : (v > hi ? hi : v);
 }
 
-/* Terms d_i whose newest prefix index is in rows [0, r1) of block b, for the
- * fine clusters. acc is (hi, lo) pairs when dd, else plain sums. */
-static void fine_block(const sd_allan *a, uint64_t b, size_t r1, double *acc, int dd)
+/* Terms d_i of the fine clusters whose newest prefix index lies in blocks
+ * [b0, b0 + nb), all rows but r1 rows of the last. Loop order channel, tau,
+ * block: the history windows of neighbouring clusters overlap, so they are
+ * read from cache rather than memory. acc holds (hi, lo) pairs when dd. */
+static void fine_range(const sd_allan *a, uint64_t b0, size_t nb, size_t r1_last, double *acc, int dd)
 {
     const size_t C = a->cfg.channels, B = a->cfg.block;
-    const uint64_t k0 = b * (uint64_t)B;
-    const double *cur = a->ring + (size_t)(b % a->nslots) * C * B;
-    const double *bb = a->base + (size_t)(b % a->nbase) * C * 2;
-    size_t t;
-    for (t = 0; t < a->nfine; t++) {
-        const size_t m = a->cfg.m[t];
-        const uint64_t m2 = 2 * (uint64_t)m;
-        size_t q1 = m / B, s1 = m % B, q2 = (2 * m) / B, s2 = (2 * m) % B, r0, seg;
-        size_t cut[4];
-        if (k0 + r1 <= m2)
-            continue; /* newest index k0 + r1 - 1 < 2m: no term yet */
-        r0 = m2 > k0 ? (size_t)(m2 - k0) : 0;
-        cut[0] = r0;
-        cut[1] = clampz(s1 < s2 ? s1 : s2, r0, r1);
-        cut[2] = clampz(s1 < s2 ? s2 : s1, r0, r1);
-        cut[3] = r1;
-        for (seg = 0; seg < 3; seg++) {
-            size_t ra = cut[seg], rb = cut[seg + 1], c;
-            uint64_t j1, j2;
-            size_t o1, o2;
-            const double *p1, *p2, *b1, *b2;
-            if (ra >= rb)
-                continue;
-            /* the segment lies wholly on one side of s1 and of s2 */
-            j1 = b - q1 - (ra < s1 ? 1 : 0);
-            o1 = ra + (ra < s1 ? B : 0) - s1;
-            j2 = b - q2 - (ra < s2 ? 1 : 0);
-            o2 = ra + (ra < s2 ? B : 0) - s2;
-            p1 = a->ring + (size_t)(j1 % a->nslots) * C * B;
-            p2 = a->ring + (size_t)(j2 % a->nslots) * C * B;
-            b1 = a->base + (size_t)(j1 % a->nbase) * C * 2;
-            b2 = a->base + (size_t)(j2 % a->nbase) * C * 2;
-            for (c = 0; c < C; c++) {
-                double hi = bb[2 * c], lo = bb[2 * c + 1], s;
-                dd_acc(&hi, &lo, -2.0 * b1[2 * c], -2.0 * b1[2 * c + 1]);
-                dd_acc(&hi, &lo, b2[2 * c], b2[2 * c + 1]);
-                s = sumsq(cur + c * B + ra, p1 + c * B + o1, p2 + c * B + o2, rb - ra, hi + lo);
-                if (dd)
-                    dd_acc(&acc[2 * (t * C + c)], &acc[2 * (t * C + c) + 1], s, 0.0);
-                else
-                    acc[t * C + c] += s;
+    size_t t, c, ib;
+    for (c = 0; c < C; c++)
+        for (t = 0; t < a->nfine; t++) {
+            const size_t m = a->cfg.m[t];
+            const uint64_t m2 = 2 * (uint64_t)m;
+            const size_t q1 = m / B, s1 = m % B, q2 = (2 * m) / B, s2 = (2 * m) % B;
+            double tot = 0.0;
+            for (ib = 0; ib < nb; ib++) {
+                const uint64_t b = b0 + ib, k0 = b * (uint64_t)B;
+                const size_t r1 = ib + 1 == nb ? r1_last : B;
+                const double *cur = a->ring + (size_t)(b % a->nslots) * C * B + c * B;
+                const double *bb = a->base + (size_t)(b % a->nbase) * C * 2 + 2 * c;
+                size_t r0, seg, cut[4];
+                if (k0 + r1 <= m2)
+                    continue; /* newest index k0 + r1 - 1 < 2m: no term yet */
+                r0 = m2 > k0 ? (size_t)(m2 - k0) : 0;
+                cut[0] = r0;
+                cut[1] = clampz(s1 < s2 ? s1 : s2, r0, r1);
+                cut[2] = clampz(s1 < s2 ? s2 : s1, r0, r1);
+                cut[3] = r1;
+                for (seg = 0; seg < 3; seg++) {
+                    const size_t ra = cut[seg], rb = cut[seg + 1];
+                    uint64_t j1, j2;
+                    size_t o1, o2;
+                    const double *b1, *b2;
+                    double hi, lo;
+                    if (ra >= rb)
+                        continue;
+                    /* the segment lies wholly on one side of s1 and of s2 */
+                    j1 = b - q1 - (ra < s1 ? 1 : 0);
+                    o1 = ra + (ra < s1 ? B : 0) - s1;
+                    j2 = b - q2 - (ra < s2 ? 1 : 0);
+                    o2 = ra + (ra < s2 ? B : 0) - s2;
+                    b1 = a->base + (size_t)(j1 % a->nbase) * C * 2 + 2 * c;
+                    b2 = a->base + (size_t)(j2 % a->nbase) * C * 2 + 2 * c;
+                    hi = bb[0];
+                    lo = bb[1];
+                    dd_acc(&hi, &lo, -2.0 * b1[0], -2.0 * b1[1]);
+                    dd_acc(&hi, &lo, b2[0], b2[1]);
+                    tot += sumsq(cur + ra, a->ring + (size_t)(j1 % a->nslots) * C * B + c * B + o1,
+                                 a->ring + (size_t)(j2 % a->nslots) * C * B + c * B + o2, rb - ra,
+                                 hi + lo);
+                }
             }
+            if (dd)
+                dd_acc(&acc[2 * (t * C + c)], &acc[2 * (t * C + c) + 1], tot, 0.0);
+            else
+                acc[t * C + c] += tot;
         }
-    }
 }
 
 /* Coarse clusters: one term per block start, from the block-start sums. */
@@ -174,23 +184,45 @@ static void coarse_block(sd_allan *a, uint64_t b)
     }
 }
 
+/* x - x is 0 for finite x and NaN otherwise; lanes keep the loop fast */
+static int all_finite(const double *x, size_t nrows, size_t C, size_t stride)
+{
+    double z[8] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    size_t r, c, j;
+    if (stride == C) {
+        const size_t n = nrows * C;
+        for (r = 0; r + 8 <= n; r += 8)
+            for (j = 0; j < 8; j++)
+                z[j] += x[r + j] - x[r + j];
+        for (; r < n; r++)
+            z[0] += x[r] - x[r];
+    } else {
+        for (r = 0; r < nrows; r++)
+            for (c = 0; c < C; c++)
+                z[0] += x[r * stride + c] - x[r * stride + c];
+    }
+    for (j = 1; j < 8; j++)
+        z[0] += z[j];
+    return z[0] == 0.0;
+}
+
 int sd_allan_push(sd_allan *a, const double *x, size_t nrows, size_t stride)
 {
     const size_t C = a->cfg.channels, B = a->cfg.block;
     size_t r, c;
-    for (r = 0; r < nrows; r++)
+    if (!all_finite(x, nrows, C, stride))
+        return SD_ERR_NAN;
+    if (a->np == 1 && nrows > 0)
         for (c = 0; c < C; c++)
-            if (!SD_FINITE(x[r * stride + c]))
-                return SD_ERR_NAN;
-    for (r = 0; r < nrows; r++) {
-        const double *row = x + r * stride;
-        const uint64_t k = a->np, b = k / B;
+            a->offset[c] = x[c];
+    r = 0;
+    while (r < nrows) {
+        const uint64_t k = a->np, b = k / B; /* new prefix index P[k] */
         const size_t rr = (size_t)(k % B);
         double *slot = a->ring + (size_t)(b % a->nslots) * C * B;
-        if (k == 1)
-            for (c = 0; c < C; c++)
-                a->offset[c] = row[c];
         if (rr == 0) {
+            /* P[k] starts block b: its base closes block b-1 */
+            const double *row = x + r * stride;
             double *bnew = a->base + (size_t)(b % a->nbase) * C * 2;
             const double *bold = a->base + (size_t)((b - 1) % a->nbase) * C * 2;
             for (c = 0; c < C; c++) {
@@ -201,16 +233,37 @@ int sd_allan_push(sd_allan *a, const double *x, size_t nrows, size_t stride)
                 a->local[c] = 0.0;
                 slot[c * B] = 0.0;
             }
-        } else {
-            for (c = 0; c < C; c++) {
-                a->local[c] += row[c] - a->offset[c];
-                slot[c * B + rr] = a->local[c];
+            a->np = k + 1;
+            r++;
+            if (b - a->done >= a->cfg.batch) {
+                fine_range(a, a->done, (size_t)(b - a->done), B, a->sum, 1);
+                a->done = b;
             }
-        }
-        a->np = k + 1;
-        if (rr == 0) {
-            fine_block(a, b - 1, B, a->sum, 1);
             coarse_block(a, b);
+        } else {
+            /* rows that stay inside block b; channels interleaved so that the
+             * C running sums are independent dependency chains */
+            size_t n = B - rr < nrows - r ? B - rr : nrows - r, i, c0, g, nc;
+            for (c0 = 0; c0 < C; c0 += 8) {
+                double l[8], off[8];
+                nc = C - c0 < 8 ? C - c0 : 8;
+                for (g = 0; g < nc; g++) {
+                    l[g] = a->local[c0 + g];
+                    off[g] = a->offset[c0 + g];
+                }
+                for (i = 0; i < n; i++) {
+                    const double *src = x + (r + i) * stride + c0;
+                    double *dst = slot + c0 * B + rr + i;
+                    for (g = 0; g < nc; g++) {
+                        l[g] += src[g] - off[g];
+                        dst[g * B] = l[g];
+                    }
+                }
+                for (g = 0; g < nc; g++)
+                    a->local[c0 + g] = l[g];
+            }
+            a->np = k + n;
+            r += n;
         }
     }
     return SD_OK;
@@ -243,7 +296,7 @@ void sd_allan_result(const sd_allan *a, double *sumsq_out, double *avar)
     for (t = 0; t < T * C; t++)
         out[t] = a->sum[2 * t] + a->sum[2 * t + 1];
     /* the block being written has r1 rows not yet folded into the sums */
-    fine_block(a, b, r1, out, 0);
+    fine_range(a, a->done, (size_t)(b - a->done) + 1, r1, out, 0);
     if (!avar)
         return;
     for (t = 0; t < T; t++) {

@@ -38,6 +38,7 @@ typedef struct {
     const size_t *m; /* ntau cluster sizes, strictly ascending, >= 1 (caller memory, kept) */
     size_t block;    /* rows per block, >= 1 (e.g. 1024) */
     size_t fine_max; /* clusters <= fine_max use the full overlap */
+    size_t batch;    /* blocks folded in at once, >= 1 (e.g. 16: cache reuse) */
 } sd_allan_config;
 
 typedef struct {
@@ -51,6 +52,7 @@ typedef struct {
     double *offset; /* channels: first sample */
     double *local;  /* channels: sum since the current block start */
     uint64_t np;    /* prefix values known = samples pushed + 1 */
+    uint64_t done;  /* blocks before this one are folded into sum */
 } sd_allan;
 
 /* Doubles of caller memory needed for cfg, 0 when cfg is invalid. */

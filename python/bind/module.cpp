@@ -4,6 +4,7 @@
 
 void bind_filters(nb::module_ &m);
 void bind_mekf(nb::module_ &m);
+void bind_allan(nb::module_ &m);
 
 NB_MODULE(SD_MODULE_NAME, m)
 {
@@ -17,4 +18,5 @@ NB_MODULE(SD_MODULE_NAME, m)
     });
     bind_filters(m);
     bind_mekf(m);
+    bind_allan(m);
 }

@@ -81,7 +81,10 @@ def test_duration_count_and_parse():
 @pytest.mark.parametrize("kw", [dict(rate=0), dict(rate=-5), dict(rate=float("nan")),
                                 dict(profile="circle"), dict(frame="ecef"), dict(duration="abc"),
                                 dict(duration=0.01), dict(seed=-1), dict(mag_ref=[0, 0, 0]),
-                                dict(mag_ref=[1, 2]), dict(noise=3.5), dict(soft_iron=[1, 2, 3])])
+                                dict(mag_ref=[1, 2]), dict(noise=3.5), dict(soft_iron=[1, 2, 3]),
+                                dict(attitude=[1, 2]), dict(attitude=[0, "x", 0]),
+                                dict(profile="random", lin_acc=-1), dict(gyr_bias=[0, float("inf"), 0]),
+                                dict(hard_iron="abc")])
 def test_bad_arguments_raise_input_error(kw):
     with pytest.raises(InputError):
         simulate(**kw)

@@ -118,6 +118,16 @@ def simulate(profile: str = "paper", rate: float = 40.0, duration=None, seed: in
     if seed < 0:
         raise InputError(f"seed must be >= 0, got {seed}")
 
+    try:
+        attitude = [float(a) for a in attitude]
+        lin_acc = float(lin_acc)
+    except (TypeError, ValueError):
+        raise InputError("attitude must be three numbers (deg) and lin_acc a number (m/s^2)") from None
+    if len(attitude) != 3 or not all(map(math.isfinite, attitude)):
+        raise InputError(f"attitude must be three finite numbers roll pitch yaw (deg), got {attitude}")
+    if not math.isfinite(lin_acc) or lin_acc < 0:
+        raise InputError(f"lin_acc must be a finite number >= 0 (m/s^2), got {lin_acc}")
+
     sensors = _sensors(noise)
     sensors = with_overrides(sensors, gyr_bias=gyr_bias, acc_bias=acc_bias, mag_bias=hard_iron,
                              mag_matrix=soft_iron)
@@ -146,7 +156,7 @@ def simulate(profile: str = "paper", rate: float = 40.0, duration=None, seed: in
     q = traj.q * np.where(traj.q[:, :1] < 0, -1.0, 1.0)     # w >= 0 as the C core returns
     meta = {"source": "strapdown simulate", "profile": profile, "rate": rate, "duration": duration,
             "seed": seed, "frame": frame, "g": tr.G0, "mag_ref_ned": mag_ref_ned.tolist(),
-            "mag_ref": m_nav.tolist(), "attitude_deg": list(map(float, attitude)),
-            "lin_acc": float(lin_acc), "segments": traj.segments, "sensors": sensors.describe(),
+            "mag_ref": m_nav.tolist(), "attitude_deg": attitude,
+            "lin_acc": lin_acc, "segments": traj.segments, "sensors": sensors.describe(),
             "bias": bias, "a_nav": traj.a_nav}
     return Recording(t, out["gyr"], out["acc"], out["mag"], q, None, frame, meta)

@@ -205,3 +205,20 @@ def test_cli_options_roundtrip(tmp_path):
 def test_unit_hint_warning(tmp_path):
     rec = sio.load(_write(tmp_path, HDR + "0,0,0,0,0,0,1,20,0,40\n0.01,0,0,0,0,0,1,20,0,40\n"))
     assert any("--acc-unit g" in w for w in rec.meta["warnings"])
+
+
+def test_recorder_log(tmp_path):
+    # the recorder's own CSV (strapdown.io.serial_protocol.LogWriter): canonical columns, the
+    # on-board estimate as <mode>_q_*, then frame metadata; a magnetometer error row is NaN
+    from strapdown.io.serial_protocol import LogWriter
+    p = tmp_path / "rec.csv"
+    with open(p, "w") as fh:
+        w = LogWriter(fh)
+        for i in range(20):
+            mag = [np.nan] * 3 if i == 7 else [20.0, 1.0, 40.0]
+            w.write({"t": i * 0.025, "gyr": [0.01, 0, 0], "acc": [0, 0, -9.8], "mag": mag, "seq": i,
+                     "status": 0, "missed": 0, "q": [1.0, 0, 0, 0], "mode": "ekf", "flags": 0,
+                     "busy_us": 900})
+    rec = sio.load(p)
+    assert len(rec) == 20 and rec.q_ref is None  # the on-board estimate is not a reference
+    assert rec.meta["nan_rows"]["mag"] == 1 and rec.rate == pytest.approx(40.0)

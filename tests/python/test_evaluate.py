@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from strapdown.analysis import evaluate as E
 from strapdown.cli.main import main
@@ -75,6 +77,22 @@ def test_body_frame_yaw_becomes_tilt_in_the_earth_frame():
     a = _ang(q_est, q_ref)
     assert a["heading"][0] == pytest.approx(0, abs=1e-6)
     assert a["inclination"][0] == pytest.approx(10.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(a=st.floats(-179, 179), b=st.floats(0, 179), phi=st.floats(0, 360), tilt_first=st.booleans())
+def test_heading_tilt_decomposition(a, b, phi, tilt_first):
+    # q_err = Rz(a) * Rh(b), h horizontal (either order): w = cos(a/2)cos(b/2), z = sin(a/2)cos(b/2)
+    # so heading = |a| and inclination = b exactly, total = 2 acos(cos(a/2) cos(b/2))
+    h = [math.cos(D(phi)), math.sin(D(phi)), 0.0]
+    rz, rh = qaxis([0, 0, 1], D(a)), qaxis(h, D(b))
+    q_err = E.quat_mul(rh, rz) if tilt_first else E.quat_mul(rz, rh)
+    q_ref = _random_q(1, int(phi))
+    r = _ang(E.quat_mul(q_err[None, :], q_ref), q_ref)
+    assert r["heading"][0] == pytest.approx(abs(a), abs=1e-4)
+    assert r["inclination"][0] == pytest.approx(b, abs=1e-4)
+    assert r["total"][0] == pytest.approx(
+        math.degrees(2 * math.acos(abs(math.cos(D(a) / 2) * math.cos(D(b) / 2)))), abs=1e-4)
 
 
 def test_sign_and_scale_invariance():

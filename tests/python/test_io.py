@@ -222,3 +222,11 @@ def test_recorder_log(tmp_path):
     rec = sio.load(p)
     assert len(rec) == 20 and rec.q_ref is None  # the on-board estimate is not a reference
     assert rec.meta["nan_rows"]["mag"] == 1 and rec.rate == pytest.approx(40.0)
+
+
+def test_estimate_reads_xio_without_flags(xio_csv, tmp_path):
+    from strapdown.cli.main import main
+    out = tmp_path / "out.csv"
+    assert main(["estimate", str(xio_csv), "-o", str(out), "--filter", "ekf"]) == 0
+    rows = out.read_text().splitlines()
+    assert len(rows) == 13514 + 1 and rows[0].startswith("t,ekf_q_w")

@@ -36,13 +36,14 @@ W = np.column_stack([np.linspace(0, 1, N), np.zeros(N), -np.ones(N)])
 A = np.tile([0.1, 0.2, 9.8], (N, 1))
 
 
-def _write(path, ros1, imu_topics=("/imu/data",), mag=True):
+def _write(path, ros1, imu_topics=("/imu/data",), mag=True, mcap=False):
     if ros1:
         from rosbags.rosbag1 import Writer
         ser, w = TS.serialize_ros1, Writer(path)
     else:
-        from rosbags.rosbag2 import Writer
-        ser, w = TS.serialize_cdr, Writer(path, version=9)
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        plugin = StoragePlugin.MCAP if mcap else StoragePlugin.SQLITE3
+        ser, w = TS.serialize_cdr, Writer(path, version=9, storage_plugin=plugin)
     with w:
         for topic in imu_topics:
             c = w.add_connection(topic, "sensor_msgs/msg/Imu", typestore=TS)
@@ -56,10 +57,14 @@ def _write(path, ros1, imu_topics=("/imu/data",), mag=True):
                 w.write(c, t, ser(_mag(t, [20e-6 + i * 1e-7, 0.0, 45e-6]), "sensor_msgs/msg/MagneticField"))
 
 
-@pytest.mark.parametrize("ros1", [True, False], ids=["ros1", "ros2"])
-def test_bag_roundtrip(tmp_path, ros1):
+@pytest.mark.parametrize("ros1, mcap", [(True, False), (False, False), (False, True)],
+                         ids=["ros1", "ros2-sqlite3", "ros2-mcap"])
+def test_bag_roundtrip(tmp_path, ros1, mcap):
     path = tmp_path / ("log.bag" if ros1 else "log2")
-    _write(path, ros1)
+    _write(path, ros1, mcap=mcap)
+    if not ros1:  # the storage file inside the bag directory is accepted too
+        storage = next(p for p in path.iterdir() if p.suffix in (".db3", ".mcap"))
+        assert len(sio.load(storage)) == N
     rec = sio.load(path)
     assert rec.meta["format"] == "rosbag" and rec.meta["imu_topic"] == "/imu/data"
     assert len(rec) == N and rec.rate == pytest.approx(100.0)
@@ -82,6 +87,13 @@ def test_bag_topic_choice(tmp_path):
     assert rec.meta["imu_topic"] == "/imu/b"
     with pytest.raises(InputError, match="none of --topic /nope"):
         sio.load(path, topic="/nope")
+
+
+def test_not_a_bag(tmp_path):
+    p = tmp_path / "x.bag"
+    p.write_bytes(b"not a bag at all")
+    with pytest.raises(InputError, match="not a readable ROS bag"):
+        sio.load(p)
 
 
 def test_bag_without_magnetometer(tmp_path):

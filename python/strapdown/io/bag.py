@@ -36,6 +36,8 @@ def read_bag(path: str | Path, topic=None, gyr_unit=None, acc_unit=None, mag_uni
 
     path = Path(path)
     src = path.name
+    if path.is_file() and path.suffix.lower() in (".db3", ".mcap") and (path.parent / "metadata.yaml").exists():
+        path = path.parent  # a ROS 2 bag is its directory; accept its storage file too
     topics = [topic] if isinstance(topic, str) else list(topic or [])
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))

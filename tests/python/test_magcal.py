@@ -184,3 +184,20 @@ def test_cli_magcal(tmp_path, capsys):
     assert main(["magcal", str(p), "-o", str(tmp_path / "c2.json")]) == 2
     err = capsys.readouterr().err
     assert "one axis" in err and err.count("\n") == 1
+
+
+def test_simulated_distortion_recovered_and_improves_estimate():
+    # end to end: the simulator distorts the magnetometer, magcal undoes it, and the
+    # attitude error against the simulator's truth drops
+    from strapdown.analysis import evaluate as E
+    from strapdown.sensors import PAPER_MAG_REF_NED, simulate
+    rec = simulate("random", rate=50, duration=90, seed=1, hard_iron=B.tolist(), soft_iron=S.ravel().tolist())
+    cal = magcal.fit(rec.mag, field_uT=float(np.linalg.norm(PAPER_MAG_REF_NED)))
+    np.testing.assert_allclose(cal.hard_iron, B, atol=0.1)
+    np.testing.assert_allclose(cal.soft_iron @ S, np.eye(3), atol=2e-3)
+    assert cal.quality["coverage"] > 0.9 and cal.quality["norm_residual_pct"] < 1.5
+    ref = list(PAPER_MAG_REF_NED)
+    raw = E.evaluate([("s", rec)], filters=["ekf_rw"], baselines=[], mag_ref=ref).mean["ekf_rw"]
+    fixed = E.evaluate([("s", rec)], filters=["ekf_rw"], baselines=[], mag_ref=ref,
+                       mag_cal=cal).mean["ekf_rw"]
+    assert fixed["heading_rmse_deg"] < 3.0 < raw["heading_rmse_deg"]

@@ -165,16 +165,29 @@ def test_any_data_with_truth_and_baseline_frames(tmp_path, frame):
         assert ev.mean[m]["total_rmse_deg"] < 8.0, (m, ev.mean[m])
 
 
+@pytest.mark.parametrize("frame", ["ned", "enu"])
+def test_declination_turn_of_baselines(frame):
+    # a frame whose x (NED) / y (ENU) axis is magnetic north, turned to true north
+    ref = [17.0, -6.5, 46.5]
+    dec = math.atan2(ref[1], ref[0])
+    north = np.array([0, 1.0, 0, 0]) if frame == "ned" else np.array([0, 0, 1.0, 0])
+    q = E.to_true_north(np.array([[1.0, 0, 0, 0]]), ref, frame)
+    v = E.quat_mul(E.quat_mul(q, north[None, :]), E.quat_conj(q))[0, 1:]
+    want = [math.cos(dec), math.sin(dec), 0] if frame == "ned" else [math.sin(dec), math.cos(dec), 0]
+    np.testing.assert_allclose(v, want, atol=1e-12)
+
+
 def test_declination_needs_the_reference(tmp_path):
     # with declination, heading from magnetic north is off by it unless mag_ref is given
     import strapdown.io as sio
     ref = [17.0, -6.5, 46.5]
     rec = sio.load(_sim_csv(tmp_path, mag_ref=ref))
     dec = math.degrees(math.atan2(6.5, 17.0))
-    bare = E.evaluate([("s", rec)], filters=["ekf_rw"], baselines=[]).mean["ekf_rw"]
-    told = E.evaluate([("s", rec)], filters=["ekf_rw"], baselines=[], mag_ref=ref).mean["ekf_rw"]
-    assert bare["heading_rmse_deg"] == pytest.approx(dec, abs=3.0)
-    assert told["heading_rmse_deg"] < 3.0
+    bare = E.evaluate([("s", rec)], filters=["ekf_rw"]).mean
+    told = E.evaluate([("s", rec)], filters=["ekf_rw"], mag_ref=ref).mean
+    for m in bare:  # ours and the baselines alike
+        assert bare[m]["heading_rmse_deg"] == pytest.approx(dec, abs=3.0), m
+        assert told[m]["heading_rmse_deg"] < 3.0, m
 
 
 def test_cli_json_and_errors(tmp_path, capsys):

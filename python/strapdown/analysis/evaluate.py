@@ -149,6 +149,23 @@ def run_imufusion(rec) -> np.ndarray:
 BASELINE_RUNNERS = {"vqf": run_vqf, "imufusion": run_imufusion}
 
 
+def to_true_north(q: np.ndarray, mag_ref_ned, frame: str) -> np.ndarray:
+    """Baselines take no reference field: their heading is from magnetic north. Given
+    the field (N, E, D), turn their earth frame by the declination so that they are
+    scored against a true-north reference like Strapdown's filters."""
+    dec = math.atan2(float(mag_ref_ned[1]), float(mag_ref_ned[0]))
+    if dec == 0.0:
+        return q
+    # NED: z down, a turn by +dec takes north to magnetic north; ENU: z up, the opposite sense
+    ang = dec if frame == "ned" else -dec
+    return quat_mul(np.array([math.cos(ang / 2), 0.0, 0.0, math.sin(ang / 2)]), q)
+
+
+def run_baseline(name: str, rec, mag_ref_ned=None) -> np.ndarray:
+    q = BASELINE_RUNNERS[name](rec)
+    return q if mag_ref_ned is None else to_true_north(q, mag_ref_ned, rec.frame)
+
+
 # ---- whole evaluations ------------------------------------------------------------------------
 
 @dataclass
@@ -181,8 +198,7 @@ def estimate_all(rec, filters=None, baselines=None, mag_ref=None, precision="flo
             raise InputError(f"unknown baseline {b!r} (known: {', '.join(BASELINES)})")
         if importlib.util.find_spec(b) is None:
             continue
-        out[b] = BASELINE_RUNNERS[b](rec.slice(slice(None)) if mag_cal is None else
-                                     _with_mag(rec, mag))
+        out[b] = run_baseline(b, rec if mag_cal is None else _with_mag(rec, mag), mag_ref)
     return out
 
 

@@ -66,14 +66,16 @@ def run(args) -> int:
         if args.frame:
             rec.frame = args.frame
         ev_mod.require_truth(rec)
-        inp, _info, params = attitude_inputs(rec, args)
+        inp, info, params = attitude_inputs(rec, args)
+        # a given field (not one taken from the data) puts true north in play for the baselines
+        given_ref = None if "mag_ref_from_data" in info else info["mag_ref_ned"]
         qs = {k: r.q for k, r in attitude.run(inp, args.filters, params).items()}
         base_rec = rec
         if args.mag_cal:
             base_rec = rec.slice(slice(None))
             base_rec.mag = magcal.apply(magcal.load(args.mag_cal), rec.mag)
         for b in baselines:
-            qs[b] = ev_mod.BASELINE_RUNNERS[b](base_rec)
+            qs[b] = ev_mod.run_baseline(b, base_rec, given_ref)
         res, err = ev_mod.score(rec, qs)
         name = Path(path).stem
         ev_mod.add_trial(ev, name, res, err if args.plot else None)

@@ -64,6 +64,14 @@ def test_units_and_frames():
     np.testing.assert_allclose(f.enu_uT(), [f.east / 1000, f.north / 1000, -f.down / 1000])
 
 
+@pytest.mark.parametrize("lat", [90, -90])
+def test_poles_finite_and_models_agree(lat):
+    w = reference_field(lat, 0, 0, 2026.0, model="wmm")
+    i = reference_field(lat, 0, 0, 2026.0, model="igrf")
+    assert np.isfinite(i.ned_nT).all()
+    np.testing.assert_allclose(i.ned_nT, w.ned_nT, atol=150)
+
+
 def test_decimal_year():
     assert decimal_year("2025-01-01") == 2025.0
     assert decimal_year("2024-07-02") == pytest.approx(2024.5, abs=1e-9)  # leap year: day 183.0

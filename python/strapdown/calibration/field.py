@@ -112,8 +112,12 @@ def reference_field(lat: float, lon: float, alt_km: float = 0.0, date=None, mode
         n, e, d = r.x, r.y, r.z
     else:
         import ppigrf
-        be, bn, bu = ppigrf.igrf(lon, lat, alt_km, _year_to_datetime(year))
+        # ppigrf divides by sin(colatitude): step off the pole like the WMM software does
+        glat = float(np.clip(lat, -89.99999, 89.99999))
+        be, bn, bu = ppigrf.igrf(lon, glat, alt_km, _year_to_datetime(year))
         n, e, d = float(np.ravel(bn)[0]), float(np.ravel(be)[0]), -float(np.ravel(bu)[0])
+    if not np.isfinite([n, e, d]).all():
+        raise InputError(f"the {model.upper()} model gave no finite field at {lat}, {lon}")
     h = float(np.hypot(n, e))
     return Field(north=float(n), east=float(e), down=float(d),
                  declination=float(np.degrees(np.arctan2(e, n))),

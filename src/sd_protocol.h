@@ -97,9 +97,11 @@ size_t sd_proto_encode(uint8_t *out, uint8_t type, uint16_t seq, uint32_t t_us,
 /* Expected payload length of a frame type, or -1 for an unknown type. */
 int sd_proto_payload_len(uint8_t type);
 
-/* Byte-at-a-time decoder (no heap). Frames with a bad CRC, an unknown type
- * or a wrong length are dropped and counted; hunting restarts at the next
- * byte after the failed sync. */
+/* Byte-at-a-time decoder (no heap, for the board's start-up and the
+ * harness). Frames with a bad CRC, an unknown type or a wrong length are
+ * dropped and counted. A bad header restarts the hunt at once; a bad CRC
+ * after the failed frame's bytes (no rescan: a frame that began inside a
+ * truncated one is lost; the PC decoder rescans). */
 typedef struct {
     uint8_t buf[SD_PROTO_HEADER - 2 + SD_PROTO_MAX_PAYLOAD + 2];
     uint8_t state;

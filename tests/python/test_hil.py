@@ -1,0 +1,144 @@
+"""The real firmware on a simulated Uno (simavr, virtual SEN-10724): the
+configuration reaches the board, the sensors it reads match the trajectory to the
+chips' resolution, its estimate tracks the truth and agrees with a float64 host run
+of the same C core. Builds the firmware and the harness itself (via strapdown hil)."""
+import shutil
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from strapdown.cli import hil
+from strapdown.cli.main import main
+from strapdown.io import serial_protocol as sp
+
+MAG_REF = np.array([17.0, -6.5, -13.9])  # uT, N E D
+G = 9.80665
+
+
+def trajectory(path, seconds=4.0, rate=400.0, moving=True):
+    """Canonical CSV (NED, SI) of a smooth rotation, with truth q_w..q_z; no noise."""
+    t = np.arange(0.0, seconds, 1.0 / rate)
+    if moving:
+        w = np.column_stack([0.6 * np.sin(1.3 * t), 0.5 * np.sin(0.7 * t + 1.0),
+                             0.8 * np.cos(0.9 * t)])
+    else:
+        w = np.zeros((len(t), 3))
+    rots = [Rotation.from_euler("ZYX", [0.3, 0.2, -0.1])]
+    for k in range(1, len(t)):
+        rots.append(rots[-1] * Rotation.from_rotvec(0.5 * (w[k - 1] + w[k]) / rate))
+    R = Rotation.concatenate(rots)  # body -> NED
+    acc = R.inv().apply([0.0, 0.0, -G])
+    mag = R.inv().apply(MAG_REF)
+    xyzw = R.as_quat()
+    q = np.column_stack([xyzw[:, 3], xyzw[:, :3]])
+    cols = "t,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,q_w,q_x,q_y,q_z"
+    np.savetxt(path, np.column_stack([t, w, acc, mag, q]), delimiter=",", header=cols,
+               comments="", fmt="%.10g")
+    return t, w, acc, mag, q
+
+
+@pytest.fixture(scope="module")
+def built():
+    if shutil.which("avr-gcc") is None:
+        pytest.fail("avr-gcc not installed (apt-get install gcc-avr avr-libc simavr libsimavr-dev "
+                    "arduino-core-avr libelf-dev)")
+    hil.build()
+    return True
+
+
+def read_csv(path):
+    import csv
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    head = rows[0]
+    return head, np.array(rows[1:], float)
+
+
+@pytest.mark.parametrize("mode", ["ekf", "ekf_rw"])
+def test_board_tracks_truth_and_agrees_with_host(tmp_path, built, mode, capsys):
+    traj = tmp_path / "traj.csv"
+    _, _, _, _, _ = trajectory(traj)
+    out, dump = tmp_path / "hil.csv", tmp_path / "uart.bin"
+    rc = main(["hil", str(traj), "-o", str(out), "--mode", mode, "--mag-ref", *map(str, MAG_REF),
+               "--uart-dump", str(dump), "--no-build"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "float32 vs host float64" in text
+    head, a = read_csv(out)
+    assert head[:10] == ["t", "gyr_x", "gyr_y", "gyr_z", "acc_x", "acc_y", "acc_z",
+                         "mag_x", "mag_y", "mag_z"]
+    qcols = [head.index(f"{mode}_q_{c}") for c in "wxyz"]
+    assert len(a) > 150  # 50 Hz for ~3.9 s after start-up
+    dt = np.diff(a[:, 0])
+    assert np.all(np.abs(dt - 0.02) < 2e-4)  # timer-paced, microsecond stamps
+    assert a[-1, head.index("missed")] == 0
+
+    rows, dec, conv = hil.decode(dump.read_bytes())
+    assert conv.config["source"] == "frame" and conv.config["mode"] == mode
+    assert np.allclose(conv.config["mag_ref"], MAG_REF, rtol=1e-6)  # reached the board
+    assert dec.stats()["corrupted"] == 0 and dec.stats()["dropped"] == 0
+    res = hil.compare(rows, mode, "ned", MAG_REF, "balanced", hil.host_params(conv.config),
+                      rec=None)
+    assert res["n"] == len(rows)
+    assert res["max_deg"] < 0.1  # the issue's agreement target, at every sample
+
+    # truth at the board's sample times
+    from strapdown import io
+    rec = io.load(traj)
+    qt = hil.truth_at(rec, a[:, 0])
+    err = hil.quat_angle_deg(a[:, qcols], qt)
+    late = a[:, 0] > 1.0
+    assert np.sqrt(np.mean(err[late] ** 2)) < 1.5
+    assert err[late].max() < 3.0
+
+
+def test_raw_mode_reads_the_chips_right(tmp_path, built, capsys):
+    """Static board: what the firmware read equals the trajectory within each chip's LSB
+    (checks axis order, the HMC5883L's X, Z, Y big-endian layout and the scale factors)."""
+    traj = tmp_path / "static.csv"
+    _, _, acc, mag, _ = trajectory(traj, seconds=2.0, moving=False)
+    out, dump = tmp_path / "raw.csv", tmp_path / "uart.bin"
+    rc = main(["hil", str(traj), "-o", str(out), "--mode", "raw", "--mag-ref", *map(str, MAG_REF),
+               "--uart-dump", str(dump), "--no-build"])
+    assert rc == 0
+    head, a = read_csv(out)
+    assert not any(c.endswith("_q_w") for c in head)
+    assert len(a) > 40
+    lsb = sp.DEFAULT_SCALE
+    assert np.all(np.abs(a[:, 4:7] - acc[0]) <= 0.5 * lsb["acc_lsb"] + 1e-6)
+    assert np.all(np.abs(a[:, 7:10] - mag[0]) <= 0.5 * lsb["mag_lsb"] + 1e-6)
+    assert np.all(np.abs(a[:, 1:4]) <= 0.5 * lsb["gyr_lsb"])
+
+    # the recorder decodes the same capture to the same rows (estimate/allan input)
+    rec_csv = tmp_path / "rec.csv"
+    assert main(["record", "--input", str(dump), "-o", str(rec_csv), "--quiet"]) == 0
+    head2, b = read_csv(rec_csv)
+    assert head2 == head
+    assert np.allclose(b[:, 1:10], a[:, 1:10]) and np.allclose(b[:, 0] + 0.0, a[:, 0])
+    from strapdown import io
+    r = io.load(rec_csv)
+    assert len(r) == len(b) and np.all(np.isfinite(r.acc))
+
+
+def test_recorder_survives_corrupted_capture(tmp_path, built, capsys):
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=2.5)
+    dump = tmp_path / "uart.bin"
+    assert main(["hil", str(traj), "-o", str(tmp_path / "h.csv"), "--mode", "ekf", "--mag-ref",
+                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build"]) == 0
+    data = bytearray(dump.read_bytes())
+    rng = np.random.default_rng(1)
+    for i in rng.choice(np.arange(200, len(data)), 15, replace=False):
+        data[i] ^= 0x5A
+    bad = tmp_path / "bad.bin"
+    bad.write_bytes(bytes(data[:-17]))  # killed mid-frame too
+    out = tmp_path / "rec.csv"
+    assert main(["record", "--input", str(bad), "-o", str(out), "--quiet"]) == 0
+    msg = capsys.readouterr().out
+    assert "corrupted" in msg
+    head, a = read_csv(out)
+    n_good = len(hil.decode(bytes(dump.read_bytes()))[0])
+    assert n_good - 16 <= len(a) < n_good
+    assert np.all(np.diff(a[:, 0]) > 0)
+    assert main(["record", "--input", str(tmp_path / "missing.bin"), "-o", str(out)]) == 2

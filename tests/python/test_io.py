@@ -230,3 +230,48 @@ def test_estimate_reads_xio_without_flags(xio_csv, tmp_path):
     assert main(["estimate", str(xio_csv), "-o", str(out), "--filter", "ekf"]) == 0
     rows = out.read_text().splitlines()
     assert len(rows) == 13514 + 1 and rows[0].startswith("t,ekf_q_w")
+
+
+# ---- never a traceback: any text is either read or refused with InputError -------------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_cells = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr), st.sampled_from(
+    ["", "nan", "x", "1e400", "-", " 3 ", "0x10", "1,5"]), st.integers(-10**6, 10**6).map(str))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(header=st.sampled_from([HDR.strip(), "t;gx;gy;gz;ax;ay;az;mx;my;mz", "", "a,b,c"]),
+       rows=st.lists(st.lists(_cells, min_size=0, max_size=12), max_size=8),
+       junk=st.text(max_size=40))
+def test_fuzz_csv_reads_or_refuses(tmp_path, header, rows, junk):
+    delim = ";" if ";" in header else ","
+    text = "\n".join([header] + [delim.join(r) for r in rows] + [junk])
+    p = tmp_path / "fuzz.csv"
+    p.write_text(text)
+    try:
+        rec = sio.load(p)
+    except InputError as e:
+        assert "\n" not in str(e)
+        return
+    assert len(rec) >= 1 and np.isfinite(rec.t).all() and (np.diff(rec.t) >= 0).all()
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(n=st.integers(3, 60), nan_rows=st.sets(st.integers(0, 59), max_size=10), seed=st.integers(0, 99))
+def test_nan_rows_counted_exactly(tmp_path, n, nan_rows, seed):
+    rec = _rec(n, seed=seed)
+    bad = sorted(i for i in nan_rows if i < n)
+    if len(bad) == n:
+        return
+    rec.gyr[bad, seed % 3] = np.nan
+    write_csv(rec, tmp_path / "n.csv")
+    back = sio.load(tmp_path / "n.csv")
+    assert back.meta["nan_rows"]["gyr"] == len(bad) == back.meta["nan_rows"]["any"]
+    assert back.meta.get("nan_row_index", []) == bad[:20]
+
+
+def test_infinite_readings_become_nan(tmp_path):
+    rec = sio.load(_write(tmp_path, HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.01,inf,0,0,0,0,9.8,1,2,-1e400\n"))
+    assert np.isnan(rec.gyr[1, 0]) and np.isnan(rec.mag[1, 2]) and rec.meta["nan_rows"]["any"] == 1

@@ -34,6 +34,8 @@ def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="n
         a = np.ascontiguousarray(a, dtype=float)
         if a.shape != (n, 3):
             raise InputError(f"{source}: {k} has shape {a.shape}, expected ({n}, 3)")
+        if np.isinf(a).any():
+            a = np.where(np.isinf(a), np.nan, a)  # an overflowed reading is a missing one
         arrays[k] = a
     bad_t = np.flatnonzero(~np.isfinite(t))
     if len(bad_t):

@@ -10,16 +10,17 @@ void sd_mekf_default_params(sd_mekf_params *p)
     /* Consumer MEMS IMU (datasheet class of the ICM-20x/BMI160 family);
      * reasons for each value in docs/filters.md. */
     p->gyr_noise = SD_C(1e-4);   /* 0.006 deg/s/sqrt(Hz) */
-    p->gyr_scale = SD_C(0.01);   /* 1 % scale factor / misalignment */
+    p->gyr_scale = SD_C(0.01);   /* 1 % scale factor / 0.6 deg misalignment */
     p->bias_rw = SD_C(1e-5);     /* rad/s/sqrt(s) */
     p->bias_init = SD_C(0.01);   /* 0.6 deg/s */
     p->gravity = SD_C(9.81);
-    p->acc_noise = SD_C(0.002);  /* m/s^2/sqrt(Hz) */
-    p->acc_dist = SD_C(1.0);     /* handheld motion, m/s^2 */
+    p->acc_noise = SD_C(0.004);  /* m/s^2/sqrt(Hz) */
+    p->acc_dist = SD_C(0.02);    /* m/s^2 left after the low-pass */
     p->acc_tau = SD_C(0.5);      /* s */
     p->acc_lp_tau = SD_C(3.0);   /* s */
+    p->acc_lp_zeta = SD_C(0.5);
     p->mag_dist = SD_C(0.05);    /* indoor field inhomogeneity, 5 % */
-    p->mag_tau = SD_C(1.0);      /* s */
+    p->mag_tau = SD_C(10.0);     /* s */
     p->mag_gate = SD_C(0.1);
     p->mag_ref_tau = SD_C(20.0);
     p->mag_new_time = SD_C(20.0);
@@ -170,9 +171,10 @@ static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt)
             A[i * 3 + j] = sa;
             C[i * 3 + j] = sc;
         }
+    /* Gyro white noise plus scale-factor/misalignment error s, a rate
+     * error ~ s |w| seen as white noise: Qt = (N^2 + s^2 |w|^2) dt I. */
     wn2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
-    qt = f->par.gyr_noise * f->par.gyr_noise * dt +
-         f->par.gyr_scale * f->par.gyr_scale * wn2 * dt;
+    qt = (f->par.gyr_noise * f->par.gyr_noise + f->par.gyr_scale * f->par.gyr_scale * wn2) * dt;
     qb = f->par.bias_rw * f->par.bias_rw * dt;
     for (i = 0; i < 3; i++)
         for (j = i; j < 3; j++) {
@@ -366,7 +368,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         for (i = 0; i < 3; i++) {
             an[i] = R[i * 3] * acc[0] + R[i * 3 + 1] * acc[1] + R[i * 3 + 2] * acc[2];
             /* 2nd-order Butterworth, w0 = sqrt(2)/tau, semi-implicit Euler */
-            f->acc_n1[i] += al * (w0 * w0 * (an[i] - f->acc_n[i]) - SD_C(1.41421356) * w0 * f->acc_n1[i]);
+            f->acc_n1[i] += al * (w0 * w0 * (an[i] - f->acc_n[i]) - SD_C(2.0) * p->acc_lp_zeta * w0 * f->acc_n1[i]);
             f->acc_n[i] += al * f->acc_n1[i];
         }
         if (f->rest) {

@@ -28,7 +28,7 @@ extern "C" {
 typedef struct {
     /* gyro */
     sd_real gyr_noise;  /* white-noise density N, rad/s/sqrt(Hz) */
-    sd_real gyr_scale;  /* scale-factor/misalignment error (fraction): adds (s |w| dt)^2 */
+    sd_real gyr_scale;  /* scale-factor/misalignment error (fraction): rate noise s |w| */
     sd_real bias_rw;    /* bias random-walk density K, rad/s/sqrt(s) */
     sd_real bias_init;  /* initial bias standard deviation, rad/s */
     /* accelerometer: gravity g plus motion acceleration (std acc_dist,
@@ -39,6 +39,7 @@ typedef struct {
     sd_real acc_dist;   /* m/s^2 */
     sd_real acc_tau;    /* s */
     sd_real acc_lp_tau; /* s, low-pass of the specific force in the navigation frame */
+    sd_real acc_lp_zeta;
     /* magnetometer: heading noise from field deviations of std mag_dist
      * (fraction of the field) with correlation time mag_tau */
     sd_real mag_dist;   /* fraction of |B| */

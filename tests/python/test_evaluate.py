@@ -192,11 +192,16 @@ def test_declination_needs_the_reference(tmp_path):
 
 def test_cli_json_and_errors(tmp_path, capsys):
     p = _sim_csv(tmp_path)
+    # BROAD-style trials.json next to the trial: group means appear
+    (tmp_path / "trials.json").write_text(json.dumps(
+        {"trials": {"sim": {"groups": ["all_trials", "undisturbed", "slow"]}}}))
     out = tmp_path / "ev.json"
     assert main(["evaluate", str(p), str(p), "--filter", "ekf", "--filter", "triad", "--no-baselines",
                  "--json", str(out), "--plot", str(tmp_path / "e.png")]) == 0
     d = json.loads(out.read_text())
     assert d["methods"] == ["ekf", "triad"] and list(d["trials"]) == ["sim"]
+    assert set(d["groups"]) == {"undisturbed", "slow"}
+    assert d["groups"]["slow"]["ekf"]["total_rmse_deg"] == pytest.approx(d["mean"]["ekf"]["total_rmse_deg"])
     assert d["mean"]["ekf"]["trials"] == 1 and d["mean"]["ekf"]["total_rmse_deg"] < 8
     assert (tmp_path / "e.png").stat().st_size > 1000
     assert "mean over" in capsys.readouterr().out

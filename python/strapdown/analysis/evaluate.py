@@ -172,13 +172,16 @@ def run_baseline(name: str, rec, mag_ref_ned=None) -> np.ndarray:
 class Evaluation:
     trials: dict = field(default_factory=dict)    # trial -> method -> rmse dict
     mean: dict = field(default_factory=dict)      # method -> metric -> mean over trials
+    groups: dict = field(default_factory=dict)    # BROAD group -> method -> metric -> mean
+    trial_groups: dict = field(default_factory=dict)  # trial -> [group names] (from trials.json)
     methods: list = field(default_factory=list)
     errors: dict = field(default_factory=dict)    # trial -> method -> per-sample total error (deg)
     meta: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"metrics": "BROAD (Laidig et al. 2021): RMSE over movement samples, deg",
-                "methods": self.methods, "trials": self.trials, "mean": self.mean, "meta": self.meta}
+                "methods": self.methods, "trials": self.trials, "mean": self.mean,
+                "groups": self.groups, "meta": self.meta}
 
 
 def estimate_all(rec, filters=None, baselines=None, mag_ref=None, precision="float64",
@@ -250,14 +253,41 @@ def add_trial(ev: Evaluation, name: str, res: dict, err: dict | None = None) -> 
             ev.methods.append(m)
 
 
+def _means(ev: Evaluation, names) -> dict:
+    out = {}
+    for m in ev.methods:
+        out[m] = {}
+        for k in METRICS:
+            vals = [ev.trials[n][m][f"{k}_rmse_deg"] for n in names if m in ev.trials[n]]
+            out[m][f"{k}_rmse_deg"] = float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
+        out[m]["trials"] = sum(m in ev.trials[n] for n in names)
+    return out
+
+
+def broad_groups(trial_path) -> list[str] | None:
+    """The BROAD groups of a trial, from the trials.json next to it (None if absent)."""
+    import json
+    from pathlib import Path
+    p = Path(trial_path)
+    f = p.parent / "trials.json"
+    if not f.is_file():
+        return None
+    try:
+        info = json.loads(f.read_text()).get("trials", {}).get(p.stem)
+    except (OSError, ValueError, AttributeError):
+        return None
+    return list(info.get("groups", [])) if isinstance(info, dict) else None
+
+
 def finish(ev: Evaluation) -> Evaluation:
-    """Means over trials, per method."""
+    """Means over trials per method, and per BROAD group when the trials' groups are known."""
     if not ev.trials:
         raise InputError("no trials to evaluate")
-    for m in ev.methods:
-        ev.mean[m] = {}
-        for k in METRICS:
-            vals = [t[m][f"{k}_rmse_deg"] for t in ev.trials.values() if m in t]
-            ev.mean[m][f"{k}_rmse_deg"] = float(np.nanmean(vals)) if np.isfinite(vals).any() else float("nan")
-        ev.mean[m]["trials"] = sum(m in t for t in ev.trials.values())
+    ev.mean = _means(ev, list(ev.trials))
+    groups: dict[str, list] = {}
+    for name, gs in ev.trial_groups.items():
+        for g in gs or []:
+            if g != "all_trials" and name in ev.trials:
+                groups.setdefault(g, []).append(name)
+    ev.groups = {g: _means(ev, names) for g, names in groups.items()}
     return ev

@@ -79,6 +79,7 @@ def run(args) -> int:
         res, err = ev_mod.score(rec, qs)
         name = Path(path).stem
         ev_mod.add_trial(ev, name, res, err if args.plot else None)
+        ev.trial_groups[name] = ev_mod.broad_groups(path)
         print(f"{name}: " + "  ".join(f"{m} {r['total_rmse_deg']:.2f}" for m, r in res.items()))
     ev_mod.finish(ev)
     ev.meta = {"baselines": baselines, "precision": args.precision,
@@ -130,6 +131,13 @@ def table(ev) -> str:
     lines.append(f"{'metric':{w}s} " + " ".join(f"{m:>9s}" for m in ms))
     for k in ("total", "heading", "inclination"):
         lines.append(f"{k:{w}s} " + " ".join(f"{ev.mean[m][f'{k}_rmse_deg']:9.2f}" for m in ms))
+    if ev.groups:
+        lines.append("")
+        lines.append("mean total RMSE per BROAD group (deg)")
+        lines.append(f"{'group (trials)':{w}s} " + " ".join(f"{m:>9s}" for m in ms))
+        for g, res in ev.groups.items():
+            label = f"{g} ({next(iter(res.values()))['trials']})"
+            lines.append(f"{label:{w}s} " + " ".join(f"{res[m]['total_rmse_deg']:9.2f}" for m in ms))
     return "\n".join(lines)
 
 

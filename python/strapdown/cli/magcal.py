@@ -38,6 +38,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     from ..calibration import gyro_bias, magcal
     rec = io.load_from_args(args)
+    print(io.summary(rec), file=sys.stderr)
     radius = args.field_ut
     if args.lat is not None or args.lon is not None:
         if args.lat is None or args.lon is None:

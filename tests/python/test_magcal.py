@@ -84,6 +84,24 @@ def test_refuses_or_warns_on_partial_coverage():
     assert any("coverage" in w for w in cal.warnings)
 
 
+def test_refuses_a_blob_from_too_little_rotation():
+    # translation only: the field direction hardly changes, a small sphere fits the noise
+    rng = np.random.default_rng(9)
+    d = np.array([0.35, 0.1, 0.93]) + rng.normal(0, 0.03, (3000, 3))
+    raw = _raw(R * d / np.linalg.norm(d, axis=1, keepdims=True), rng, noise=0.5)
+    with pytest.raises(InputError, match="not a geomagnetic field|less constant|ellipsoid|sphere"):
+        magcal.fit(raw)
+    with pytest.raises(InputError, match="not a geomagnetic field|less constant|sphere"):
+        magcal.fit(raw, model="sphere")
+
+
+def test_refuses_wrong_unit():
+    rng = np.random.default_rng(10)
+    raw = _raw(R * _dirs(1000, rng), rng) * 1000  # nT taken as uT
+    with pytest.raises(InputError, match="--mag-unit"):
+        magcal.fit(raw)
+
+
 def test_json_roundtrip_and_apply_dict(tmp_path):
     rng = np.random.default_rng(6)
     raw = _raw(R * _dirs(500, rng), rng)
@@ -182,8 +200,8 @@ def test_cli_magcal(tmp_path, capsys):
     write_csv(Recording(t, gyr, acc, flat), p)
     capsys.readouterr()
     assert main(["magcal", str(p), "-o", str(tmp_path / "c2.json")]) == 2
-    err = capsys.readouterr().err
-    assert "one axis" in err and err.count("\n") == 1
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "error" in ln]
+    assert len(err) == 1 and "one axis" in err[0]
 
 
 def test_simulated_distortion_recovered_and_improves_estimate():

@@ -26,6 +26,7 @@ MIN_SAMPLES = 30
 PLANAR_REFUSE = 0.10   # smallest/largest spread of the raw points: below this, a circle, not an ellipsoid
 COVERAGE_REFUSE = 0.15
 COVERAGE_WARN = 0.40
+RADIUS_RANGE_UT = (10.0, 200.0)  # the geomagnetic field is 22-67 uT; allow for soft-iron gain
 N_CELLS = 100          # equal-area cells on the sphere for the coverage figure
 
 
@@ -209,9 +210,16 @@ def fit(mag: np.ndarray, field_uT: float | None = None, model: str = "ellipsoid"
                          f"{cov:.0%} of the sphere; too little rotation or strong disturbances): "
                          f"rotate the sensor through all orientations, or fit --model sphere")
     b, M = res
+    raw_radius = float(np.linalg.det(M) ** (-1 / 6))
+    lo, hi = RADIUS_RANGE_UT
+    if not lo <= raw_radius <= hi and not force:
+        # a blob of samples (the sensor hardly turned) fits a small sphere around itself
+        raise InputError(f"the fitted field radius is {raw_radius:.3g} uT, not a geomagnetic field "
+                         f"({lo:g}-{hi:g} uT): the sensor did not turn enough, or the magnetometer "
+                         f"unit is wrong (--mag-unit)")
     W = _sqrtm_spd(M)  # unit sphere
     if field_uT is None:
-        field_uT = float(np.linalg.det(M) ** (-1 / 6))
+        field_uT = raw_radius
     if not (np.isfinite(field_uT) and field_uT > 0):
         raise InputError(f"field_uT must be a positive number, got {field_uT}")
     W = W * field_uT
@@ -225,12 +233,17 @@ def fit(mag: np.ndarray, field_uT: float | None = None, model: str = "ellipsoid"
         "coverage": cov, "planarity": planar,
         "axis_ratio": float(np.sqrt(eig.max() / eig.min())),
     }
+    if quality["norm_residual_pct"] > max(quality["norm_residual_pct_raw"], 1.0) and not force:
+        raise InputError(f"the fit makes the field norm less constant ({quality['norm_residual_pct_raw']:.1f} % "
+                         f"raw -> {quality['norm_residual_pct']:.1f} % calibrated): too little rotation "
+                         f"or strong disturbances")
     if cov < COVERAGE_REFUSE and not force:
         raise InputError(f"magnetometer samples cover {cov:.0%} of the sphere of directions: too "
                          f"little to fit; rotate the sensor through all orientations (or use --force)")
     if cov < COVERAGE_WARN:
-        warnings.append(f"sphere coverage only {cov:.0%} (aim for > {COVERAGE_WARN:.0%}): the soft "
-                        f"iron is poorly determined")
+        what = "soft iron" if model == "ellipsoid" else "hard iron"
+        warnings.append(f"sphere coverage only {cov:.0%} (aim for > {COVERAGE_WARN:.0%}): the {what} "
+                        f"is poorly determined")
     if quality["axis_ratio"] > 1.5:
         warnings.append(f"ellipsoid axis ratio {quality['axis_ratio']:.2f}: strong soft iron or a "
                         f"poor fit")

@@ -29,6 +29,7 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->rest_gyr = SD_C(0.035);   /* 2 deg/s */
     p->rest_acc = SD_C(0.5);
     p->rest_time = SD_C(1.5);
+    p->latency = SD_C(0.002);   /* s, DLPF group delay of a ~200 Hz MEMS gyro */
     p->tilt_init = SD_C(0.05);
     p->heading_init = SD_C(0.2);
 }
@@ -318,6 +319,22 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
     f->initialized = 1;
 }
 
+/* The output attitude: the state propagated over the sensor's latency
+ * with the current rate (the gyro and accelerometer samples describe the
+ * motion `latency` seconds ago; their internal filters delay them). */
+static void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok)
+{
+    sd_real w[3];
+    int i;
+    for (i = 0; i < 4; i++)
+        f->q_out[i] = f->q[i];
+    if (!gyr_ok || !(f->par.latency > SD_C(0.0)))
+        return;
+    for (i = 0; i < 3; i++)
+        w[i] = gyr[i] - f->b[i];
+    sd_kin_step(f->q_out, w, f->par.latency);
+}
+
 int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
                  sd_real dt)
 {
@@ -332,6 +349,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         if (!acc_ok || !mag_ok || initial_attitude(f, acc, mag) != 0)
             return SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
         reset(f, gyr, acc, gyr_ok);
+        output(f, gyr, 0);
         /* learn the magnetic reference from this first sample */
         sd_quat_to_dcm(f->q, R);
         {
@@ -431,6 +449,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         cross_add(dx, f->acc_n);
         cross_add(dx, f->acc_n1);
     }
+    output(f, gyr, gyr_ok);
     return flags;
 }
 
@@ -444,7 +463,7 @@ void sd_batch_mekf(sd_mekf *f, size_t n, const sd_real *t, const sd_real *gyr, c
         sd_real dt = k == 0 ? SD_C(0.0) : t[k] - t[k - 1];
         flags[k] = (unsigned char)sd_mekf_step(f, gyr + 3 * k, acc + 3 * k, mag + 3 * k, dt);
         for (i = 0; i < 4; i++)
-            q[4 * k + i] = f->initialized ? f->q[i] : zero / zero;
+            q[4 * k + i] = f->initialized ? f->q_out[i] : zero / zero;
         if (bias)
             for (i = 0; i < 3; i++)
                 bias[3 * k + i] = f->initialized ? f->b[i] : zero / zero;

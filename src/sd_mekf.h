@@ -53,13 +53,17 @@ typedef struct {
     sd_real rest_gyr;   /* rad/s */
     sd_real rest_acc;   /* m/s^2 */
     sd_real rest_time;  /* s */
+    /* sensor latency (internal low-pass group delay), s: the output is
+     * propagated forward by it; 0 outputs the filter state itself */
+    sd_real latency;
     /* initial attitude standard deviations, rad */
     sd_real tilt_init;
     sd_real heading_init;
 } sd_mekf_params;
 
 typedef struct {
-    sd_real q[4];  /* body -> navigation */
+    sd_real q[4];  /* body -> navigation (filter state) */
+    sd_real q_out[4]; /* q propagated over par.latency: the estimate to report */
     sd_real b[3];  /* gyro bias, rad/s */
     sd_real P[36]; /* 6x6 row-major, symmetric: [dtheta (nav), db] */
     sd_mekf_params par;

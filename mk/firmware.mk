@@ -15,8 +15,10 @@ HIL_SIM := $(FW_DIR)/hil_sim
 
 AVR_CC := avr-gcc
 AVR_CXX := avr-g++
-AVR_ARCH := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR
-AVR_OPT := -Os -g -ffunction-sections -fdata-sections -flto
+FW_DEFS ?=
+AVR_ARCH := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR $(FW_DEFS)
+# -mcall-prologues: shared register save/restore, -1.4 KB flash for +0.2 % cycles
+AVR_OPT := -Os -g -ffunction-sections -fdata-sections -flto -mcall-prologues
 AVR_INC := -I$(AVR_CORE_DIR)/cores/arduino -I$(AVR_CORE_DIR)/variants/standard \
 	-I$(AVR_CORE_DIR)/libraries/Wire/src -I$(AVR_CORE_DIR)/libraries/Wire/src/utility \
 	-Isrc -I$(FW_SKETCH)
@@ -25,7 +27,7 @@ AVR_CFLAGS_ARD := $(AVR_ARCH) $(AVR_OPT) -w -std=gnu11 $(AVR_INC)
 AVR_CFLAGS := $(AVR_ARCH) $(AVR_OPT) -Wall -Wextra -pedantic -std=c99 $(AVR_INC)
 AVR_CXXFLAGS := $(AVR_ARCH) $(AVR_OPT) -Wall -std=gnu++11 -fpermissive -fno-exceptions \
 	-fno-threadsafe-statics -DDECIMAL_DIG=9 $(AVR_INC)
-AVR_LDFLAGS := $(AVR_ARCH) -Os -flto -fuse-linker-plugin -Wl,--gc-sections
+AVR_LDFLAGS := $(AVR_ARCH) -Os -flto -mcall-prologues -fuse-linker-plugin -Wl,--gc-sections
 
 ARD_C := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.c) $(AVR_CORE_DIR)/libraries/Wire/src/utility/twi.c
 ARD_CXX := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.cpp) $(AVR_CORE_DIR)/libraries/Wire/src/Wire.cpp
@@ -90,7 +92,7 @@ firmware-arduino-builder:
 # interrupts off (no Arduino core: nothing else runs).
 $(FW_BENCH): sim/hil/bench_main.c sim/hil/bench_ids.h $(FW_SKETCH)/modes.c $(CORE_SRC) $(CORE_HDR)
 	@mkdir -p $(FW_DIR)
-	$(AVR_CC) $(AVR_ARCH) -Os -g -ffunction-sections -fdata-sections -Wall -Wextra -std=c99 \
+	$(AVR_CC) $(AVR_ARCH) $(AVR_OPT) -Wall -Wextra -std=c99 \
 		-Isrc -I$(FW_SKETCH) -Isim/hil -Wl,--gc-sections -o $@ \
 		sim/hil/bench_main.c $(FW_SKETCH)/modes.c $(CORE_SRC) -lm
 

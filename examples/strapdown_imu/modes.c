@@ -12,6 +12,7 @@ static void set_q(const sd_real *src, int ok, sd_real q[4])
         q[i] = ok ? src[i] : (sd_real)NAN;
 }
 
+#ifndef FW_NO_EKF
 static void ekf_init(fw_filter *f, const sd_proto_config *c)
 {
     sd_ekf_params p;
@@ -33,6 +34,9 @@ static int ekf_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[3],
     return fl;
 }
 
+#endif
+
+#ifndef FW_NO_EKF_RW
 static void ekf_rw_init(fw_filter *f, const sd_proto_config *c)
 {
     sd_ekf_rw_params p;
@@ -56,10 +60,17 @@ static int ekf_rw_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[
     set_q(f->ekf_rw.x, f->ekf_rw.initialized, q);
     return fl;
 }
+#endif
 
+/* FW_NO_EKF / FW_NO_EKF_RW (e.g. make firmware FW_DEFS=-DFW_NO_EKF_RW) leave a
+ * filter out of a flash-tight build; the HELLO's mode mask tells the PC. */
 const fw_mode fw_modes[] = {
+#ifndef FW_NO_EKF
     {SD_MODE_EKF, ekf_init, ekf_step},
+#endif
+#ifndef FW_NO_EKF_RW
     {SD_MODE_EKF_RW, ekf_rw_init, ekf_rw_step},
+#endif
 };
 const uint8_t fw_mode_count = sizeof(fw_modes) / sizeof(fw_modes[0]);
 

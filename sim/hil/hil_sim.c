@@ -7,10 +7,12 @@
  *           [--uart-out UART.bin] [--duration S] [--quiet]
  *   hil_sim --bench BENCH.elf      cycle counts of the bench sections (JSON)
  */
+#include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "avr_uart.h"
 #include "sim_avr.h"
@@ -55,8 +57,17 @@ static void no_sleep(avr_t *avr, avr_cycle_count_t how_long)
 static avr_t *make_avr(const char *elf, elf_firmware_t *fw)
 {
     avr_t *avr;
+    int saved = dup(1), null = open("/dev/null", O_WRONLY), rc;
     memset(fw, 0, sizeof(*fw));
-    if (elf_read_firmware(elf, fw) != 0) {
+    /* simavr prints "Loaded ..." on stdout, which carries our JSON */
+    fflush(stdout);
+    dup2(null, 1);
+    rc = elf_read_firmware(elf, fw);
+    fflush(stdout);
+    dup2(saved, 1);
+    close(null);
+    close(saved);
+    if (rc != 0) {
         fprintf(stderr, "hil_sim: cannot read %s\n", elf);
         return NULL;
     }
@@ -66,9 +77,17 @@ static avr_t *make_avr(const char *elf, elf_firmware_t *fw)
         return NULL;
     }
     avr_init(avr);
-    avr->log = 0; /* simavr's load messages would mix with our stdout */
+    avr->log = 0;
     fw->frequency = F_CPU;
+    fflush(stdout);
+    saved = dup(1);
+    null = open("/dev/null", O_WRONLY);
+    dup2(null, 1);
     avr_load_firmware(avr, fw);
+    fflush(stdout);
+    dup2(saved, 1);
+    close(null);
+    close(saved);
     avr->frequency = F_CPU;
     avr->sleep = no_sleep;
     return avr;

@@ -396,6 +396,12 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             ux = an[0] / n;
             uy = an[1] / n;
             r = p->acc_noise * p->acc_noise / (dt * g2);
+            /* restart the low-pass on the current gravity: what it still held
+             * from before the rest was seen with the uncorrected attitude */
+            for (i = 0; i < 3; i++) {
+                f->acc_n[i] = an[i];
+                f->acc_n1[i] = SD_C(0.0);
+            }
         } else {
             n = SD_SQRT(f->acc_n[0] * f->acc_n[0] + f->acc_n[1] * f->acc_n[1] +
                         f->acc_n[2] * f->acc_n[2]);

@@ -142,3 +142,43 @@ def test_recorder_survives_corrupted_capture(tmp_path, built, capsys):
     assert n_good - 16 <= len(a) < n_good
     assert np.all(np.diff(a[:, 0]) > 0)
     assert main(["record", "--input", str(tmp_path / "missing.bin"), "-o", str(out)]) == 2
+
+
+def test_record_from_a_serial_port(tmp_path, built, capsys):
+    """`strapdown record --port` on a pseudo-terminal fed with a board capture: rows
+    arrive and are flushed while the port is open, --duration stops it."""
+    import os
+    import threading
+    import time
+
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=3.0)
+    dump = tmp_path / "uart.bin"
+    assert main(["hil", str(traj), "-o", str(tmp_path / "h.csv"), "--mode", "ekf_rw", "--mag-ref",
+                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build"]) == 0
+    data = dump.read_bytes()
+    master, slave = os.openpty()
+    import tty
+    tty.setraw(slave)
+    out = tmp_path / "port.csv"
+    seen_rows = []
+
+    def board():
+        for k in range(0, len(data), 100):  # about the board's own pace
+            os.write(master, data[k:k + 100])
+            time.sleep(0.02)
+            if k > 0.4 * len(data) and not seen_rows and out.exists():
+                seen_rows.append(sum(1 for _ in open(out)))  # rows on disk mid-run
+        time.sleep(0.5)
+
+    th = threading.Thread(target=board, daemon=True)
+    th.start()
+    rc = main(["record", "--port", os.ttyname(slave), "-o", str(out), "--duration", "1.5", "--quiet"])
+    th.join(5)
+    os.close(master)
+    os.close(slave)
+    assert rc == 0
+    head, a = read_csv(out)
+    assert "ekf_rw_q_w" in head
+    assert 70 <= len(a) <= 76  # 1.5 s at 50 Hz
+    assert seen_rows and seen_rows[0] > 1

@@ -1,0 +1,88 @@
+"""Accuracy of the recommended filter (mekf) on the shared BROAD trials, pinned
+with a margin so that a regression fails CI (figures: docs/benchmarks.md,
+'Accuracy on BROAD'). VQF (default parameters) runs in the same test as the
+reference. Measured at commit time (8 trials, float64): mekf 1.64 / 1.54 / 0.49
+deg total / heading / inclination, VQF 3.14 / 3.06 / 0.64."""
+import json
+
+import numpy as np
+import pytest
+
+import strapdown.attitude.mekf  # noqa: F401  (registers "mekf")
+from strapdown import attitude, io
+from strapdown.analysis import evaluate as ev
+
+METRICS = ("total", "heading", "inclination")
+
+
+@pytest.fixture(scope="module")
+def results(broad_dir):
+    files = sorted(broad_dir.glob("*.mat"))
+    assert len(files) >= 8, f"expected the 8 shared BROAD trials in {broad_dir}"
+    groups = json.loads((broad_dir / "trials.json").read_text())["trials"]
+    out = {}
+    for f in files:
+        rec = io.load(f)
+        q = {}
+        for prec in ("float64", "float32"):
+            inp, _ = attitude.prepare(rec.gyr, rec.acc, rec.mag, t=rec.t, frame=rec.frame,
+                                      precision=prec)
+            q[prec] = attitude.run(inp, ["mekf"])["mekf"].q
+        inp, _ = attitude.prepare(rec.gyr, rec.acc, rec.mag, t=rec.t, frame=rec.frame)
+        q["lat0"] = attitude.run(inp, ["mekf"], {"mekf": {"latency": 0.0}})["mekf"].q
+        q["vqf"] = ev.run_baseline("vqf", rec)
+        out[f.stem] = {
+            "rmse": {k: ev.rmse(v, rec.q_ref, rec.movement) for k, v in q.items()},
+            "q": q, "groups": [g for g in groups[f.stem]["groups"] if g != "all_trials"]}
+    return out
+
+
+def mean(results, method, metric, trials=None):
+    names = trials or list(results)
+    return float(np.mean([results[n]["rmse"][method][f"{metric}_rmse_deg"] for n in names]))
+
+
+def test_mekf_beats_vqf_on_total_and_inclination(results):
+    assert mean(results, "float64", "total") < 0.6 * mean(results, "vqf", "total")
+    assert mean(results, "float64", "inclination") < 0.9 * mean(results, "vqf", "inclination")
+    assert mean(results, "float64", "heading") < 0.6 * mean(results, "vqf", "heading")
+
+
+def test_mekf_accuracy_pinned(results):
+    # measured 1.64 / 1.54 / 0.49; about 12 % headroom
+    assert mean(results, "float64", "total") < 1.85
+    assert mean(results, "float64", "heading") < 1.75
+    assert mean(results, "float64", "inclination") < 0.56
+
+
+def test_without_latency_tilt_at_least_on_par_with_vqf(results):
+    # the latency propagation aside, the filter's own tilt: measured 0.634 vs VQF 0.638
+    assert mean(results, "lat0", "inclination") < mean(results, "vqf", "inclination") + 0.005
+    assert mean(results, "lat0", "total") < 0.6 * mean(results, "vqf", "total")
+
+
+def test_every_group_within_bounds(results):
+    names = {}
+    for n, r in results.items():
+        for g in r["groups"]:
+            names.setdefault(g, []).append(n)
+    assert {"undisturbed", "disturbed", "rotation", "translation"} <= set(names)
+    for g, trials in names.items():
+        # worst group at commit time: rotation, 2.45 total; worst tilt: stationary magnet 0.79
+        assert mean(results, "float64", "total", trials) < 2.8, g
+        assert mean(results, "float64", "inclination", trials) < 0.95, g
+    for n, r in results.items():  # no trial breaks down (worst: 06 fast rotation, 3.22)
+        assert r["rmse"]["float64"]["total_rmse_deg"] < 3.7, n
+
+
+def test_float32_agrees_with_float64(results):
+    for n, r in results.items():
+        a, b = r["q"]["float32"], r["q"]["float64"]
+        ok = np.isfinite(a).all(1) & np.isfinite(b).all(1)
+        assert ok.mean() > 0.99, n
+        dot = np.abs(np.sum(a[ok] * b[ok], axis=1) / np.linalg.norm(a[ok], axis=1)
+                     / np.linalg.norm(b[ok], axis=1))
+        worst = np.degrees(2 * np.arccos(np.clip(dot.min(), 0, 1)))
+        assert worst < 0.2, (n, worst)
+        assert abs(r["rmse"]["float32"]["total_rmse_deg"]
+                   - r["rmse"]["float64"]["total_rmse_deg"]) < 0.02, n

@@ -1,8 +1,12 @@
 #include "modes.h"
 
-static sd_real pick(float v, sd_real dflt)
+/* configuration values > 0 replace the core's defaults */
+static void override(sd_real *dst, const float *src, uint8_t n, uint8_t stride)
 {
-    return v > 0.0f ? (sd_real)v : dflt;
+    uint8_t i;
+    for (i = 0; i < n; i++)
+        if (src[i * stride] > 0.0f)
+            dst[i] = (sd_real)src[i * stride];
 }
 
 static void set_q(const sd_real *src, int ok, sd_real q[4])
@@ -16,13 +20,10 @@ static void set_q(const sd_real *src, int ok, sd_real q[4])
 static void ekf_init(fw_filter *f, const sd_proto_config *c)
 {
     sd_ekf_params p;
-    int i;
     sd_ekf_default_params(&p);
-    for (i = 0; i < 3; i++)
-        p.gyr_noise[i] = pick(c->gyr_noise[i], p.gyr_noise[i]);
-    for (i = 0; i < 4; i++)
-        p.meas_var[i] = pick(c->meas_var, p.meas_var[i]);
-    p.p0 = pick(c->p0, p.p0);
+    override(p.gyr_noise, c->gyr_noise, 3, 1);
+    override(p.meas_var, &c->meas_var, 4, 0);
+    override(&p.p0, &c->p0, 1, 1);
     sd_ekf_init(&f->ekf, &p);
 }
 
@@ -40,16 +41,12 @@ static int ekf_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[3],
 static void ekf_rw_init(fw_filter *f, const sd_proto_config *c)
 {
     sd_ekf_rw_params p;
-    int i;
     sd_ekf_rw_default_params(&p);
-    for (i = 0; i < 3; i++) {
-        p.gyr_noise[i] = pick(c->gyr_noise[i], p.gyr_noise[i]);
-        p.bias_rw[i] = pick(c->bias_rw[i], p.bias_rw[i]);
-    }
-    for (i = 0; i < 4; i++)
-        p.meas_var[i] = pick(c->meas_var, p.meas_var[i]);
-    p.p0 = pick(c->p0, p.p0);
-    p.p0_bias = pick(c->p0_bias, p.p0_bias);
+    override(p.gyr_noise, c->gyr_noise, 3, 1);
+    override(p.bias_rw, c->bias_rw, 3, 1);
+    override(p.meas_var, &c->meas_var, 4, 0);
+    override(&p.p0, &c->p0, 1, 1);
+    override(&p.p0_bias, &c->p0_bias, 1, 1);
     sd_ekf_rw_init(&f->ekf_rw, &p);
 }
 

@@ -86,13 +86,13 @@ uint8_t sen10724_read(struct sen10724_raw *r)
     uint8_t b[6], st = 0;
     if (read_regs(ADXL345_ADDR, ADXL_DATAX0, b, 6)) {
         for (uint8_t i = 0; i < 3; i++)
-            r->acc[i] = (int16_t)((uint16_t)b[2 * i] | ((uint16_t)b[2 * i + 1] << 8));
+            r->c[SEN_ACC + i] = (int16_t)((uint16_t)b[2 * i] | ((uint16_t)b[2 * i + 1] << 8));
     } else {
         st |= SD_ST_ACC_ERR;
     }
     if (read_regs(ITG3200_ADDR, ITG_GYRO_XOUT_H, b, 6)) {
         for (uint8_t i = 0; i < 3; i++)
-            r->gyr[i] = (int16_t)(((uint16_t)b[2 * i] << 8) | b[2 * i + 1]);
+            r->c[SEN_GYR + i] = (int16_t)(((uint16_t)b[2 * i] << 8) | b[2 * i + 1]);
     } else {
         st |= SD_ST_GYR_ERR;
     }
@@ -102,9 +102,9 @@ uint8_t sen10724_read(struct sen10724_raw *r)
         int16_t y = (int16_t)(((uint16_t)b[4] << 8) | b[5]);
         if (x == -4096 || y == -4096 || z == -4096)
             st |= SD_ST_MAG_OVF;
-        r->mag[0] = x;
-        r->mag[1] = y;
-        r->mag[2] = z;
+        r->c[SEN_MAG + 0] = x;
+        r->c[SEN_MAG + 1] = y;
+        r->c[SEN_MAG + 2] = z;
     } else {
         st |= SD_ST_MAG_ERR;
     }

@@ -21,11 +21,14 @@
 #define SEN_CHIP_GYR 0x02
 #define SEN_CHIP_MAG 0x04
 
+// counts, body x, y, z of acc, gyr, mag (the magnetometer already reordered
+// from the chip's X, Z, Y): the order of the protocol's frames
 struct sen10724_raw {
-    int16_t acc[3]; // body x, y, z (counts)
-    int16_t gyr[3];
-    int16_t mag[3]; // already reordered from the chip's X, Z, Y
+    int16_t c[9];
 };
+#define SEN_ACC 0
+#define SEN_GYR 3
+#define SEN_MAG 6
 
 // Checks each chip's identity, sets ranges and output data rates for a
 // sample rate of rate_hz; returns the SEN_CHIP_* bits of the chips found.

@@ -179,11 +179,26 @@ static void wait_tick()
 
 static void put_counts(uint8_t *p, const struct sen10724_raw *r)
 {
-    for (uint8_t i = 0; i < 3; i++) {
-        sd_proto_put_u16(p + 2 * i, (uint16_t)r->acc[i]);
-        sd_proto_put_u16(p + 6 + 2 * i, (uint16_t)r->gyr[i]);
-        sd_proto_put_u16(p + 12 + 2 * i, (uint16_t)r->mag[i]);
+    for (uint8_t i = 0; i < 9; i++)
+        sd_proto_put_u16(p + 2 * i, (uint16_t)r->c[i]);
+}
+
+// counts -> SI in the order acc, gyr, mag (NaN for a failed read); the
+// magnetometer calibrated: m = S (m_raw - offset)
+static const float sen_lsb[3] = {SEN_ACC_LSB, SEN_GYR_LSB, SEN_MAG_LSB};
+static const uint8_t sen_err[3] = {SD_ST_ACC_ERR, SD_ST_GYR_ERR, SD_ST_MAG_ERR | SD_ST_MAG_OVF};
+
+static void to_si(const struct sen10724_raw *r, uint8_t st, sd_real v[9])
+{
+    sd_real m[3];
+    for (uint8_t i = 0; i < 9; i++) {
+        uint8_t s = i / 3;
+        v[i] = (st & sen_err[s]) ? (sd_real)NAN : r->c[i] * sen_lsb[s];
     }
+    for (uint8_t i = 0; i < 3; i++)
+        m[i] = v[SEN_MAG + i] - mag_off[i];
+    for (uint8_t i = 0; i < 3; i++)
+        v[SEN_MAG + i] = mag_S[3 * i] * m[0] + mag_S[3 * i + 1] * m[1] + mag_S[3 * i + 2] * m[2];
 }
 
 void loop()
@@ -205,21 +220,14 @@ void loop()
         return;
     }
 
-    sd_real gyr[3], acc[3], mag[3], m[3], q[4];
-    for (uint8_t i = 0; i < 3; i++) {
-        gyr[i] = (st & SD_ST_GYR_ERR) ? (sd_real)NAN : r.gyr[i] * SEN_GYR_LSB;
-        acc[i] = (st & SD_ST_ACC_ERR) ? (sd_real)NAN : r.acc[i] * SEN_ACC_LSB;
-        m[i] = (st & (SD_ST_MAG_ERR | SD_ST_MAG_OVF)) ? (sd_real)NAN
-                                                      : r.mag[i] * SEN_MAG_LSB - mag_off[i];
-    }
-    for (uint8_t i = 0; i < 3; i++)
-        mag[i] = mag_S[3 * i] * m[0] + mag_S[3 * i + 1] * m[1] + mag_S[3 * i + 2] * m[2];
+    sd_real v[9], q[4];
+    to_si(&r, st, v);
     sd_real dt = have_prev ? (sd_real)(t_us - t_prev) * SD_C(1e-6) : SD_C(0.0);
     t_prev = t_us;
     have_prev = true;
 
     uint32_t c0 = micros();
-    int fl = mode->step(&filt, &ref, gyr, acc, mag, dt, q);
+    int fl = mode->step(&filt, &ref, v + SEN_GYR, v + SEN_ACC, v + SEN_MAG, dt, q);
     uint32_t busy = micros() - c0;
 
     pl[0] = st;

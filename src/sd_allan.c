@@ -86,11 +86,11 @@ static double sumsq(const double *x0, const double *x1, const double *x2, size_t
         acc[j] = 0.0;
     for (; r + SD_ALLAN_LANES <= n; r += SD_ALLAN_LANES)
         for (j = 0; j < SD_ALLAN_LANES; j++) {
-            d = ((x0[r + j] - x1[r + j]) - (x1[r + j] - x2[r + j])) + corr;
+            d = (x0[r + j] + x2[r + j]) - 2.0 * x1[r + j] + corr; /* 3 loads, 2 FMAs */
             acc[j] += d * d;
         }
     for (j = 0; r < n; r++, j++) {
-        d = ((x0[r] - x1[r]) - (x1[r] - x2[r])) + corr;
+        d = (x0[r] + x2[r]) - 2.0 * x1[r] + corr;
         acc[j] += d * d;
     }
     for (j = 0; j < SD_ALLAN_LANES; j++)

@@ -7,6 +7,7 @@
 #include <nanobind/stl/tuple.h>
 
 #include <cstdint>
+#include <memory>
 #include <thread>
 #include <vector>
 
@@ -20,12 +21,15 @@ using InF64 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::c
 
 struct Group {
     size_t c0, nc;
-    std::vector<double> mem;
+    std::unique_ptr<double[]> mem; // zeroed by sd_allan_init
+    size_t len;
     sd_allan a;
 };
 
 class Engine {
   public:
+    Engine(const Engine &) = delete;
+    Engine &operator=(const Engine &) = delete;
     Engine(size_t channels, std::vector<size_t> m, size_t block, size_t fine_max, size_t batch,
            size_t threads)
         : channels_(channels), m_(std::move(m))
@@ -35,7 +39,7 @@ class Engine {
         size_t g = threads < 1 ? 1 : (threads > channels ? channels : threads);
         for (size_t i = 0; i < g; i++) {
             size_t c0 = channels * i / g, c1 = channels * (i + 1) / g;
-            groups_.push_back(Group{c0, c1 - c0, {}, {}});
+            groups_.push_back(Group{c0, c1 - c0, nullptr, 0, {}});
         }
         for (auto &gr : groups_) {
             sd_allan_config cfg{gr.nc, m_.size(), m_.data(), block, fine_max, batch};
@@ -43,8 +47,9 @@ class Engine {
             if (need == 0)
                 throw std::invalid_argument(
                     "allan: cluster sizes must ascend and those above fine_max be multiples of the block");
-            gr.mem.assign(need, 0.0);
-            if (sd_allan_init(&gr.a, &cfg, gr.mem.data(), gr.mem.size()) != SD_OK)
+            gr.mem.reset(new double[need]);
+            gr.len = need;
+            if (sd_allan_init(&gr.a, &cfg, gr.mem.get(), gr.len) != SD_OK)
                 throw std::invalid_argument("allan: init failed");
         }
     }
@@ -108,7 +113,7 @@ class Engine {
     {
         size_t b = 0;
         for (const auto &gr : groups_)
-            b += gr.mem.size() * sizeof(double);
+            b += gr.len * sizeof(double);
         return b;
     }
 

@@ -27,7 +27,7 @@ from ..errors import InputError
 ONE_SIGMA = float(special.erf(1 / np.sqrt(2)))  # 0.6827
 BLOCK = 2048           # rows per engine block (also the stride of coarse clusters)
 BATCH = 8              # blocks folded at once (cache reuse between clusters)
-DEFAULT_MEMORY = 160 * 2**20  # engine bytes: keeps a whole run well under 256 MB
+DEFAULT_MEMORY = 96 * 2**20  # engine bytes: keeps a whole run (Python, numpy, scipy) under 256 MB
 UNKNOWN_LENGTH_MAX_M = 2**27  # longest cluster planned for streams of unknown length
 
 

@@ -46,7 +46,7 @@ def add_parser(sub):
                    "mag; 6 = gyr, acc; 3 = gyr)")
     p.add_argument("--scale", help="factor(s) from raw values to SI units (e.g. i16 counts)")
     p.add_argument("--terms", default="Q,N,B,K,R", help="noise terms to fit (default Q,N,B,K,R)")
-    p.add_argument("--memory", type=float, default=160, help="engine memory budget in MB (default 160)")
+    p.add_argument("--memory", type=float, default=96, help="engine memory budget in MB (default 96)")
     p.add_argument("--threads", type=int, default=1, help="threads (channel groups) for the engine")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -1,0 +1,137 @@
+"""Allan deviation benchmark: the C engine against allantools.oadev on the
+paper's 720,000 x 9 array (octave and 20 per decade), then the streaming
+cases: 24 h and 100 h at 1 kHz on 6 channels fed as raw f32 on stdin of
+`strapdown allan` (throughput and peak memory of that process).
+
+    .venv/bin/python bench/bench_allan.py [--quick] [--skip-100h]
+"""
+from __future__ import annotations
+
+import argparse
+import platform
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from strapdown.analysis.allan import allan_deviation, tau_grid
+
+FS = 50.0
+
+
+def paper_array(n=720000, seed=0):
+    """Static-IMU-like data: white + random walk, offsets of gravity and field."""
+    rng = np.random.default_rng(seed)
+    sig = np.array([1.1e-3] * 3 + [3e-2] * 3 + [0.2] * 3)
+    off = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -9.81, 20.0, 0.0, 45.0])
+    y = rng.standard_normal((n, 9)) * sig + off
+    y += np.cumsum(rng.standard_normal((n, 9)) * sig * 1e-3, axis=0)
+    return y
+
+
+def best(f, reps):
+    t = []
+    out = None
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        out = f()
+        t.append(time.perf_counter() - t0)
+    return min(t), out
+
+
+def versus_allantools(reps):
+    import allantools
+    y = paper_array()
+    n = len(y)
+    rows = []
+    for grid in ("octave", 20):
+        m = tau_grid(n, FS, grid)
+        taus = m / FS
+        t_at, ref = best(lambda: [allantools.oadev(y[:, c], rate=FS, data_type="freq", taus=taus)
+                                  for c in range(9)], reps)
+        t1, r1 = best(lambda: allan_deviation(y, FS, taus=grid), reps)
+        t2, r2 = best(lambda: allan_deviation(y, FS, taus=grid, threads=2), reps)
+        rel = max(float(np.max(np.abs(r1.adev[:, c] / ref[c][1] - 1))) for c in range(9))
+        rel = max(rel, max(float(np.max(np.abs(r2.adev[:, c] / ref[c][1] - 1))) for c in range(9)))
+        rows.append((str(grid), len(taus), t_at, t1, t2, rel))
+    print(f"\n720,000 x 9 array at 50 Hz, tau up to (N-1)/2 (best of {reps})")
+    print(f"{'grid':<8}{'taus':>6}{'allantools s':>14}{'ours 1 thr s':>14}{'ours 2 thr s':>14}"
+          f"{'ratio 1 thr':>13}{'ratio 2 thr':>13}{'max rel diff':>14}")
+    for g, k, ta, t1, t2, rel in rows:
+        print(f"{g:<8}{k:>6}{ta:>14.3f}{t1:>14.3f}{t2:>14.3f}{ta / t1:>12.1f}x{ta / t2:>12.1f}x{rel:>14.1e}")
+    return rows
+
+
+def stream_case(hours, rate=1000, channels=6, chunk=1 << 16, seed=1):
+    """Generates raw f32 rows here and pipes them to `strapdown allan -` (a child):
+    its wall time, rows/s and peak RSS. Nothing is written to disk."""
+    n = int(hours * 3600 * rate)
+    # /usr/bin/time reports the child's own peak RSS (ru_maxrss of a forked child would
+    # include the pages it inherited from this process before exec)
+    cmd = ["/usr/bin/time", "-f", "maxrss_kb=%M", sys.executable, "-m", "strapdown.cli.main", "allan", "-", "--format", "f32le", "--channels",
+           str(channels), "--rate", str(rate), "--no-progress"]
+    rng = np.random.default_rng(seed)
+    block = (rng.standard_normal((chunk, channels)) * 1e-3).astype("<f4")
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    sent = 0
+    walk = np.zeros(channels, np.float32)
+    while sent < n:
+        k = min(chunk, n - sent)
+        # fresh white noise is costly to draw at this rate: rotate one block and add a
+        # random walk and a new random sign per chunk, so no two chunks repeat
+        x = np.roll(block[:k], int(rng.integers(0, k)), axis=0) * rng.choice([-1, 1], channels)
+        walk += rng.standard_normal(channels).astype(np.float32) * 1e-5
+        p.stdin.write((x + walk).astype("<f4").tobytes())
+        sent += k
+    p.stdin.close()
+    out, err = p.stdout.read(), p.stderr.read()
+    p.wait()
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise RuntimeError(err.decode())
+    peak = float(err.decode().rsplit("maxrss_kb=", 1)[1].split()[0]) / 1024  # MB
+    line = out.decode().splitlines()[0]
+    return n, wall, peak, line
+
+
+def engine_throughput(hours=2, rate=1000, channels=6):
+    """In-process engine only (data already in memory, octave taus to (N-1)/2)."""
+    from strapdown.analysis.allan import AllanStream
+    n = int(hours * 3600 * rate)
+    rng = np.random.default_rng(2)
+    chunk = (rng.standard_normal((1 << 20, channels)) * 1e-3)
+    s = AllanStream(channels, rate, n=n)
+    t0 = time.perf_counter()
+    done = 0
+    while done < n:
+        k = min(len(chunk), n - done)
+        s.push(chunk[:k])
+        done += k
+    s.result()
+    return n, time.perf_counter() - t0, len(s.m), s.mem_bytes / 2**20
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="1 repetition, short streams")
+    ap.add_argument("--skip-100h", action="store_true")
+    a = ap.parse_args()
+    import allantools
+    print(f"host: {platform.processor() or platform.machine()}, python {platform.python_version()}, "
+          f"numpy {np.__version__}, allantools {allantools.__version__}")
+    versus_allantools(1 if a.quick else 3)
+    n, dt, taus, mb = engine_throughput(0.2 if a.quick else 2)
+    print(f"\nengine alone, 6 channels, {taus} octave taus: {n:,} rows in {dt:.2f} s = "
+          f"{n / dt / 1e6:.2f} M rows/s ({n * 6 / dt / 1e6:.1f} M values/s), engine memory {mb:.0f} MB")
+    cases = [0.1] if a.quick else [24] + ([] if a.skip_100h else [100])
+    print("\nstream: raw f32 on stdin of `strapdown allan - --format f32le --channels 6 --rate 1000`")
+    print(f"{'hours':>6}{'rows':>14}{'wall s':>9}{'M rows/s':>10}{'peak RSS MB':>13}  result")
+    for h in cases:
+        n, wall, peak, line = stream_case(h)
+        print(f"{h:>6g}{n:>14,}{wall:>9.1f}{n / wall / 1e6:>10.2f}{peak:>13.0f}  {line}")
+
+
+if __name__ == "__main__":
+    main()

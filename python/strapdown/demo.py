@@ -1,9 +1,12 @@
 """The paper's experiment on simulated data (`strapdown demo`, `make demo`).
 
-The paper's test motion (level and north, yaw 90, pitch 45, roll 45 and back)
-with the paper's sensors, every filter run on it, errors against truth, and
-figures like the paper's Fig. 3 and 4. A second run adds a constant gyro bias,
-where the augmented filter's random-walk states pay off.
+1. Noise characterisation (paper 4.1): a static recording of the paper's
+   sensors, its Allan deviation and identified noise terms (Tables 1-2, Fig. 2).
+2. Attitude (paper 4.2): the paper's test motion (level and north, yaw 90,
+   pitch 45, roll 45 and back), every filter with the paper's tuning and with
+   the covariances identified in step 1, errors against truth, and figures
+   like Fig. 3 and 4. A second run adds a constant gyro bias, where the
+   augmented filter's random-walk states pay off.
 """
 from __future__ import annotations
 
@@ -27,13 +30,38 @@ SCENARIOS = {
 }
 
 
-def run_scenario(name: str, outdir: Path, seed: int = 1, rate: float = 40.0) -> list[dict]:
+def characterise(outdir: Path, seed: int, duration: str = "1h", rate: float = 50.0) -> dict:
+    """Static recording -> Allan deviation -> identified noise (allan.json, allan.png)."""
+    from .analysis import noise as nz
+    from .analysis.allan import allan_deviation
+    rec = simulate("static", rate=rate, duration=duration, seed=seed + 100)
+    cols = ["gyr_x", "gyr_y", "gyr_z", "acc_x", "acc_y", "acc_z", "mag_x", "mag_y", "mag_z"]
+    res = allan_deviation(np.hstack([rec.gyr, rec.acc, rec.mag]), rate, columns=cols)
+    noise = nz.identify(res)
+    noise["source"] = f"simulated static recording, {duration} at {rate:g} Hz"
+    nz.save_noise(noise, outdir / "allan.json")
+    nz.plot(nz.refined_intervals(res, noise), noise, outdir / "allan.png")
+    (outdir / "allan.txt").write_text(nz.table(noise) + "\n")
+    return noise
+
+
+def run_scenario(name: str, outdir: Path, seed: int = 1, rate: float = 40.0,
+                 noise: dict | None = None) -> list[dict]:
     desc, extra = SCENARIOS[name]
     rec = simulate("paper", rate=rate, seed=seed, **extra)
     write_csv(rec, outdir / f"{name}_sim.csv")
     inp, _ = attitude.prepare(rec.gyr, rec.acc, rec.mag, t=rec.t, frame=rec.frame,
                               mag_ref=rec.meta["mag_ref_ned"])
     results = attitude.run(inp)
+    if noise is not None:  # the paper's loop closed: covariances from the Allan analysis
+        from .analysis.noise import filter_params
+        g = 9.80665
+        p = filter_params(noise, rate, inp.acc_ref.astype(float) * g, inp.mag_ref.astype(float),
+                          rec.frame)
+        for fname in ("ekf", "ekf_rw"):
+            r = attitude.run(inp, [fname], {fname: p})[fname]
+            r.name = f"{fname}_allan"
+            results[r.name] = r
     # the paper's Fig. 3 integrates the gyro from zero, not from TRIAD
     zero = attitude.run(inp, ["gyro"], {"gyro": {"q0": "zero"}})["gyro"]
     zero.name = "gyro_zero"
@@ -62,11 +90,14 @@ def format_table(rows: list[dict]) -> str:
 def run_demo(outdir: str | Path = "results", seed: int = 1) -> list[dict]:
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
+    noise = characterise(out, seed)
     rows = []
     for name in SCENARIOS:
-        rows += run_scenario(name, out, seed=seed)
+        rows += run_scenario(name, out, seed=seed, noise=noise)
     (out / "errors.json").write_text(json.dumps(rows, indent=2))
     (out / "errors.md").write_text("# Error of each filter against the simulated truth\n\n" +
                                    "\n".join(f"- `{k}`: {v[0]}" for k, v in SCENARIOS.items()) +
+                                   "\n- `*_allan`: the filter with process and measurement noise "
+                                   "from the Allan analysis of a static recording (allan.json)" +
                                    "\n\n" + format_table(rows) + "\n")
     return rows

@@ -34,7 +34,7 @@ def _mag_ref(args):
             raise InputError("--lat and --lon go together")
         from ..calibration.field import reference_field
         f = reference_field(args.lat, args.lon, args.alt, args.date, model=args.model)
-        return np.array([f.north, f.east, f.down], float)
+        return f.ned_uT
     return None
 
 
@@ -51,8 +51,13 @@ def attitude_inputs(rec, args):
     params = {}
     if args.noise:
         from ..analysis import noise
+        # the Monte Carlo through TRIAD needs the references in the sensors' units:
+        # g for the accelerometer, the measured field strength for the magnetometer
+        mag_norm = float(np.nanmedian(np.linalg.norm(mag, axis=1)))
+        mag_ref_frame = inp.mag_ref.astype(float)
         p = noise.filter_params(noise.load_noise(args.noise), rec.rate,
-                                inp.acc_ref.astype(float), inp.mag_ref.astype(float), frame)
+                                inp.acc_ref.astype(float) * 9.80665,
+                                mag_ref_frame / np.linalg.norm(mag_ref_frame) * mag_norm, frame)
         params = {"ekf": p, "ekf_rw": p}
         info["noise_params"] = p
     return inp, info, params

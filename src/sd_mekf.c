@@ -64,6 +64,7 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
         f->P[i] = SD_C(0.0);
     f->rest_t = SD_C(0.0);
     f->rest = 0;
+    f->rest_axis = 0;
     f->mh_ref = f->mv_ref = f->mh_lp = f->mv_lp = SD_C(0.0);
     f->mh_cand = f->mv_cand = f->cand_t = SD_C(0.0);
     f->have_mref = 0;
@@ -108,7 +109,7 @@ static int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[
 /* Scalar update with H = e_j, optimal gain: dx += K nu, P -= p p^T / s. */
 static void update_scalar(sd_real P[36], sd_real dx[6], int j, sd_real nu, sd_real r)
 {
-    sd_real p[6], s, k;
+    sd_real p[6], pk[6], s, k;
     int a, b;
     for (a = 0; a < 6; a++)
         p[a] = P[IX(a, j)];
@@ -116,51 +117,54 @@ static void update_scalar(sd_real P[36], sd_real dx[6], int j, sd_real nu, sd_re
     if (!(s > SD_C(0.0)))
         return;
     k = SD_C(1.0) / s;
-    for (a = 0; a < 6; a++)
-        dx[a] += p[a] * k * nu;
+    for (a = 0; a < 6; a++) {
+        pk[a] = p[a] * k; /* the gain */
+        dx[a] += pk[a] * nu;
+    }
     for (a = 0; a < 6; a++)
         for (b = a; b < 6; b++) {
-            sd_real v = P[IX(a, b)] - p[a] * p[b] * k;
+            sd_real v = P[IX(a, b)] - pk[a] * p[b];
             P[IX(a, b)] = v;
             P[IX(b, a)] = v;
         }
 }
 
-/* Heading update, H = e_3, with the tilt gains forced to zero. For a
- * non-optimal K the Joseph form P' = (I-KH)P(I-KH)^T + K r K^T is needed:
- * P'_ab = P_ab - K_a p_b - p_a K_b + (p_j + r) K_a K_b, p = P e_j. */
+/* Heading update, H = e_3, with a gain on the heading state only
+ * (K = e_3 p_3 / s): tilt and bias gains are forced to zero, so the
+ * magnetometer can change neither. For such a non-optimal gain the Joseph
+ * form P' = (I-KH)P(I-KH)^T + K r K^T is the consistent update; expanded for
+ * this K it changes row and column 3 only: P'_3b = P_3b - p_3 p_b / s. */
 static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
 {
-    sd_real p[6], K[6], s;
-    int a, b;
-    for (a = 0; a < 6; a++)
-        p[a] = P[IX(a, 2)];
+    sd_real p[6], s, k;
+    int b;
+    for (b = 0; b < 6; b++)
+        p[b] = P[IX(2, b)];
     s = p[2] + r;
     if (!(s > SD_C(0.0)))
         return;
-    K[0] = K[1] = SD_C(0.0);
-    for (a = 2; a < 6; a++)
-        K[a] = a == 2 ? p[a] / s : SD_C(0.0);
-    for (a = 2; a < 6; a++)
-        dx[a] += K[a] * nu;
-    for (a = 0; a < 6; a++)
-        for (b = a; b < 6; b++) {
-            sd_real v = P[IX(a, b)] - K[a] * p[b] - p[a] * K[b] + s * K[a] * K[b];
-            P[IX(a, b)] = v;
-            P[IX(b, a)] = v;
-        }
+    k = p[2] / s;
+    dx[2] += k * nu;
+    for (b = 0; b < 6; b++) {
+        sd_real v = P[IX(2, b)] - k * p[b];
+        P[IX(2, b)] = v;
+        P[IX(b, 2)] = v;
+    }
 }
 
-static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt)
+static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
 {
     /* Global error: dtheta' = -R db - R n_g. Phi = [[I, -R dt], [0, I]].
      * Ptt' = Ptt - dt (C + C^T) + dt^2 A R^T + Qt,  C = R Pbt, A = R Pbb
      * Ptb' = Ptb - dt A,  Pbb' = Pbb + Qb. */
-    sd_real w[3], R[9], A[9], C[9], wn2, qt, qb;
+    sd_real w[3], A[9], C[9], wn2, qt, qb;
     sd_real *P = f->P;
     int i, j, k;
     for (i = 0; i < 3; i++)
         w[i] = gyr[i] - f->b[i];
+    /* R at the end of the step (O(w dt) from the start: immaterial for P),
+     * reused by the updates */
+    sd_kin_step(f->q, w, dt);
     sd_quat_to_dcm(f->q, R);
     for (i = 0; i < 3; i++)
         for (j = 0; j < 3; j++) {
@@ -196,7 +200,6 @@ static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt)
         }
     for (i = 3; i < 6; i++)
         P[IX(i, i)] += qb;
-    sd_kin_step(f->q, w, dt);
 }
 
 static void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
@@ -315,6 +318,7 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
         f->acc_n1[i] = SD_C(0.0);
     f->rest_t = SD_C(0.0);
     f->rest = 0;
+    f->rest_axis = 0;
     f->have_mref = 0;
     f->initialized = 1;
 }
@@ -365,55 +369,54 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
     if (gyr_ok) {
         if (acc_ok)
             rest_detect(f, gyr, acc, dt);
-        predict(f, gyr, dt);
+        predict(f, gyr, dt, R);
     } else {
         flags |= SD_FLAG_BAD_GYRO;
         f->rest = 0;
         f->rest_t = SD_C(0.0);
+        sd_quat_to_dcm(f->q, R);
     }
     if (!acc_ok || !mag_ok)
         flags |= SD_FLAG_NO_MEAS;
-    if (acc_ok || mag_ok)
-        sd_quat_to_dcm(f->q, R);
 
     if (acc_ok) {
         /* The specific force is low-passed in the navigation frame: motion
          * acceleration integrates to a bounded velocity, so its mean over
          * acc_lp_tau is small while gravity stays. u = a_lp / |a_lp| =
          * up e_z + up e_z x dtheta: u_y = up dth_x, u_x = -up dth_y. */
-        sd_real an[3], n, ux, uy, dev, g2 = p->gravity * p->gravity, r;
-        sd_real al = dt, w0 = SD_C(1.41421356) / p->acc_lp_tau;
+        sd_real an[3], n, dev, r, g2dt = p->gravity * p->gravity * dt;
+        sd_real w0 = SD_C(1.41421356) / p->acc_lp_tau, c2 = SD_C(2.0) * p->acc_lp_zeta * w0;
         for (i = 0; i < 3; i++) {
             an[i] = R[i * 3] * acc[0] + R[i * 3 + 1] * acc[1] + R[i * 3 + 2] * acc[2];
-            /* 2nd-order Butterworth, w0 = sqrt(2)/tau, semi-implicit Euler */
-            f->acc_n1[i] += al * (w0 * w0 * (an[i] - f->acc_n[i]) - SD_C(2.0) * p->acc_lp_zeta * w0 * f->acc_n1[i]);
-            f->acc_n[i] += al * f->acc_n1[i];
+            /* 2nd-order low-pass x'' = w0^2 (a - x) - 2 zeta w0 x',
+             * semi-implicit Euler (stable for any dt < 1/w0) */
+            f->acc_n1[i] += dt * (w0 * w0 * (an[i] - f->acc_n[i]) - c2 * f->acc_n1[i]);
+            f->acc_n[i] += dt * f->acc_n1[i];
         }
         if (f->rest) {
-            /* at rest there is no motion acceleration: the sensor's own
-             * noise is all, and the raw sample has no low-pass lag */
-            n = SD_SQRT(an[0] * an[0] + an[1] * an[1] + an[2] * an[2]);
-            ux = an[0] / n;
-            uy = an[1] / n;
-            r = p->acc_noise * p->acc_noise / (dt * g2);
-            /* restart the low-pass on the current gravity: what it still held
-             * from before the rest was seen with the uncorrected attitude */
+            /* at rest there is no motion acceleration: the sensor's own noise
+             * is all; the low-pass restarts on the current gravity (what it
+             * held from before the rest was seen with the uncorrected attitude) */
             for (i = 0; i < 3; i++) {
                 f->acc_n[i] = an[i];
                 f->acc_n1[i] = SD_C(0.0);
             }
+            r = p->acc_noise * p->acc_noise / g2dt;
         } else {
-            n = SD_SQRT(f->acc_n[0] * f->acc_n[0] + f->acc_n[1] * f->acc_n[1] +
-                        f->acc_n[2] * f->acc_n[2]);
-            ux = f->acc_n[0] / n;
-            uy = f->acc_n[1] / n;
+            r = SD_C(0.0); /* set below, once |a_lp| is known */
+        }
+        n = SD_SQRT(f->acc_n[0] * f->acc_n[0] + f->acc_n[1] * f->acc_n[1] +
+                    f->acc_n[2] * f->acc_n[2]);
+        if (!f->rest) {
+            /* the residual motion acceleration, at least | |a_lp| - g |, as
+             * white noise of density 2 acc_tau sigma^2 */
             dev = n - p->gravity;
-            r = SD_C(2.0) * p->acc_tau *
-                (p->acc_dist * p->acc_dist + dev * dev) / (dt * g2);
+            r = SD_C(2.0) * p->acc_tau * (p->acc_dist * p->acc_dist + dev * dev) / g2dt;
         }
         if (n > SD_EPS) {
-            update_scalar(f->P, dx, 0, f->up * uy - dx[0], r);
-            update_scalar(f->P, dx, 1, -f->up * ux - dx[1], r);
+            n = SD_C(1.0) / n;
+            update_scalar(f->P, dx, 0, f->up * f->acc_n[1] * n - dx[0], r);
+            update_scalar(f->P, dx, 1, -f->up * f->acc_n[0] * n - dx[1], r);
         }
     }
 
@@ -434,10 +437,14 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
     }
 
     if (f->rest && gyr_ok) {
-        /* at rest the gyro measures its bias: z = gyr = b + n, r = N^2 / dt */
+        /* at rest the gyro measures its bias: z = gyr = b + n, r = N^2 / dt.
+         * One axis per sample, in turn: a rest lasts hundreds of samples, and
+         * one scalar update instead of three keeps the step in the Uno's
+         * cycle budget. */
         sd_real r = p->gyr_noise * p->gyr_noise / dt;
-        for (i = 0; i < 3; i++)
-            update_scalar(f->P, dx, 3 + i, gyr[i] - f->b[i] - dx[3 + i], r);
+        i = f->rest_axis;
+        update_scalar(f->P, dx, 3 + i, gyr[i] - f->b[i] - dx[3 + i], r);
+        f->rest_axis = i == 2 ? 0 : i + 1;
     }
 
     /* inject: q <- exp(dtheta / 2) (x) q, b <- b + db */

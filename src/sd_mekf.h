@@ -4,14 +4,18 @@
  * Error state: dx = [dtheta (3, navigation frame), db (3)], 6x6 covariance,
  * true q = exp(dtheta/2) (x) q. In the navigation frame dtheta_x, dtheta_y
  * are tilt and dtheta_z is heading, so the two measurements are decoupled:
- *   - accelerometer: two scalar tilt updates (H = e1, e2);
- *   - magnetometer: one scalar heading update (H = e3) whose gain on the
- *     tilt states is forced to zero, so a disturbed field can never tilt
- *     the estimate (Joseph form keeps P consistent for that gain);
- *   - at rest: three scalar bias updates from the raw gyro (H = e4..e6).
- * Measurement variances adapt: | |acc| - g | inflates the tilt variance;
+ *   - accelerometer: the specific force low-passed in the navigation frame
+ *     (motion acceleration averages out, gravity stays), two scalar tilt
+ *     updates (H = e1, e2);
+ *   - magnetometer: one scalar heading update (H = e3) whose gain is on the
+ *     heading state only, so a disturbed field can change neither tilt nor
+ *     bias (Joseph form keeps P consistent for that gain);
+ *   - at rest: a scalar bias update from the raw gyro (H = e4..e6, one axis
+ *     per sample).
+ * Measurement variances adapt: | |a_lp| - g | inflates the tilt variance;
  * the magnetic field's deviation from a learned reference (horizontal and
- * vertical components) inflates the heading variance or rejects it.
+ * vertical components, i.e. norm and dip) inflates the heading variance or
+ * rejects the sample. The output is propagated over the sensor latency.
  * Every update is scalar: no matrix inverse (cheap on the ATmega328P). */
 #ifndef SD_MEKF_H
 #define SD_MEKF_H
@@ -31,14 +35,16 @@ typedef struct {
     sd_real gyr_scale;  /* scale-factor/misalignment error (fraction): rate noise s |w| */
     sd_real bias_rw;    /* bias random-walk density K, rad/s/sqrt(s) */
     sd_real bias_init;  /* initial bias standard deviation, rad/s */
-    /* accelerometer: gravity g plus motion acceleration (std acc_dist,
-     * correlation time acc_tau), seen as white noise of density
-     * 2 acc_dist^2 acc_tau (m/s^2)^2/Hz */
+    /* accelerometer: gravity g plus motion acceleration. The specific force
+     * is low-passed in the navigation frame (2nd order, acc_lp_tau, damping
+     * acc_lp_zeta); what motion acceleration is left (std acc_dist, at least
+     * | |a_lp| - g |, correlation time acc_tau) is seen as white noise of
+     * density 2 acc_tau acc_dist^2 (m/s^2)^2/Hz. At rest: acc_noise only. */
     sd_real gravity;    /* m/s^2 */
-    sd_real acc_noise;  /* sensor white-noise density, m/s^2/sqrt(Hz) (at rest) */
+    sd_real acc_noise;  /* sensor white-noise density, m/s^2/sqrt(Hz) */
     sd_real acc_dist;   /* m/s^2 */
     sd_real acc_tau;    /* s */
-    sd_real acc_lp_tau; /* s, low-pass of the specific force in the navigation frame */
+    sd_real acc_lp_tau; /* s */
     sd_real acc_lp_zeta;
     /* magnetometer: heading noise from field deviations of std mag_dist
      * (fraction of the field) with correlation time mag_tau */
@@ -73,7 +79,7 @@ typedef struct {
     sd_real gyr_lp[3], acc_lp[3];
     sd_real acc_n1[3], acc_n[3]; /* specific force low-passed twice, navigation frame */
     sd_real rest_t;
-    int rest;
+    int rest, rest_axis;
     /* magnetic reference, as (horizontal, vertical) components */
     sd_real mh_ref, mv_ref, mh_lp, mv_lp;
     sd_real mh_cand, mv_cand, cand_t;

@@ -7,7 +7,18 @@
 .PHONY: firmware firmware-arduino-builder hil-harness firmware-report
 
 AVR_CORE_DIR ?= /usr/share/arduino/hardware/arduino/avr
-FW_DIR := build/firmware
+# Variants (each in its own directory): default = ekf + ekf_rw (the paper's
+# two filters); FW_VARIANT=ekf or ekf_rw = that filter alone; FW_VARIANT=mekf =
+# issue 6's filter alone (with the two EKFs it does not fit the 32 KB flash).
+FW_VARIANT ?=
+ifeq ($(FW_VARIANT),mekf)
+FW_DEFS := -DFW_WITH_MEKF -DFW_NO_EKF -DFW_NO_EKF_RW
+else ifeq ($(FW_VARIANT),ekf)
+FW_DEFS := -DFW_NO_EKF_RW
+else ifeq ($(FW_VARIANT),ekf_rw)
+FW_DEFS := -DFW_NO_EKF
+endif
+FW_DIR := build/firmware$(if $(FW_VARIANT),-$(FW_VARIANT))
 FW_SKETCH := examples/strapdown_imu
 FW_ELF := $(FW_DIR)/strapdown_imu.elf
 FW_BENCH := $(FW_DIR)/bench.elf
@@ -15,7 +26,6 @@ HIL_SIM := $(FW_DIR)/hil_sim
 
 AVR_CC := avr-gcc
 AVR_CXX := avr-g++
-FW_DEFS ?=
 AVR_ARCH := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR $(FW_DEFS)
 # -mcall-prologues: shared register save/restore, -1.4 KB flash for +0.2 % cycles
 AVR_OPT := -Os -g -ffunction-sections -fdata-sections -flto -mcall-prologues
@@ -96,6 +106,15 @@ $(FW_BENCH): sim/hil/bench_main.c sim/hil/bench_ids.h $(FW_SKETCH)/modes.c $(COR
 		-Isrc -I$(FW_SKETCH) -Isim/hil -Wl,--gc-sections -o $@ \
 		sim/hil/bench_main.c $(FW_SKETCH)/modes.c $(CORE_SRC) -lm
 
+# the same bench for the mekf mode alone (issue 6's filter; it does not fit
+# the flash together with the two EKFs)
+FW_BENCH_MEKF := $(FW_DIR)/bench_mekf.elf
+$(FW_BENCH_MEKF): sim/hil/bench_main.c sim/hil/bench_ids.h $(FW_SKETCH)/modes.c $(CORE_SRC) $(CORE_HDR)
+	@mkdir -p $(FW_DIR)
+	$(AVR_CC) $(AVR_ARCH) $(AVR_OPT) -DBENCH_MEKF -DFW_WITH_MEKF -DFW_NO_EKF -DFW_NO_EKF_RW \
+		-Wall -Wextra -std=c99 -Isrc -I$(FW_SKETCH) -Isim/hil -Wl,--gc-sections -o $@ \
+		sim/hil/bench_main.c $(FW_SKETCH)/modes.c $(CORE_SRC) -lm
+
 HIL_SRC := $(wildcard sim/hil/*.c)
 HIL_SRC := $(filter-out sim/hil/bench_main.c,$(HIL_SRC))
 $(HIL_SIM): $(HIL_SRC) $(wildcard sim/hil/*.h) src/sd_protocol.c src/sd_protocol.h
@@ -103,9 +122,10 @@ $(HIL_SIM): $(HIL_SRC) $(wildcard sim/hil/*.h) src/sd_protocol.c src/sd_protocol
 	$(CC) -std=gnu99 -O2 -g -Wall -Wextra -Isrc $(shell pkg-config --cflags simavr) -o $@ \
 		$(HIL_SRC) src/sd_protocol.c $(shell pkg-config --libs simavr) -lelf -lm
 
-hil-harness: $(HIL_SIM) $(FW_BENCH)
+hil-harness: $(HIL_SIM)
 
-firmware-report: $(FW_ELF) $(FW_BENCH) $(HIL_SIM)
+firmware-report: $(FW_ELF) $(FW_BENCH) $(FW_BENCH_MEKF) $(HIL_SIM)
 	$(HIL_SIM) --bench $(FW_BENCH) > $(FW_DIR)/bench_cycles.json
+	$(HIL_SIM) --bench $(FW_BENCH_MEKF) > $(FW_DIR)/bench_cycles_mekf.json
 	python3 sim/hil/report.py --elf $(FW_ELF) --cycles $(FW_DIR)/bench_cycles.json \
-		-o $(FW_DIR)/report.json
+		--cycles $(FW_DIR)/bench_cycles_mekf.json -o $(FW_DIR)/report.json

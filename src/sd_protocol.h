@@ -38,7 +38,7 @@ enum sd_proto_type {
 #define SD_PL_EST 41
 
 /* estimation modes (protocol ids; the firmware's mode table maps them) */
-enum sd_proto_mode { SD_MODE_RAW = 0, SD_MODE_EKF = 1, SD_MODE_EKF_RW = 2 };
+enum sd_proto_mode { SD_MODE_RAW = 0, SD_MODE_EKF = 1, SD_MODE_EKF_RW = 2, SD_MODE_MEKF = 3 };
 
 /* where the board's configuration came from (CONFIG_ACK) */
 enum sd_proto_cfg_src { SD_CFG_DEFAULT = 0, SD_CFG_FRAME = 1, SD_CFG_EEPROM = 2 };

@@ -1,5 +1,6 @@
 #include "modes.h"
 
+#if !defined(FW_NO_EKF) || !defined(FW_NO_EKF_RW)
 /* configuration values > 0 replace the core's defaults */
 static void override(sd_real *dst, const float *src, uint8_t n, uint8_t stride)
 {
@@ -8,6 +9,7 @@ static void override(sd_real *dst, const float *src, uint8_t n, uint8_t stride)
         if (src[i * stride] > 0.0f)
             dst[i] = (sd_real)src[i * stride];
 }
+#endif
 
 static void set_q(const sd_real *src, int ok, sd_real q[4])
 {
@@ -59,6 +61,30 @@ static int ekf_rw_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[
 }
 #endif
 
+#ifdef FW_WITH_MEKF
+/* the multiplicative EKF (issue 6) with its own defaults; it takes the
+ * reference field's horizontal direction as north and learns norm and dip */
+static void mekf_init(fw_filter *f, const sd_proto_config *c)
+{
+    sd_mekf_params p;
+    sd_real m[3];
+    uint8_t i;
+    sd_mekf_default_params(&p);
+    for (i = 0; i < 3; i++)
+        m[i] = (sd_real)c->mag_ref[i];
+    sd_mekf_init(&f->mekf, &p, m, c->frame ? 1 : -1);
+}
+
+static int mekf_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[3],
+                     const sd_real acc[3], const sd_real mag[3], sd_real dt, sd_real q[4])
+{
+    int fl = sd_mekf_step(&f->mekf, gyr, acc, mag, dt);
+    (void)ref;
+    set_q(f->mekf.q_out, f->mekf.initialized, q); /* the latency-compensated output */
+    return fl;
+}
+#endif
+
 /* FW_NO_EKF / FW_NO_EKF_RW (e.g. make firmware FW_DEFS=-DFW_NO_EKF_RW) leave a
  * filter out of a flash-tight build; the HELLO's mode mask tells the PC. */
 const fw_mode fw_modes[] = {
@@ -67,6 +93,9 @@ const fw_mode fw_modes[] = {
 #endif
 #ifndef FW_NO_EKF_RW
     {SD_MODE_EKF_RW, ekf_rw_init, ekf_rw_step},
+#endif
+#ifdef FW_WITH_MEKF
+    {SD_MODE_MEKF, mekf_init, mekf_step},
 #endif
 };
 const uint8_t fw_mode_count = sizeof(fw_modes) / sizeof(fw_modes[0]);

@@ -7,6 +7,9 @@
 #include <stdint.h>
 #include <strapdown.h>
 #include <sd_protocol.h>
+#ifdef FW_WITH_MEKF
+#include <sd_mekf.h>
+#endif
 
 #ifdef __cplusplus
 extern "C" {
@@ -15,6 +18,9 @@ extern "C" {
 typedef union {
     sd_ekf ekf;
     sd_ekf_rw ekf_rw;
+#ifdef FW_WITH_MEKF
+    sd_mekf mekf;
+#endif
 } fw_filter;
 
 typedef struct {

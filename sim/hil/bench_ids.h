@@ -21,7 +21,8 @@
     X(14, fp_mul)               /* one float multiply (volatile operands) */                     \
     X(15, fp_add)               /* one float add */                                              \
     X(16, fp_div)               /* one float divide */                                           \
-    X(17, fp_sqrt)              /* sqrtf */
+    X(17, fp_sqrt)              /* sqrtf */                                                      \
+    X(18, mekf_step)            /* mode table: sd_mekf_step (bench_mekf.elf) */
 
 #define BENCH_MAX_ID 32
 

@@ -22,8 +22,14 @@ void __attribute__((noinline, used)) bench_end(uint8_t id)
     __asm__ __volatile__("" ::"r"(id));
 }
 
-/* the sketch's own mode table and filter state (one union per mode) */
+/* the sketch's own mode table and filter state (one union per mode).
+ * BENCH_MEKF: a second ELF times the mekf mode alone (with the EKFs it
+ * would not fit the 32 KB flash). */
+#ifdef BENCH_MEKF
+static fw_filter mode_f[1];
+#else
 static fw_filter mode_f[2];
+#endif
 volatile float va = 1.2345f, vb = 0.98765f, vr;
 
 int main(void)
@@ -33,17 +39,34 @@ int main(void)
     sd_real acc_ref[3], mag_ref[3] = {SD_C(20.0), SD_C(-1.5), SD_C(44.0)};
     sd_real qt[4] = {SD_C(1.0), SD_C(0.0), SD_C(0.0), SD_C(0.0)};
     sd_real w[3] = {SD_C(0.3), SD_C(-0.2), SD_C(0.5)}, dt = SD_C(0.02);
+#ifdef BENCH_MEKF
+    const fw_mode *m_mekf = fw_mode_find(SD_MODE_MEKF);
+    sd_ekf ekf_buf, *ekf = &ekf_buf; /* only its P feeds the congruence timing */
+#else
     const fw_mode *m_ekf = fw_mode_find(SD_MODE_EKF), *m_rw = fw_mode_find(SD_MODE_EKF_RW);
     sd_ekf *ekf = &mode_f[0].ekf;
     sd_ekf_rw *ekf_rw = &mode_f[1].ekf_rw;
+#endif
     int k, i;
 
     cli();
     sd_frame_acc_ref(SD_FRAME_NED, acc_ref);
     sd_triad_ref_init(&ref, acc_ref, mag_ref, SD_TRIAD_BALANCED);
     sd_proto_config_defaults(&cfg);
+    for (i = 0; i < 3; i++)
+        cfg.mag_ref[i] = (float)mag_ref[i];
+#ifdef BENCH_MEKF
+    m_mekf->init(&mode_f[0], &cfg);
+    {
+        sd_ekf_params pe;
+        sd_ekf_default_params(&pe);
+        sd_ekf_init(ekf, &pe);
+        sd_ekf_reset(ekf, qt);
+    }
+#else
     m_ekf->init(&mode_f[0], &cfg);
     m_rw->init(&mode_f[1], &cfg);
+#endif
 
     bench_begin(0);
     bench_end(0);
@@ -81,6 +104,12 @@ int main(void)
         sd_kf_add_gyro_noise(4, P, q, ekf->par.gyr_noise, dt);
         bench_end(9);
 
+#ifdef BENCH_MEKF
+        bench_begin(18);
+        m_mekf->step(&mode_f[0], &ref, gyr, acc, mag, dt, q);
+        bench_end(18);
+        (void)z;
+#else
         if (k % 2 == 0 || !ekf->initialized) {
             /* the sketch's step through the mode table (TRIAD + predict +
              * update); the first call initialises and is skipped */
@@ -105,6 +134,7 @@ int main(void)
             sd_ekf_rw_update(ekf_rw, z);
             bench_end(7);
         }
+#endif
 
         bench_begin(14);
         vr = va * vb;

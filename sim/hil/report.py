@@ -10,14 +10,18 @@ import sys
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--elf", required=True)
-    ap.add_argument("--cycles", required=True, help="hil_sim --bench output")
+    ap.add_argument("--cycles", required=True, action="append",
+                    help="hil_sim --bench output (repeatable: sections are merged)")
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args()
     out = subprocess.run(["avr-size", a.elf], capture_output=True, text=True, check=True).stdout
     text, data, bss = (int(x) for x in out.splitlines()[1].split()[:3])
-    lines = [ln for ln in open(a.cycles) if ln.lstrip().startswith("{")]
-    bench = json.loads(lines[-1])
-    sec = bench["sections"]
+    sec = {}
+    for path in a.cycles:
+        lines = [ln for ln in open(path) if ln.lstrip().startswith("{")]
+        bench = json.loads(lines[-1])
+        for k, v in bench["sections"].items():
+            sec.setdefault(k, v)  # the first ELF's figure for shared pieces
     rep = {
         "f_cpu": bench["f_cpu"],
         "flash_bytes": text + data,  # .text + .data initialisers, both in flash

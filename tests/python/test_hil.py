@@ -182,3 +182,24 @@ def test_record_from_a_serial_port(tmp_path, built, capsys):
     assert "ekf_rw_q_w" in head
     assert 70 <= len(a) <= 76  # 1.5 s at 50 Hz
     assert seen_rows and seen_rows[0] > 1
+
+
+def test_mekf_variant_on_the_board(tmp_path, built, capsys):
+    """issue 6's filter through the mode table, in its own firmware image (it does not fit
+    the flash with the two EKFs). 45 Hz: at 50 Hz its 1.5 s rest timer is a rounding tie
+    between board and host (see docs/firmware.md)."""
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=4.0)
+    out, dump = tmp_path / "mekf.csv", tmp_path / "uart.bin"
+    rc = main(["hil", str(traj), "-o", str(out), "--mode", "mekf", "--rate", "45", "--mag-ref",
+               *map(str, MAG_REF), "--uart-dump", str(dump)])
+    assert rc == 0
+    rows, dec, conv = hil.decode(dump.read_bytes())
+    assert conv.hello["modes"] == (1 << sp.MODES["raw"]) | (1 << sp.MODES["mekf"])
+    res = hil.compare(rows, "mekf", "ned", MAG_REF, "balanced", {}, rec=None)
+    assert res["max_deg"] < 0.1
+    head, a = read_csv(out)
+    from strapdown import io
+    qt = hil.truth_at(io.load(traj), a[:, 0])
+    err = hil.quat_angle_deg(a[:, [head.index(f"mekf_q_{c}") for c in "wxyz"]], qt)
+    assert np.sqrt(np.mean(err[a[:, 0] > 1.0] ** 2)) < 3.0

@@ -20,9 +20,14 @@ from ..errors import InputError
 from ..io import serial_protocol as sp
 
 REPO = Path(__file__).resolve().parents[3]
-FW_DIR = REPO / "build" / "firmware"
-ELF = FW_DIR / "strapdown_imu.elf"
-SIM = FW_DIR / "hil_sim"
+# firmware variant per mode (mk/firmware.mk): the default image holds the paper's two
+# filters; mekf does not fit the flash with them and has its own image
+VARIANT = {"mekf": "mekf"}
+
+
+def fw_dir(mode: str) -> Path:
+    v = VARIANT.get(mode, "")
+    return REPO / "build" / ("firmware-" + v if v else "firmware")
 
 
 def add_parser(sub) -> None:
@@ -46,7 +51,7 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def build() -> None:
+def build(mode: str = "ekf") -> None:
     """make firmware hil-harness (incremental); clear errors for missing tools."""
     if not (REPO / "mk" / "firmware.mk").is_file():
         raise InputError(f"firmware sources not found under {REPO} (needs the repository checkout)")
@@ -54,8 +59,10 @@ def build() -> None:
         if shutil.which(tool) is None:
             raise InputError(f"{tool} not found: apt-get install gcc-avr avr-libc simavr "
                              "libsimavr-dev arduino-core-avr libelf-dev")
-    r = subprocess.run(["make", "-s", "-C", str(REPO), "firmware", "hil-harness"],
-                       capture_output=True, text=True)
+    cmd = ["make", "-s", "-C", str(REPO), "firmware", "hil-harness"]
+    if mode in VARIANT:
+        cmd.append(f"FW_VARIANT={VARIANT[mode]}")
+    r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
         raise InputError("firmware build failed: " + " | ".join(tail))
@@ -111,6 +118,9 @@ def host_params(ack: dict) -> dict:
 def host_run(mode: str, t, gyr, acc, mag, frame: str, mag_ref_ned, triad: str, params: dict):
     """float64 run of the same C filter on the board's samples and sample times."""
     from .. import attitude
+    if mode not in attitude.FILTERS:
+        import importlib
+        importlib.import_module(f"strapdown.attitude.{mode}")  # registers itself
     inp, _ = attitude.prepare(gyr, acc, mag, t=t, frame=frame, mag_ref=mag_ref_ned,
                               precision="float64", triad=triad)
     return attitude.run(inp, [mode], {mode: params})[mode].q
@@ -137,8 +147,9 @@ def simulate(args, rec, mag_ref_ned, workdir: Path):
     cfg = workdir / "config.bin"
     cfg.write_bytes(sp.config_frame(board_config(args, mag_ref_ned)))
     uart = Path(args.uart_dump) if args.uart_dump else workdir / "uart.bin"
-    cmd = [str(SIM), "--firmware", str(ELF), "--traj", str(traj), "--uart-in", str(cfg),
-           "--uart-out", str(uart)]
+    d = fw_dir(args.mode)
+    cmd = [str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj", str(traj),
+           "--uart-in", str(cfg), "--uart-out", str(uart)]
     if args.duration is not None:
         if not args.duration > 0:
             raise InputError("--duration must be positive")
@@ -162,7 +173,7 @@ def run(args) -> int:
     if not np.linalg.norm(mag_ref_ned) > 0:
         raise InputError("--mag-ref must not be zero")
     if not args.no_build:
-        build()
+        build(args.mode)
     t0 = time.time()
     with tempfile.TemporaryDirectory() as tmp:
         data, sim_log = simulate(args, rec, mag_ref_ned, Path(tmp))
@@ -170,6 +181,8 @@ def run(args) -> int:
     st = dec.stats()
     if conv.config is None:
         raise InputError(f"the board sent no configuration acknowledgement ({sim_log})")
+    if conv.hello and not conv.hello["modes"] >> sp.MODES[args.mode] & 1:
+        raise InputError(f"this firmware image has no {args.mode} mode")
     if conv.config["source"] != "frame":
         raise InputError(f"the board did not take the configuration frame (source "
                          f"{conv.config['source']})")

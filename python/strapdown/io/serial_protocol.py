@@ -26,7 +26,7 @@ PAYLOAD_LEN = {HELLO: 20, CONFIG: 102, CONFIG_ACK: 103, RAW: 21, EST: 41}
 TYPE_NAMES = {HELLO: "hello", CONFIG: "config", CONFIG_ACK: "config_ack", RAW: "raw", EST: "est"}
 
 # protocol mode ids; the firmware's table (examples/strapdown_imu/modes.c) maps them
-MODES = {"raw": 0, "ekf": 1, "ekf_rw": 2}
+MODES = {"raw": 0, "ekf": 1, "ekf_rw": 2, "mekf": 3}
 MODE_NAMES = {v: k for k, v in MODES.items()}
 CONFIG_SOURCES = {0: "default", 1: "frame", 2: "eeprom"}
 

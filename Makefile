@@ -6,7 +6,10 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.deps-stamp
 BUILD_STAMP := $(VENV)/.build-stamp
-CORE := $(wildcard src/*.c src/*.h) $(wildcard python/bind/*.cpp python/bind/*.h) CMakeLists.txt
+# The editable install maps the Python modules it saw: a new or renamed module
+# (a directory's mtime changes) needs a reinstall too.
+CORE := $(wildcard src/*.c src/*.h) $(wildcard python/bind/*.cpp python/bind/*.h) CMakeLists.txt \
+        python/strapdown $(wildcard python/strapdown/*/)
 CC ?= gcc
 CFLAGS_TEST := -std=c99 -Wall -Wextra -Werror -pedantic -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -Isrc
 CTESTS := $(wildcard tests/c/test_*.c)

@@ -26,6 +26,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     rec = io.load_from_args(args.input, args)
+    print(io.summary(rec))
     inp, info, params = attitude_inputs(rec, args)
     results = attitude.run(inp, args.filters, params)
     write_estimates(args.output, rec.t, results)

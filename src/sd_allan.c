@@ -67,8 +67,15 @@ int sd_allan_init(sd_allan *a, const sd_allan_config *cfg, double *mem, size_t m
     a->sum = a->base + a->nbase * ch * 2;
     a->offset = a->sum + cfg->ntau * ch * 2;
     a->local = a->offset + ch;
-    for (i = 0; i < need; i++)
-        mem[i] = 0.0;
+    /* the ring and the base ring are written before they are read (terms
+     * need k - 2m >= 0), so only P[0], base[0] and the accumulators start at 0;
+     * untouched pages of a large ring are never faulted in */
+    for (i = 0; i < ch * 2; i++)
+        a->base[i] = 0.0;
+    for (i = 0; i < ch; i++)
+        a->ring[i * cfg->block] = 0.0; /* P[0] = 0: row 0 of block 0 */
+    for (i = 0; i < cfg->ntau * ch * 2 + 2 * ch; i++)
+        a->sum[i] = 0.0;
     a->np = 1; /* P[0] = 0: row 0 of block 0, base 0 */
     a->done = 0;
     return SD_OK;
@@ -103,61 +110,145 @@ static size_t clampz(size_t v, size_t lo, size_t hi)
     return v < lo ? lo : (v > hi ? hi : v);
 }
 
+#define SD_ALLAN_FUSE 4
+
+/* Four clusters at once: the newest rows x0 are loaded once for all four
+ * (2.25 loads per term instead of 3). Adds the sums to out[0..3]. */
+static void sumsq4(const double *x0, const double *const *x1, const double *const *x2, size_t n,
+                   const double *corr, double *out)
+{
+    double a0[8], a1[8], a2[8], a3[8], d, v;
+    const double *p10 = x1[0], *p11 = x1[1], *p12 = x1[2], *p13 = x1[3];
+    const double *p20 = x2[0], *p21 = x2[1], *p22 = x2[2], *p23 = x2[3];
+    const double c0 = corr[0], c1 = corr[1], c2 = corr[2], c3 = corr[3];
+    size_t r = 0, j;
+    for (j = 0; j < 8; j++)
+        a0[j] = a1[j] = a2[j] = a3[j] = 0.0;
+    for (; r + 8 <= n; r += 8)
+        for (j = 0; j < 8; j++) {
+            v = x0[r + j];
+            d = (v + p20[r + j]) - 2.0 * p10[r + j] + c0;
+            a0[j] += d * d;
+            d = (v + p21[r + j]) - 2.0 * p11[r + j] + c1;
+            a1[j] += d * d;
+            d = (v + p22[r + j]) - 2.0 * p12[r + j] + c2;
+            a2[j] += d * d;
+            d = (v + p23[r + j]) - 2.0 * p13[r + j] + c3;
+            a3[j] += d * d;
+        }
+    for (j = 0; r < n; r++, j++) {
+        v = x0[r];
+        d = (v + p20[r]) - 2.0 * p10[r] + c0;
+        a0[j] += d * d;
+        d = (v + p21[r]) - 2.0 * p11[r] + c1;
+        a1[j] += d * d;
+        d = (v + p22[r]) - 2.0 * p12[r] + c2;
+        a2[j] += d * d;
+        d = (v + p23[r]) - 2.0 * p13[r] + c3;
+        a3[j] += d * d;
+    }
+    for (j = 0; j < 8; j++) {
+        out[0] += a0[j];
+        out[1] += a1[j];
+        out[2] += a2[j];
+        out[3] += a3[j];
+    }
+}
+
 /* Terms d_i of the fine clusters whose newest prefix index lies in blocks
- * [b0, b0 + nb), all rows but r1 rows of the last. Loop order channel, tau,
- * block: the history windows of neighbouring clusters overlap, so they are
- * read from cache rather than memory. acc holds (hi, lo) pairs when dd. */
+ * [b0, b0 + nb), all rows but r1 rows of the last. Loop order channel,
+ * group of clusters, block: the history windows of neighbouring clusters
+ * overlap, so they are read from cache rather than memory. Each block is
+ * cut where any cluster of the group changes source block, so that inside
+ * a segment every pointer is contiguous and every correction constant.
+ * acc holds (hi, lo) pairs when dd, else plain sums. */
 static void fine_range(const sd_allan *a, uint64_t b0, size_t nb, size_t r1_last, double *acc, int dd)
 {
     const size_t C = a->cfg.channels, B = a->cfg.block;
-    size_t t, c, ib;
+    size_t t0, c, ib, q;
     for (c = 0; c < C; c++)
-        for (t = 0; t < a->nfine; t++) {
-            const size_t m = a->cfg.m[t];
-            const uint64_t m2 = 2 * (uint64_t)m;
-            const size_t q1 = m / B, s1 = m % B, q2 = (2 * m) / B, s2 = (2 * m) % B;
-            double tot = 0.0;
+        for (t0 = 0; t0 < a->nfine; t0 += SD_ALLAN_FUSE) {
+            const size_t nt = a->nfine - t0 < SD_ALLAN_FUSE ? a->nfine - t0 : SD_ALLAN_FUSE;
+            double tot[SD_ALLAN_FUSE] = {0.0, 0.0, 0.0, 0.0};
             for (ib = 0; ib < nb; ib++) {
                 const uint64_t b = b0 + ib, k0 = b * (uint64_t)B;
                 const size_t r1 = ib + 1 == nb ? r1_last : B;
                 const double *cur = a->ring + (size_t)(b % a->nslots) * C * B + c * B;
                 const double *bb = a->base + (size_t)(b % a->nbase) * C * 2 + 2 * c;
-                size_t r0, seg, cut[4];
-                if (k0 + r1 <= m2)
-                    continue; /* newest index k0 + r1 - 1 < 2m: no term yet */
-                r0 = m2 > k0 ? (size_t)(m2 - k0) : 0;
-                cut[0] = r0;
-                cut[1] = clampz(s1 < s2 ? s1 : s2, r0, r1);
-                cut[2] = clampz(s1 < s2 ? s2 : s1, r0, r1);
-                cut[3] = r1;
-                for (seg = 0; seg < 3; seg++) {
+                size_t r0[SD_ALLAN_FUSE], cut[3 * SD_ALLAN_FUSE + 1], ncut = 0, k, seg;
+                int act[SD_ALLAN_FUSE], any = 0;
+                for (q = 0; q < nt; q++) {
+                    const size_t m = a->cfg.m[t0 + q];
+                    const uint64_t m2 = 2 * (uint64_t)m;
+                    act[q] = k0 + r1 > m2; /* newest index k0 + r1 - 1 >= 2m */
+                    if (!act[q])
+                        continue;
+                    any = 1;
+                    r0[q] = m2 > k0 ? (size_t)(m2 - k0) : 0;
+                    cut[ncut++] = r0[q];
+                    cut[ncut++] = clampz(m % B, r0[q], r1);
+                    cut[ncut++] = clampz((2 * m) % B, r0[q], r1);
+                }
+                if (!any)
+                    continue;
+                cut[ncut++] = r1;
+                for (k = 1; k < ncut; k++) { /* insertion sort, at most 13 points */
+                    size_t v = cut[k], l = k;
+                    while (l > 0 && cut[l - 1] > v) {
+                        cut[l] = cut[l - 1];
+                        l--;
+                    }
+                    cut[l] = v;
+                }
+                for (seg = 0; seg + 1 < ncut; seg++) {
                     const size_t ra = cut[seg], rb = cut[seg + 1];
-                    uint64_t j1, j2;
-                    size_t o1, o2;
-                    const double *b1, *b2;
-                    double hi, lo;
+                    const double *p1[SD_ALLAN_FUSE], *p2[SD_ALLAN_FUSE];
+                    double corr[SD_ALLAN_FUSE];
+                    size_t idx[SD_ALLAN_FUSE], na = 0;
                     if (ra >= rb)
                         continue;
-                    /* the segment lies wholly on one side of s1 and of s2 */
-                    j1 = b - q1 - (ra < s1 ? 1 : 0);
-                    o1 = ra + (ra < s1 ? B : 0) - s1;
-                    j2 = b - q2 - (ra < s2 ? 1 : 0);
-                    o2 = ra + (ra < s2 ? B : 0) - s2;
-                    b1 = a->base + (size_t)(j1 % a->nbase) * C * 2 + 2 * c;
-                    b2 = a->base + (size_t)(j2 % a->nbase) * C * 2 + 2 * c;
-                    hi = bb[0];
-                    lo = bb[1];
-                    dd_acc(&hi, &lo, -2.0 * b1[0], -2.0 * b1[1]);
-                    dd_acc(&hi, &lo, b2[0], b2[1]);
-                    tot += sumsq(cur + ra, a->ring + (size_t)(j1 % a->nslots) * C * B + c * B + o1,
-                                 a->ring + (size_t)(j2 % a->nslots) * C * B + c * B + o2, rb - ra,
-                                 hi + lo);
+                    for (q = 0; q < nt; q++) {
+                        const size_t m = a->cfg.m[t0 + q];
+                        const size_t q1 = m / B, s1 = m % B, q2 = (2 * m) / B, s2 = (2 * m) % B;
+                        uint64_t j1, j2;
+                        const double *b1, *b2;
+                        double hi, lo;
+                        if (!act[q] || ra < r0[q])
+                            continue;
+                        /* the segment lies wholly on one side of s1 and of s2 */
+                        j1 = b - q1 - (ra < s1 ? 1 : 0);
+                        j2 = b - q2 - (ra < s2 ? 1 : 0);
+                        p1[na] = a->ring + (size_t)(j1 % a->nslots) * C * B + c * B + ra +
+                                 (ra < s1 ? B : 0) - s1;
+                        p2[na] = a->ring + (size_t)(j2 % a->nslots) * C * B + c * B + ra +
+                                 (ra < s2 ? B : 0) - s2;
+                        b1 = a->base + (size_t)(j1 % a->nbase) * C * 2 + 2 * c;
+                        b2 = a->base + (size_t)(j2 % a->nbase) * C * 2 + 2 * c;
+                        hi = bb[0];
+                        lo = bb[1];
+                        dd_acc(&hi, &lo, -2.0 * b1[0], -2.0 * b1[1]);
+                        dd_acc(&hi, &lo, b2[0], b2[1]);
+                        corr[na] = hi + lo;
+                        idx[na++] = q;
+                    }
+                    if (na == SD_ALLAN_FUSE) {
+                        double out[SD_ALLAN_FUSE] = {0.0, 0.0, 0.0, 0.0};
+                        sumsq4(cur + ra, p1, p2, rb - ra, corr, out);
+                        for (k = 0; k < SD_ALLAN_FUSE; k++)
+                            tot[idx[k]] += out[k];
+                    } else {
+                        for (k = 0; k < na; k++)
+                            tot[idx[k]] += sumsq(cur + ra, p1[k], p2[k], rb - ra, corr[k]);
+                    }
                 }
             }
-            if (dd)
-                dd_acc(&acc[2 * (t * C + c)], &acc[2 * (t * C + c) + 1], tot, 0.0);
-            else
-                acc[t * C + c] += tot;
+            for (q = 0; q < nt; q++) {
+                const size_t t = t0 + q;
+                if (dd)
+                    dd_acc(&acc[2 * (t * C + c)], &acc[2 * (t * C + c) + 1], tot[q], 0.0);
+                else
+                    acc[t * C + c] += tot[q];
+            }
         }
 }
 

@@ -58,7 +58,8 @@ typedef struct {
 /* Doubles of caller memory needed for cfg, 0 when cfg is invalid. */
 size_t sd_allan_mem(const sd_allan_config *cfg);
 
-/* SD_OK or SD_ERR_ARG (invalid cfg or mem_len < sd_allan_mem(cfg)). */
+/* SD_OK or SD_ERR_ARG (invalid cfg or mem_len < sd_allan_mem(cfg)). mem need not be
+ * zeroed: the engine never reads what it has not written. */
 int sd_allan_init(sd_allan *a, const sd_allan_config *cfg, double *mem, size_t mem_len);
 
 /* nrows samples, row r channel c at x[r * stride + c]. A non-finite value

@@ -50,6 +50,9 @@ static void run_b(size_t block, size_t batch, size_t fine_max, const size_t *m, 
     cfg.fine_max = fine_max;
     cfg.batch = batch;
     CHECK(sd_allan_mem(&cfg) > 0 && sd_allan_mem(&cfg) <= sizeof mem / sizeof mem[0]);
+    /* poison: a read of memory the engine has not written shows up as NaN */
+    for (i = 0; i < sizeof mem / sizeof mem[0]; i++)
+        mem[i] = NAN;
     CHECK_EQ_INT(sd_allan_init(&a, &cfg, mem, sizeof mem / sizeof mem[0]), SD_OK);
     for (i = 0; i < n; i += chunk) {
         size_t k = n - i < chunk ? n - i : chunk;

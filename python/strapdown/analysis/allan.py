@@ -25,8 +25,8 @@ from scipy import special, stats
 from ..errors import InputError
 
 ONE_SIGMA = float(special.erf(1 / np.sqrt(2)))  # 0.6827
-BLOCK = 2048           # rows per engine block (also the stride of coarse clusters)
-BATCH = 8              # blocks folded at once (cache reuse between clusters)
+BLOCK = 8192           # rows per engine block (also the stride of coarse clusters)
+BATCH = 32             # blocks folded at once (cache reuse between clusters)
 DEFAULT_MEMORY = 96 * 2**20  # engine bytes: keeps a whole run (Python, numpy, scipy) under 256 MB
 UNKNOWN_LENGTH_MAX_M = 2**27  # longest cluster planned for streams of unknown length
 
@@ -95,9 +95,12 @@ def confidence(adev, edf, ci: float = ONE_SIGMA):
     """Chi-squared interval of a deviation with edf degrees of freedom (SP 1065 eq. 45)."""
     p = (1 - ci) / 2
     var = np.asarray(adev, float) ** 2
-    lo = np.sqrt(edf * var / stats.chi2.ppf(1 - p, edf))
-    hi = np.sqrt(edf * var / stats.chi2.ppf(p, edf))
-    return lo, hi
+    edf = np.broadcast_to(np.asarray(edf, float), var.shape)
+    # the quantiles depend on the EDF only, shared by the channels: compute each once
+    u, inv = np.unique(edf, return_inverse=True)
+    up = stats.chi2.ppf(1 - p, u)[inv].reshape(edf.shape)
+    down = stats.chi2.ppf(p, u)[inv].reshape(edf.shape)
+    return np.sqrt(edf * var / up), np.sqrt(edf * var / down)
 
 
 def tau_grid(n: int | None, rate: float, taus="octave", max_tau: float | None = None) -> np.ndarray:
@@ -183,8 +186,10 @@ class AllanStream:
             raise InputError(f"{len(self.columns)} column names for {self.channels} channels")
         self.explicit = not (isinstance(taus, str) or isinstance(taus, (int, np.integer)))
         m = tau_grid(n, rate, taus, max_tau)
-        self.m, self.fine_max = plan(self.channels, m, memory)
-        self._engine = core.Allan(self.channels, [int(v) for v in self.m], BLOCK, self.fine_max, BATCH,
+        # short records: fewer blocks per fold, so the buffers stay small
+        batch = BATCH if n is None else int(min(BATCH, max(1, n // BLOCK)))
+        self.m, self.fine_max = plan(self.channels, m, memory, batch=batch)
+        self._engine = core.Allan(self.channels, [int(v) for v in self.m], BLOCK, self.fine_max, batch,
                                   max(1, int(threads)))
         self._rows = 0
 
@@ -204,12 +209,15 @@ class AllanStream:
             raise InputError(f"chunk of shape {np.shape(chunk)} for {self.channels} channels")
         if x.shape[0] == 0:
             return
-        bad = ~np.isfinite(x)
-        if bad.any():
+        try:
+            self._engine.push(np.ascontiguousarray(x))  # checks every value (state kept on error)
+        except ValueError:
+            bad = ~np.isfinite(x)
+            if not bad.any():
+                raise
             r, c = np.argwhere(bad)[0]
             raise InputError(f"non-finite value ({x[r, c]}) in {self.columns[c]} at sample "
-                             f"{self._rows + r}: remove or fill gaps before an Allan analysis")
-        self._engine.push(np.ascontiguousarray(x))
+                             f"{self._rows + r}: remove or fill gaps before an Allan analysis") from None
         self._rows += x.shape[0]
 
     def result(self, ci: float = ONE_SIGMA, alpha=0) -> AllanResult:

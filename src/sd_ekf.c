@@ -65,7 +65,7 @@ int sd_ekf_step(sd_ekf *f, const sd_triad_ref *ref, const sd_real gyr[3], const 
                 const sd_real mag[3], sd_real dt)
 {
     sd_real z[4];
-    int flags = 0;
+    int flags;
     int meas = sd_triad(ref, acc, mag, z) == SD_OK;
     if (!f->initialized) {
         if (!meas)
@@ -73,11 +73,8 @@ int sd_ekf_step(sd_ekf *f, const sd_triad_ref *ref, const sd_real gyr[3], const 
         sd_ekf_reset(f, z);
         return 0;
     }
-    if (!(SD_FINITE(gyr[0]) && SD_FINITE(gyr[1]) && SD_FINITE(gyr[2])))
-        flags |= SD_FLAG_BAD_GYRO;
-    else if (!(dt > SD_C(0.0)) || !SD_FINITE(dt))
-        flags |= SD_FLAG_BAD_DT;
-    else
+    flags = sd_kf_input_flags(gyr, dt);
+    if (!flags)
         sd_ekf_predict(f, gyr, dt);
     if (!meas)
         flags |= SD_FLAG_NO_MEAS;

@@ -1,6 +1,7 @@
 #include "sd_kf.h"
 #include "sd_kinematics.h"
 #include "sd_quat.h"
+#include "sd_status.h"
 
 /* Variance floor: keeps P positive when float32 round-off eats a diagonal. */
 #define SD_KF_VAR_FLOOR SD_C(1e-12)
@@ -114,4 +115,13 @@ void sd_kf_add_gyro_noise(int n, sd_real *P, const sd_real q[4], const sd_real N
             if (j != i)
                 P[j * n + i] += s;
         }
+}
+
+int sd_kf_input_flags(const sd_real gyr[3], sd_real dt)
+{
+    if (!(SD_FINITE(gyr[0]) && SD_FINITE(gyr[1]) && SD_FINITE(gyr[2])))
+        return SD_FLAG_BAD_GYRO;
+    if (!(dt > SD_C(0.0)) || !SD_FINITE(dt))
+        return SD_FLAG_BAD_DT;
+    return 0;
 }

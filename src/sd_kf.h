@@ -27,6 +27,10 @@ void sd_kf_congruence4(const sd_real A[16], const sd_real P[16], sd_real out[16]
  * leading 4x4 block). */
 void sd_kf_add_gyro_noise(int n, sd_real *P, const sd_real q[4], const sd_real N[3], sd_real dt);
 
+/* SD_FLAG_BAD_GYRO / SD_FLAG_BAD_DT when this sample cannot be propagated
+ * (non-finite rate, dt <= 0 or non-finite), else 0: predict. */
+int sd_kf_input_flags(const sd_real gyr[3], sd_real dt);
+
 #ifdef __cplusplus
 }
 #endif

@@ -5,8 +5,8 @@ Strapdown's filters and the installed baselines, all in the same run.
     .venv/bin/python bench/bench_broad.py [BROAD_DIR] [--write-docs]
 
 Methods: mekf (recommended, C defaults), mekf with latency 0, the paper's ekf
-and ekf_rw, VQF (default parameters), VQF with its output propagated over the
-same 2 ms latency as mekf (through the core's kinematics, for a like-for-like
+and ekf_rw, VQF (default parameters), VQF with its output propagated like mekf's
+(latency 4 ms - dt/2, through the core's kinematics, for a like-for-like
 comparison), x-io Fusion (imufusion, default settings). Metrics and readers are
 strapdown.analysis.evaluate and strapdown.io (one implementation)."""
 from __future__ import annotations
@@ -28,19 +28,21 @@ from strapdown.analysis import evaluate as ev  # noqa: E402
 from strapdown.attitude import core as _core  # noqa: E402
 
 FILTERS = ["mekf", "ekf", "ekf_rw"]
-METHODS = ["mekf", "mekf (latency 0)", "vqf", "vqf + 2 ms", "imufusion", "ekf", "ekf_rw"]
-LATENCY = 0.002  # s, mekf's default (docs/filters.md)
+METHODS = ["mekf", "mekf (latency 0)", "vqf", "vqf + latency", "imufusion", "ekf", "ekf_rw"]
+LATENCY = 0.004  # s, mekf's default (docs/filters.md)
 
 
 def vqf_with_latency(rec, latency: float) -> np.ndarray:
-    """VQF 9D (default parameters) propagated over `latency` with its own bias
-    estimate: the output prediction mekf applies, so both are compared alike."""
+    """VQF 9D (default parameters) propagated over latency - dt/2 with its own
+    bias estimate: the output prediction mekf applies (VQF's prediction is the
+    same zero-order hold), so both are compared alike."""
     import vqf
     out = vqf.VQF(1.0 / rec.rate).updateBatch(ev._clean(rec.gyr), ev._clean(rec.acc),
                                               ev._clean(rec.mag))
     q = np.ascontiguousarray(out["quat9D"], float)
     w = np.ascontiguousarray(ev._clean(rec.gyr) - out["bias"])
-    return np.asarray(_core.core("float64").kin_step(q, w, np.full(len(q), latency)))
+    h = latency - 0.5 / rec.rate
+    return np.asarray(_core.core("float64").kin_step(q, w, np.full(len(q), h)))
 
 
 def run(broad_dir: Path) -> ev.Evaluation:
@@ -53,7 +55,7 @@ def run(broad_dir: Path) -> ev.Evaluation:
         qs = ev.estimate_all(rec, filters=FILTERS, baselines=["vqf", "imufusion"])
         qs["mekf (latency 0)"] = ev.estimate_all(rec, filters=["mekf"], baselines=[],
                                                  params={"mekf": {"latency": 0.0}})["mekf"]
-        qs["vqf + 2 ms"] = vqf_with_latency(rec, LATENCY)
+        qs["vqf + latency"] = vqf_with_latency(rec, LATENCY)
         res, _ = ev.score(rec, {m: qs[m] for m in METHODS if m in qs})
         ev.add_trial(result, f.stem, res)
         result.trial_groups[f.stem] = ev.broad_groups(f) or []
@@ -104,8 +106,9 @@ def main(argv=None) -> int:
              f"`../shared/data/broad`, float64 core, one run, {time.time() - t0:.0f} s). Metrics of "
              "Laidig et al. 2021 (`strapdown.analysis.evaluate`): RMSE over the `movement` samples, "
              "NaN reference ignored; every method with its default parameters, the same for all "
-             "trials. `mekf` propagates its output over the sensor latency (2 ms by default, "
-             "docs/filters.md); `vqf + 2 ms` applies the same propagation to VQF's output, "
+             "trials. `mekf` propagates its output over the sensor latency (4 ms by default, "
+             "less the half step its prediction is ahead; docs/filters.md); `vqf + latency` "
+             "applies the same propagation to VQF's output, "
              "`mekf (latency 0)` switches it off, so the filters can be compared like for like.\n\n")
     text = intro + tables(r)
     print(text)

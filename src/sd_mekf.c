@@ -29,7 +29,7 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->rest_gyr = SD_C(0.035);   /* 2 deg/s */
     p->rest_acc = SD_C(0.5);
     p->rest_time = SD_C(1.5);
-    p->latency = SD_C(0.002);   /* s, DLPF group delay of a ~200 Hz MEMS gyro */
+    p->latency = SD_C(0.004);   /* s, DLPF group delay of a MEMS gyro at ~90 Hz bandwidth */
     p->tilt_init = SD_C(0.05);
     p->heading_init = SD_C(0.2);
 }
@@ -325,18 +325,22 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
 
 /* The output attitude: the state propagated over the sensor's latency
  * with the current rate (the gyro and accelerometer samples describe the
- * motion `latency` seconds ago; their internal filters delay them). */
-static void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok)
+ * motion `latency` seconds ago; their internal filters delay them), less
+ * the half step by which the prediction is already ahead. */
+static void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
 {
-    sd_real w[3];
+    sd_real w[3], h;
     int i;
     for (i = 0; i < 4; i++)
         f->q_out[i] = f->q[i];
+    /* the step applied the rate sampled at its end to the whole step, which
+     * puts the state dt/2 ahead of the sample time */
+    h = f->par.latency - SD_C(0.5) * dt;
     if (!gyr_ok || !(f->par.latency > SD_C(0.0)))
         return;
     for (i = 0; i < 3; i++)
         w[i] = gyr[i] - f->b[i];
-    sd_kin_step(f->q_out, w, f->par.latency);
+    sd_kin_step(f->q_out, w, h);
 }
 
 int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
@@ -353,7 +357,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         if (!acc_ok || !mag_ok || initial_attitude(f, acc, mag) != 0)
             return SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
         reset(f, gyr, acc, gyr_ok);
-        output(f, gyr, 0);
+        output(f, gyr, 0, SD_C(0.0));
         /* learn the magnetic reference from this first sample */
         sd_quat_to_dcm(f->q, R);
         {
@@ -462,7 +466,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         cross_add(dx, f->acc_n);
         cross_add(dx, f->acc_n1);
     }
-    output(f, gyr, gyr_ok);
+    output(f, gyr, gyr_ok, dt);
     return flags;
 }
 

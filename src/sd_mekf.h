@@ -60,7 +60,9 @@ typedef struct {
     sd_real rest_acc;   /* m/s^2 */
     sd_real rest_time;  /* s */
     /* sensor latency (internal low-pass group delay), s: the output is
-     * propagated forward by it; 0 outputs the filter state itself */
+     * propagated forward by latency - dt/2 (the prediction applies the rate
+     * sampled at the end of a step to all of it: dt/2 ahead already);
+     * 0 outputs the filter state itself */
     sd_real latency;
     /* initial attitude standard deviations, rad */
     sd_real tilt_init;

@@ -1,7 +1,7 @@
 """Accuracy of the recommended filter (mekf) on the shared BROAD trials, pinned
 with a margin so that a regression fails CI (figures: docs/benchmarks.md,
 'Accuracy on BROAD'). VQF (default parameters) runs in the same test as the
-reference. Measured at commit time (8 trials, float64): mekf 1.64 / 1.54 / 0.49
+reference. Measured at commit time (8 trials, float64): mekf 1.64 / 1.55 / 0.49
 deg total / heading / inclination, VQF 3.14 / 3.06 / 0.64."""
 import json
 
@@ -49,7 +49,7 @@ def test_mekf_beats_vqf_on_total_and_inclination(results):
 
 
 def test_mekf_accuracy_pinned(results):
-    # measured 1.64 / 1.54 / 0.49; about 12 % headroom
+    # measured 1.64 / 1.55 / 0.49; about 12 % headroom
     assert mean(results, "float64", "total") < 1.85
     assert mean(results, "float64", "heading") < 1.75
     assert mean(results, "float64", "inclination") < 0.56

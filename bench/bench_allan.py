@@ -31,13 +31,15 @@ def paper_array(n=720000, seed=0):
 
 
 def best(f, reps):
-    t = []
+    """Best wall and CPU time of reps runs (CPU time is robust to a loaded host)."""
+    wall, cpu = [], []
     out = None
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = f()
-        t.append(time.perf_counter() - t0)
-    return min(t), out
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return min(wall), min(cpu), out
 
 
 def versus_allantools(reps):
@@ -45,21 +47,22 @@ def versus_allantools(reps):
     y = paper_array()
     n = len(y)
     rows = []
-    for grid in ("octave", 20):
-        m = tau_grid(n, FS, grid)
+    for grid, max_tau in (("octave", None), (20, None), ("octave", 3600.0), (20, 3600.0)):
+        m = tau_grid(n, FS, grid, max_tau)
         taus = m / FS
-        t_at, ref = best(lambda: [allantools.oadev(y[:, c], rate=FS, data_type="freq", taus=taus)
-                                  for c in range(9)], reps)
-        t1, r1 = best(lambda: allan_deviation(y, FS, taus=grid), reps)
-        t2, r2 = best(lambda: allan_deviation(y, FS, taus=grid, threads=2), reps)
-        rel = max(float(np.max(np.abs(r1.adev[:, c] / ref[c][1] - 1))) for c in range(9))
-        rel = max(rel, max(float(np.max(np.abs(r2.adev[:, c] / ref[c][1] - 1))) for c in range(9)))
-        rows.append((str(grid), len(taus), t_at, t1, t2, rel))
-    print(f"\n720,000 x 9 array at 50 Hz, tau up to (N-1)/2 (best of {reps})")
-    print(f"{'grid':<8}{'taus':>6}{'allantools s':>14}{'ours 1 thr s':>14}{'ours 2 thr s':>14}"
-          f"{'ratio 1 thr':>13}{'ratio 2 thr':>13}{'max rel diff':>14}")
-    for g, k, ta, t1, t2, rel in rows:
-        print(f"{g:<8}{k:>6}{ta:>14.3f}{t1:>14.3f}{t2:>14.3f}{ta / t1:>12.1f}x{ta / t2:>12.1f}x{rel:>14.1e}")
+        w_at, c_at, ref = best(lambda: [allantools.oadev(y[:, c], rate=FS, data_type="freq", taus=taus)
+                                        for c in range(9)], reps)
+        w1, c1, r1 = best(lambda: allan_deviation(y, FS, taus=grid, max_tau=max_tau), reps)
+        w2, _, r2 = best(lambda: allan_deviation(y, FS, taus=grid, max_tau=max_tau, threads=2), reps)
+        rel = max(float(np.max(np.abs(r.adev[:, c] / ref[c][1] - 1))) for r in (r1, r2) for c in range(9))
+        label = f"{grid}" + (" / per dec" if grid == 20 else "")
+        rows.append((label, "(N-1)/2" if max_tau is None else "1 h", len(taus), w_at, c_at, w1, c1, w2, rel))
+    print(f"\n720,000 x 9 array at 50 Hz (best of {reps}; CPU = process time, wall = elapsed)")
+    print(f"{'grid':<14}{'max tau':>8}{'taus':>6}{'allantools':>12}{'ours 1 thr':>12}{'ours 2 thr':>12}"
+          f"{'CPU ratio':>11}{'wall ratio':>11}{'2 thr wall':>11}{'max rel diff':>14}")
+    for g, mt, k, wa, ca, w1, c1, w2, rel in rows:
+        print(f"{g:<14}{mt:>8}{k:>6}{wa:>11.3f}s{w1:>11.3f}s{w2:>11.3f}s{ca / c1:>10.1f}x{wa / w1:>10.1f}x"
+              f"{wa / w2:>10.1f}x{rel:>14.1e}")
     return rows
 
 

@@ -32,7 +32,7 @@ import numpy as np
 from scipy.optimize import nnls
 
 from ..errors import InputError
-from .allan import AllanResult, confidence, edf_simple
+from .allan import AllanResult, edf_simple
 
 TERMS = ("Q", "N", "B", "K", "R")
 ALPHA = {"Q": 2, "N": 0, "B": -1, "K": -2, "R": -2}  # power-law type used for the EDF

@@ -402,8 +402,7 @@ def allan_from_source(src: Source, taus="octave", max_tau=None, *, rate_given: b
                          columns=src.columns, memory=memory or DEFAULT_MEMORY, threads=threads)
     bar = None
     if progress and (src.total is None or src.total > 2_000_000) and sys.stderr.isatty():
-        from rich.progress import (BarColumn, Progress, TextColumn, TimeRemainingColumn,
-                                   TransferSpeedColumn)
+        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
         bar = Progress(TextColumn("allan {task.description}"), BarColumn(),
                        TextColumn("{task.completed:,.0f} samples"), TimeRemainingColumn(),
                        transient=True)

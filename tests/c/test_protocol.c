@@ -5,9 +5,10 @@
 
 #include "sd_protocol.h"
 
-static int fails;
+static int fails, checks;
 #define CHECK(c)                                                                                   \
     do {                                                                                           \
+        checks++;                                                                                  \
         if (!(c)) {                                                                                \
             fprintf(stderr, "%s:%d: %s\n", __FILE__, __LINE__, #c);                                \
             fails++;                                                                               \
@@ -117,7 +118,6 @@ int main(void)
     sd_proto_parser_init(&p);
     CHECK(feed_all(&p, frame, n, &type) == 0 && p.bad_headers >= 1);
 
-    if (fails)
-        fprintf(stderr, "test_protocol: %d failure(s)\n", fails);
+    printf("test_protocol: %d checks, %d failed\n", checks, fails);
     return fails != 0;
 }

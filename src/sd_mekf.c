@@ -29,6 +29,7 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->rest_gyr = SD_C(0.035);   /* 2 deg/s */
     p->rest_acc = SD_C(0.5);
     p->rest_time = SD_C(1.5);
+    p->max_gap = SD_C(0.5);
     p->latency = SD_C(0.004);   /* s, DLPF group delay of a MEMS gyro at ~90 Hz bandwidth */
     p->tilt_init = SD_C(0.05);
     p->heading_init = SD_C(0.2);
@@ -69,6 +70,7 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
     f->mh_cand = f->mv_cand = f->cand_t = SD_C(0.0);
     f->have_mref = 0;
     f->mag_ok = 0;
+    f->restart = 0;
     f->initialized = 0;
     return SD_OK;
 }
@@ -237,8 +239,13 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
     sd_real a = dt / (SD_C(0.05) + dt), ar = dt / (p->mag_ref_tau + dt);
     sd_real dh, dv, n2, gl;
     int ok;
-    f->mh_lp += a * (h - f->mh_lp);
-    f->mv_lp += a * (v - f->mv_lp);
+    if (dt > SD_C(0.0)) {
+        f->mh_lp += a * (h - f->mh_lp);
+        f->mv_lp += a * (v - f->mv_lp);
+    } else { /* (re)start */
+        f->mh_lp = h;
+        f->mv_lp = v;
+    }
     if (!f->have_mref) {
         f->mh_ref = f->mh_cand = f->mh_lp = h;
         f->mv_ref = f->mv_cand = f->mv_lp = v;
@@ -297,18 +304,28 @@ static int vec_ok(const sd_real v[3])
            v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > SD_EPS * SD_EPS;
 }
 
+/* (Re)start from the attitude just set by initial_attitude. After a gap in
+ * the data (f->restart) the gyro bias, its covariance and the magnetic
+ * reference stay: they do not depend on the lost attitude. */
 static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gyr_ok)
 {
     const sd_mekf_params *p = &f->par;
-    int i;
+    sd_real Pbb[9];
+    int i, j;
+    for (i = 0; i < 3; i++)
+        for (j = 0; j < 3; j++)
+            Pbb[i * 3 + j] = f->restart ? f->P[IX(3 + i, 3 + j)]
+                                        : (i == j ? p->bias_init * p->bias_init : SD_C(0.0));
     for (i = 0; i < 36; i++)
         f->P[i] = SD_C(0.0);
     f->P[IX(0, 0)] = f->P[IX(1, 1)] = p->tilt_init * p->tilt_init;
     f->P[IX(2, 2)] = p->heading_init * p->heading_init;
-    for (i = 3; i < 6; i++)
-        f->P[IX(i, i)] = p->bias_init * p->bias_init;
+    for (i = 0; i < 3; i++)
+        for (j = 0; j < 3; j++)
+            f->P[IX(3 + i, 3 + j)] = Pbb[i * 3 + j];
     for (i = 0; i < 3; i++) {
-        f->b[i] = SD_C(0.0);
+        if (!f->restart)
+            f->b[i] = SD_C(0.0);
         f->gyr_lp[i] = gyr_ok ? gyr[i] : SD_C(0.0);
         f->acc_lp[i] = acc[i];
     }
@@ -319,7 +336,9 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
     f->rest_t = SD_C(0.0);
     f->rest = 0;
     f->rest_axis = 0;
-    f->have_mref = 0;
+    if (!f->restart)
+        f->have_mref = 0;
+    f->restart = 0;
     f->initialized = 1;
 }
 
@@ -370,6 +389,17 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
     }
     if (!(dt > SD_C(0.0)) || !SD_FINITE(dt))
         return SD_FLAG_BAD_DT;
+    if (dt > p->max_gap) {
+        /* no rate is known over the gap: the attitude is lost, restart it
+         * from this or the next usable accelerometer + magnetometer pair */
+        f->initialized = 0;
+        f->restart = 1;
+        if (!acc_ok || !mag_ok || initial_attitude(f, acc, mag) != 0)
+            return SD_FLAG_BAD_DT | SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
+        reset(f, gyr, acc, gyr_ok);
+        output(f, gyr, 0, SD_C(0.0));
+        return SD_FLAG_BAD_DT;
+    }
     if (gyr_ok) {
         if (acc_ok)
             rest_detect(f, gyr, acc, dt);
@@ -390,21 +420,26 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
          * up e_z + up e_z x dtheta: u_y = up dth_x, u_x = -up dth_y. */
         sd_real an[3], n, dev, r, g2dt = p->gravity * p->gravity * dt;
         sd_real w0 = SD_C(1.41421356) / p->acc_lp_tau, c2 = SD_C(2.0) * p->acc_lp_zeta * w0;
+        /* after a gap in the data the low-pass history is stale (and one
+         * Euler step over it unstable): restart it like at rest */
+        int restart = f->rest || dt > SD_C(0.25) * p->acc_lp_tau;
         for (i = 0; i < 3; i++) {
             an[i] = R[i * 3] * acc[0] + R[i * 3 + 1] * acc[1] + R[i * 3 + 2] * acc[2];
             /* 2nd-order low-pass x'' = w0^2 (a - x) - 2 zeta w0 x',
-             * semi-implicit Euler (stable for any dt < 1/w0) */
+             * semi-implicit Euler (stable while w0 dt < 1) */
             f->acc_n1[i] += dt * (w0 * w0 * (an[i] - f->acc_n[i]) - c2 * f->acc_n1[i]);
             f->acc_n[i] += dt * f->acc_n1[i];
+        }
+        if (restart) {
+            for (i = 0; i < 3; i++) {
+                f->acc_n[i] = an[i];
+                f->acc_n1[i] = SD_C(0.0);
+            }
         }
         if (f->rest) {
             /* at rest there is no motion acceleration: the sensor's own noise
              * is all; the low-pass restarts on the current gravity (what it
              * held from before the rest was seen with the uncorrected attitude) */
-            for (i = 0; i < 3; i++) {
-                f->acc_n[i] = an[i];
-                f->acc_n1[i] = SD_C(0.0);
-            }
             r = p->acc_noise * p->acc_noise / g2dt;
         } else {
             r = SD_C(0.0); /* set below, once |a_lp| is known */

@@ -64,6 +64,9 @@ typedef struct {
      * sampled at the end of a step to all of it: dt/2 ahead already);
      * 0 outputs the filter state itself */
     sd_real latency;
+    /* s: a longer step has no usable rate; the attitude restarts from the
+     * next accelerometer + magnetometer pair (bias and field kept) */
+    sd_real max_gap;
     /* initial attitude standard deviations, rad */
     sd_real tilt_init;
     sd_real heading_init;
@@ -86,6 +89,7 @@ typedef struct {
     sd_real mh_ref, mv_ref, mh_lp, mv_lp;
     sd_real mh_cand, mv_cand, cand_t;
     int have_mref, mag_ok;
+    int restart;     /* restarting after a gap: keep bias and field reference */
     int initialized;
 } sd_mekf;
 

@@ -95,6 +95,7 @@ typedef struct {
     double dt_jitter;   /* relative random step variation */
     double dist_from, dist_to; /* magnetic disturbance window, s */
     int nan_acc_at, nan_mag_at, nan_gyr_at, bad_dt_at;
+    int gap_at; /* a 5 s gap in the data before this sample */
 } scenario;
 
 typedef struct {
@@ -136,6 +137,9 @@ static outcome run(const scenario *sc)
         sd_real g[3], a[3], m[3], dts;
         double dt = dt0 * (1.0 + sc->dt_jitter * (2.0 * check_uniform() - 1.0));
         int fl;
+        if (k == sc->gap_at) /* the sensor stream stops for 5 s */
+            while (tr.t - t_prev < 5.0)
+                truth_step(&tr, dt0, w);
         truth_step(&tr, dt, w);
         for (i = 0; i < 3; i++)
             g[i] = (sd_real)(w[i] + bias[i] + 0.002 * check_normal());
@@ -209,7 +213,7 @@ static const double DEG = 3.14159265358979323846 / 180.0;
 
 int main(void)
 {
-    scenario base = {0, 0.0, -1.0, -1.0, -1, -1, -1, -1};
+    scenario base = {0, 0.0, -1.0, -1.0, -1, -1, -1, -1, -1};
     outcome o;
     int enu;
 
@@ -245,6 +249,16 @@ int main(void)
         CHECK(o.max_tilt_dist < 0.5 * DEG);
         CHECK(o.rms_last < 1.0 * DEG);
         CHECK(o.all_spd);
+    }
+
+    /* a 5 s gap: one long prediction, then back on track */
+    {
+        scenario sc = base;
+        sc.gap_at = 4000;
+        o = run(&sc);
+        CHECK(o.finite);
+        CHECK(o.all_spd);
+        CHECK(o.rms_last < 1.0 * DEG);
     }
 
     /* unusable samples: predicted, flagged, never NaN */

@@ -4,7 +4,7 @@
  * configuration frame once the board's HELLO has gone out.
  *
  *   hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin]
- *           [--uart-out UART.bin] [--duration S] [--quiet]
+ *           [--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--quiet]
  *   hil_sim --bench BENCH.elf      cycle counts of the bench sections (JSON)
  */
 #include <fcntl.h>
@@ -184,7 +184,7 @@ static uint8_t *read_file(const char *path, size_t *len)
 static void usage(void)
 {
     fprintf(stderr, "usage: hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin] "
-                    "[--uart-out UART.bin] [--duration S] [--quiet]\n"
+                    "[--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--quiet]\n"
                     "       hil_sim --bench BENCH.elf\n");
 }
 
@@ -192,7 +192,7 @@ int main(int argc, char **argv)
 {
     const char *elf = NULL, *traj_path = NULL, *uin = NULL, *uout = NULL;
     double duration = -1;
-    int quiet = 0, i;
+    int quiet = 0, i, absent[3] = {0, 0, 0};
     elf_firmware_t fw;
     traj_t tr;
     imu_bus bus;
@@ -217,6 +217,15 @@ int main(int argc, char **argv)
             duration = atof(argv[++i]);
         else if (!strcmp(argv[i], "--quiet"))
             quiet = 1;
+        else if (!strcmp(argv[i], "--absent") && i + 1 < argc) {
+            const char *w = argv[++i];
+            int k = !strcmp(w, "acc") ? 0 : !strcmp(w, "gyr") ? 1 : !strcmp(w, "mag") ? 2 : -1;
+            if (k < 0) {
+                usage();
+                return 2;
+            }
+            absent[k] = 1;
+        }
         else {
             usage();
             return 2;
@@ -252,6 +261,8 @@ int main(int argc, char **argv)
                             uart_out_hook, &u);
     u.rx_irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
     imu_bus_init(&bus, avr, &tr);
+    for (i = 0; i < 3; i++)
+        bus.chips[i].absent = absent[i];
 
     end = (avr_cycle_count_t)(duration * F_CPU);
     while (avr->cycle < end) {

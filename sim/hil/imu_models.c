@@ -238,7 +238,7 @@ static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param)
     if (v.u.twi.msg & TWI_COND_START) {
         for (i = 0; i < 3; i++) {
             imu_chip *c = &bus->chips[i];
-            c->selected = (v.u.twi.addr >> 1) == c->addr;
+            c->selected = !c->absent && (v.u.twi.addr >> 1) == c->addr;
             if (c->selected) {
                 c->got_ptr = 0;
                 if (v.u.twi.addr & 1) /* read: a burst sees one conversion */

@@ -33,6 +33,7 @@ typedef struct imu_chip {
     uint8_t (*next_ptr)(struct imu_chip *c, uint8_t ptr);
     double t0; /* trajectory time at simulated time 0 */
     uint32_t saturated;
+    int absent; /* never acknowledges: a missing or dead chip */
 } imu_chip;
 
 typedef struct {

@@ -203,3 +203,21 @@ def test_mekf_variant_on_the_board(tmp_path, built, capsys):
     qt = hil.truth_at(io.load(traj), a[:, 0])
     err = hil.quat_angle_deg(a[:, [head.index(f"mekf_q_{c}") for c in "wxyz"]], qt)
     assert np.sqrt(np.mean(err[a[:, 0] > 1.0] ** 2)) < 3.0
+
+
+def test_missing_magnetometer_never_hangs(tmp_path, built, capsys):
+    """A chip that never acknowledges: the identity check reports it, the loop keeps its
+    rate (Wire error, no hang), the samples are flagged, NaN, and the filter waits."""
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=2.0)
+    out = tmp_path / "nomag.csv"
+    rc = main(["hil", str(traj), "-o", str(out), "--mode", "ekf", "--mag-ref", *map(str, MAG_REF),
+               "--absent", "mag", "--no-build"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "identity check failed: HMC5883L" in text and "no on-board estimate" in text
+    head, a = read_csv(out)
+    assert len(a) > 90 and a[-1, head.index("missed")] == 0
+    assert np.all(np.isnan(a[:, 7:10])) and np.all(np.isfinite(a[:, 1:7]))
+    assert np.all(a[:, head.index("status")].astype(int) & sp.ST_MAG_ERR)
+    assert np.all(a[:, head.index("flags")].astype(int) & 0x02)  # not initialised

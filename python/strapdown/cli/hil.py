@@ -47,6 +47,8 @@ def add_parser(sub) -> None:
                    help="soft-iron matrix sent to the board, row-major")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the trajectory's)")
     p.add_argument("--uart-dump", metavar="FILE", help="keep the board's UART bytes here")
+    p.add_argument("--absent", choices=["acc", "gyr", "mag"], action="append",
+                   help="simulate a missing chip (repeatable)")
     p.add_argument("--no-build", action="store_true", help="do not run make first")
     p.set_defaults(func=run)
 
@@ -150,6 +152,8 @@ def simulate(args, rec, mag_ref_ned, workdir: Path):
     d = fw_dir(args.mode)
     cmd = [str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj", str(traj),
            "--uart-in", str(cfg), "--uart-out", str(uart)]
+    for chip in getattr(args, "absent", None) or []:
+        cmd += ["--absent", chip]
     if args.duration is not None:
         if not args.duration > 0:
             raise InputError("--duration must be positive")
@@ -197,7 +201,15 @@ def run(args) -> int:
     print(f"strapdown hil: {len(rows)} samples in {t[-1] - t[0]:.2f} s at {args.rate} Hz, mode "
           f"{args.mode}; frames {st['frames']}, dropped {st['dropped']}, corrupted "
           f"{st['corrupted']}; missed deadlines {rows[-1]['missed']} ({time.time() - t0:.1f} s wall)")
+    if conv.hello and conv.hello["chips"] != 7:
+        missing = [n for b, n in ((1, "ADXL345"), (2, "ITG-3200"), (4, "HMC5883L"))
+                   if not conv.hello["chips"] & b]
+        print(f"  identity check failed: {', '.join(missing)}")
     if args.mode == "raw":
+        return 0
+    if not any(np.all(np.isfinite(r["q"])) for r in rows):
+        print(f"  no on-board estimate (flags {rows[-1]['flags']:#04x}, status "
+              f"{rows[-1]['status']:#04x})")
         return 0
     res = compare(rows, args.mode, args.frame, mag_ref_ned, args.triad, host_params(conv.config),
                   rec, t_off)

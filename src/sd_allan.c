@@ -14,6 +14,12 @@ static void dd_acc(double *hi, double *lo, double bh, double bl)
     *lo = e - (*hi - s);
 }
 
+/* Each channel's rows in a block are padded by one cache line: with a
+ * power-of-two block, lagged rows of different blocks and channels would
+ * otherwise share L1 sets (and 4K-alias), which halves the kernel's speed. */
+#define SD_ALLAN_PAD 8
+#define LD(B) ((B) + SD_ALLAN_PAD)
+
 static size_t nfine_of(const sd_allan_config *c)
 {
     size_t n = 0;
@@ -48,9 +54,9 @@ size_t sd_allan_mem(const sd_allan_config *c)
     nf = nfine_of(c);
     sizes(c, nf, &ns, &nb);
     ch = c->channels;
-    if (ns > ((size_t)-1) / 8 / ch / c->block)
+    if (ns > ((size_t)-1) / 8 / ch / LD(c->block))
         return 0;
-    return ns * ch * c->block + nb * ch * 2 + c->ntau * ch * 2 + 2 * ch;
+    return ns * ch * LD(c->block) + nb * ch * 2 + c->ntau * ch * 2 + 2 * ch;
 }
 
 int sd_allan_init(sd_allan *a, const sd_allan_config *cfg, double *mem, size_t mem_len)
@@ -63,7 +69,7 @@ int sd_allan_init(sd_allan *a, const sd_allan_config *cfg, double *mem, size_t m
     sizes(cfg, a->nfine, &a->nslots, &a->nbase);
     ch = cfg->channels;
     a->ring = mem;
-    a->base = a->ring + a->nslots * ch * cfg->block;
+    a->base = a->ring + a->nslots * ch * LD(cfg->block);
     a->sum = a->base + a->nbase * ch * 2;
     a->offset = a->sum + cfg->ntau * ch * 2;
     a->local = a->offset + ch;
@@ -73,7 +79,7 @@ int sd_allan_init(sd_allan *a, const sd_allan_config *cfg, double *mem, size_t m
     for (i = 0; i < ch * 2; i++)
         a->base[i] = 0.0;
     for (i = 0; i < ch; i++)
-        a->ring[i * cfg->block] = 0.0; /* P[0] = 0: row 0 of block 0 */
+        a->ring[i * LD(cfg->block)] = 0.0; /* P[0] = 0: row 0 of block 0 */
     for (i = 0; i < cfg->ntau * ch * 2 + 2 * ch; i++)
         a->sum[i] = 0.0;
     a->np = 1; /* P[0] = 0: row 0 of block 0, base 0 */
@@ -173,7 +179,7 @@ static void fine_range(const sd_allan *a, uint64_t b0, size_t nb, size_t r1_last
             for (ib = 0; ib < nb; ib++) {
                 const uint64_t b = b0 + ib, k0 = b * (uint64_t)B;
                 const size_t r1 = ib + 1 == nb ? r1_last : B;
-                const double *cur = a->ring + (size_t)(b % a->nslots) * C * B + c * B;
+                const double *cur = a->ring + (size_t)(b % a->nslots) * C * LD(B) + c * LD(B);
                 const double *bb = a->base + (size_t)(b % a->nbase) * C * 2 + 2 * c;
                 size_t r0[SD_ALLAN_FUSE], cut[3 * SD_ALLAN_FUSE + 1], ncut = 0, k, seg;
                 int act[SD_ALLAN_FUSE], any = 0;
@@ -218,9 +224,9 @@ static void fine_range(const sd_allan *a, uint64_t b0, size_t nb, size_t r1_last
                         /* the segment lies wholly on one side of s1 and of s2 */
                         j1 = b - q1 - (ra < s1 ? 1 : 0);
                         j2 = b - q2 - (ra < s2 ? 1 : 0);
-                        p1[na] = a->ring + (size_t)(j1 % a->nslots) * C * B + c * B + ra +
+                        p1[na] = a->ring + (size_t)(j1 % a->nslots) * C * LD(B) + c * LD(B) + ra +
                                  (ra < s1 ? B : 0) - s1;
-                        p2[na] = a->ring + (size_t)(j2 % a->nslots) * C * B + c * B + ra +
+                        p2[na] = a->ring + (size_t)(j2 % a->nslots) * C * LD(B) + c * LD(B) + ra +
                                  (ra < s2 ? B : 0) - s2;
                         b1 = a->base + (size_t)(j1 % a->nbase) * C * 2 + 2 * c;
                         b2 = a->base + (size_t)(j2 % a->nbase) * C * 2 + 2 * c;
@@ -310,7 +316,7 @@ int sd_allan_push(sd_allan *a, const double *x, size_t nrows, size_t stride)
     while (r < nrows) {
         const uint64_t k = a->np, b = k / B; /* new prefix index P[k] */
         const size_t rr = (size_t)(k % B);
-        double *slot = a->ring + (size_t)(b % a->nslots) * C * B;
+        double *slot = a->ring + (size_t)(b % a->nslots) * C * LD(B);
         if (rr == 0) {
             /* P[k] starts block b: its base closes block b-1 */
             const double *row = x + r * stride;
@@ -322,7 +328,7 @@ int sd_allan_push(sd_allan *a, const double *x, size_t nrows, size_t stride)
                 bnew[2 * c] = hi;
                 bnew[2 * c + 1] = lo;
                 a->local[c] = 0.0;
-                slot[c * B] = 0.0;
+                slot[c * LD(B)] = 0.0;
             }
             a->np = k + 1;
             r++;
@@ -344,10 +350,10 @@ int sd_allan_push(sd_allan *a, const double *x, size_t nrows, size_t stride)
                 }
                 for (i = 0; i < n; i++) {
                     const double *src = x + (r + i) * stride + c0;
-                    double *dst = slot + c0 * B + rr + i;
+                    double *dst = slot + c0 * LD(B) + rr + i;
                     for (g = 0; g < nc; g++) {
                         l[g] += src[g] - off[g];
-                        dst[g * B] = l[g];
+                        dst[g * LD(B)] = l[g];
                     }
                 }
                 for (g = 0; g < nc; g++)

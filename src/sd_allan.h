@@ -46,7 +46,7 @@ typedef struct {
     size_t nfine;  /* taus [0, nfine) are fine, the rest use block stride */
     size_t nslots; /* blocks of local prefix sums kept */
     size_t nbase;  /* block-start prefix sums kept */
-    double *ring;  /* nslots * channels * block, channel-major inside a block */
+    double *ring;  /* nslots * channels * (block + 8), channel-major inside a block */
     double *base;  /* nbase * channels * 2 (hi, lo) */
     double *sum;   /* ntau * channels * 2: sum of d^2 as (hi, lo) */
     double *offset; /* channels: first sample */

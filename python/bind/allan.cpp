@@ -7,9 +7,15 @@
 #include <nanobind/stl/tuple.h>
 
 #include <cstdint>
+#include <cstdlib>
 #include <memory>
+#include <new>
 #include <thread>
 #include <vector>
+
+#ifdef __linux__
+#include <sys/mman.h>
+#endif
 
 extern "C" {
 #include "sd_allan.h"
@@ -19,9 +25,47 @@ namespace {
 
 using InF64 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 
+// Engine memory: anonymous pages, transparent huge pages where the kernel
+// allows them (tens of MB of ring otherwise cost ~10^4 page faults).
+struct Mem {
+    void *base = nullptr;
+    size_t bytes = 0;
+    double *p = nullptr;
+    explicit Mem(size_t n)
+    {
+        const size_t huge = size_t(2) << 20;
+        bytes = n * sizeof(double) + huge;
+#ifdef __linux__
+        base = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (base == MAP_FAILED)
+            throw std::bad_alloc();
+        uintptr_t a = (reinterpret_cast<uintptr_t>(base) + huge - 1) & ~(uintptr_t)(huge - 1);
+        p = reinterpret_cast<double *>(a);
+#ifdef MADV_HUGEPAGE
+        madvise(p, n * sizeof(double), MADV_HUGEPAGE);
+#endif
+#else
+        base = std::malloc(bytes);
+        if (!base)
+            throw std::bad_alloc();
+        p = static_cast<double *>(base);
+#endif
+    }
+    ~Mem()
+    {
+#ifdef __linux__
+        munmap(base, bytes);
+#else
+        std::free(base);
+#endif
+    }
+    Mem(const Mem &) = delete;
+    Mem &operator=(const Mem &) = delete;
+};
+
 struct Group {
     size_t c0, nc;
-    std::unique_ptr<double[]> mem; // zeroed by sd_allan_init
+    std::unique_ptr<Mem> mem; // not zeroed: sd_allan_init sets what it reads
     size_t len;
     sd_allan a;
 };
@@ -47,9 +91,9 @@ class Engine {
             if (need == 0)
                 throw std::invalid_argument(
                     "allan: cluster sizes must ascend and those above fine_max be multiples of the block");
-            gr.mem.reset(new double[need]);
+            gr.mem.reset(new Mem(need));
             gr.len = need;
-            if (sd_allan_init(&gr.a, &cfg, gr.mem.get(), gr.len) != SD_OK)
+            if (sd_allan_init(&gr.a, &cfg, gr.mem->p, gr.len) != SD_OK)
                 throw std::invalid_argument("allan: init failed");
         }
     }

@@ -62,6 +62,8 @@ class AllanResult:
         ci = self.ci if ci is None else ci
         edf = edf_simple(self.samples + 1, self.clusters[:, None], alpha)
         edf = np.broadcast_to(edf, self.adev.shape).copy()
+        coarse = self.stride > 1
+        edf[coarse] = np.minimum(edf[coarse], self.count[coarse, None])
         lo, hi = confidence(self.adev, edf, ci)
         return AllanResult(self.tau, self.adev, lo, hi, self.clusters, self.count, edf, self.stride,
                            self.rate, self.samples, list(self.columns), ci)
@@ -239,6 +241,9 @@ class AllanStream:
         m = self.m[keep]
         adev = np.sqrt(avar[keep])
         edf = np.broadcast_to(edf_simple(n + 1, m[:, None], alpha), adev.shape).copy()
+        # block-stride clusters average fewer differences: never more EDF than terms
+        coarse = stride[keep] > 1
+        edf[coarse] = np.minimum(edf[coarse], count[keep][coarse, None])
         lo, hi = confidence(adev, edf, ci)
         return AllanResult(m / self.rate, adev, lo, hi, m, count[keep].astype(np.int64), edf,
                            stride[keep], self.rate, n, list(self.columns), ci)

@@ -5,6 +5,14 @@
 
 #define IX(i, j) ((i) * 6 + (j))
 
+/* out = R v (R row-major 3x3) */
+static void rot(const sd_real R[9], const sd_real v[3], sd_real out[3])
+{
+    int i;
+    for (i = 0; i < 3; i++)
+        out[i] = R[i * 3] * v[0] + R[i * 3 + 1] * v[1] + R[i * 3 + 2] * v[2];
+}
+
 void sd_mekf_default_params(sd_mekf_params *p)
 {
     /* Consumer MEMS IMU (datasheet class of the ICM-20x/BMI160 family);
@@ -233,12 +241,20 @@ static void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], 
 /* Magnetic reference bookkeeping on the field's heading-invariant parts
  * (h horizontal, v vertical, both µT): returns 1 when the field agrees with
  * the learned reference, and sets *d2 to the squared deviation. */
+/* squared distance of (h, v) from (h0, v0); *inside: within gate |(h0, v0)| */
+static sd_real field_dist(sd_real h, sd_real v, sd_real h0, sd_real v0, sd_real gate, int *inside)
+{
+    sd_real dh = h - h0, dv = v - v0, d2 = dh * dh + dv * dv;
+    *inside = d2 < gate * gate * (h0 * h0 + v0 * v0);
+    return d2;
+}
+
 static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
 {
     const sd_mekf_params *p = &f->par;
     sd_real a = dt / (SD_C(0.05) + dt), ar = dt / (p->mag_ref_tau + dt);
-    sd_real dh, dv, n2, gl;
-    int ok;
+    sd_real gl;
+    int ok, cand;
     if (dt > SD_C(0.0)) {
         f->mh_lp += a * (h - f->mh_lp);
         f->mv_lp += a * (v - f->mv_lp);
@@ -252,27 +268,21 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
         f->cand_t = SD_C(0.0);
         f->have_mref = 1;
     }
-    dh = f->mh_lp - f->mh_ref;
-    dv = f->mv_lp - f->mv_ref;
-    n2 = f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref;
-    *d2 = dh * dh + dv * dv;
-    ok = *d2 < p->mag_gate * p->mag_gate * n2;
+    *d2 = field_dist(f->mh_lp, f->mv_lp, f->mh_ref, f->mv_ref, p->mag_gate, &ok);
     if (ok) {
-        f->mh_ref += ar * dh;
-        f->mv_ref += ar * dv;
+        f->mh_ref += ar * (f->mh_lp - f->mh_ref);
+        f->mv_ref += ar * (f->mv_lp - f->mv_ref);
     }
     /* a new field is adopted once it stayed consistent for mag_new_time of
      * rotation (a body-fixed disturbance would not stay consistent) */
-    dh = f->mh_lp - f->mh_cand;
-    dv = f->mv_lp - f->mv_cand;
-    n2 = f->mh_cand * f->mh_cand + f->mv_cand * f->mv_cand;
-    if (dh * dh + dv * dv < p->mag_gate * p->mag_gate * n2) {
+    field_dist(f->mh_lp, f->mv_lp, f->mh_cand, f->mv_cand, p->mag_gate, &cand);
+    if (cand) {
         gl = f->gyr_lp[0] * f->gyr_lp[0] + f->gyr_lp[1] * f->gyr_lp[1] +
              f->gyr_lp[2] * f->gyr_lp[2];
         if (gl >= p->mag_new_gyr * p->mag_new_gyr)
             f->cand_t += dt;
-        f->mh_cand += ar * dh;
-        f->mv_cand += ar * dv;
+        f->mh_cand += ar * (f->mh_lp - f->mh_cand);
+        f->mv_cand += ar * (f->mv_lp - f->mv_cand);
         if (!ok && f->cand_t >= p->mag_new_time) {
             f->mh_ref = f->mh_cand;
             f->mv_ref = f->mv_cand;
@@ -362,6 +372,22 @@ static void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
     sd_kin_step(f->q_out, w, h);
 }
 
+/* First sample (or first after a gap): attitude, covariance, filter states
+ * and the magnetic reference from this acc + mag pair. Returns 1 if started. */
+static int start(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
+                 int meas_ok, int gyr_ok)
+{
+    sd_real R[9], mn[3], d2;
+    if (!meas_ok || initial_attitude(f, acc, mag) != 0)
+        return 0;
+    reset(f, gyr, acc, gyr_ok);
+    output(f, gyr, 0, SD_C(0.0));
+    sd_quat_to_dcm(f->q, R);
+    rot(R, mag, mn);
+    mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+    return 1;
+}
+
 int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
                  sd_real dt)
 {
@@ -372,21 +398,9 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
     int gyr_ok = SD_FINITE(gyr[0]) && SD_FINITE(gyr[1]) && SD_FINITE(gyr[2]);
     int flags = 0, i;
 
-    if (!f->initialized) {
-        if (!acc_ok || !mag_ok || initial_attitude(f, acc, mag) != 0)
-            return SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
-        reset(f, gyr, acc, gyr_ok);
-        output(f, gyr, 0, SD_C(0.0));
-        /* learn the magnetic reference from this first sample */
-        sd_quat_to_dcm(f->q, R);
-        {
-            sd_real mn[3], d2;
-            for (i = 0; i < 3; i++)
-                mn[i] = R[i * 3] * mag[0] + R[i * 3 + 1] * mag[1] + R[i * 3 + 2] * mag[2];
-            mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
-        }
-        return 0;
-    }
+    if (!f->initialized)
+        return start(f, gyr, acc, mag, acc_ok && mag_ok, gyr_ok) ? 0
+                                                                : SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
     if (!(dt > SD_C(0.0)) || !SD_FINITE(dt))
         return SD_FLAG_BAD_DT;
     if (dt > p->max_gap) {
@@ -394,11 +408,9 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
          * from this or the next usable accelerometer + magnetometer pair */
         f->initialized = 0;
         f->restart = 1;
-        if (!acc_ok || !mag_ok || initial_attitude(f, acc, mag) != 0)
-            return SD_FLAG_BAD_DT | SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
-        reset(f, gyr, acc, gyr_ok);
-        output(f, gyr, 0, SD_C(0.0));
-        return SD_FLAG_BAD_DT;
+        return start(f, gyr, acc, mag, acc_ok && mag_ok, gyr_ok)
+                   ? SD_FLAG_BAD_DT
+                   : SD_FLAG_BAD_DT | SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
     }
     if (gyr_ok) {
         if (acc_ok)
@@ -423,8 +435,8 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         /* after a gap in the data the low-pass history is stale (and one
          * Euler step over it unstable): restart it like at rest */
         int restart = f->rest || dt > SD_C(0.25) * p->acc_lp_tau;
+        rot(R, acc, an);
         for (i = 0; i < 3; i++) {
-            an[i] = R[i * 3] * acc[0] + R[i * 3 + 1] * acc[1] + R[i * 3 + 2] * acc[2];
             /* 2nd-order low-pass x'' = w0^2 (a - x) - 2 zeta w0 x',
              * semi-implicit Euler (stable while w0 dt < 1) */
             f->acc_n1[i] += dt * (w0 * w0 * (an[i] - f->acc_n[i]) - c2 * f->acc_n1[i]);
@@ -461,8 +473,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
 
     if (mag_ok) {
         sd_real mn[3], h2, d2, n2, r;
-        for (i = 0; i < 3; i++)
-            mn[i] = R[i * 3] * mag[0] + R[i * 3 + 1] * mag[1] + R[i * 3 + 2] * mag[2];
+        rot(R, mag, mn);
         h2 = mn[0] * mn[0] + mn[1] * mn[1];
         if (mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2) && h2 > SD_EPS) {
             /* heading of the field: atan2(mn_y, mn_x) = head_ref - dtheta_z */

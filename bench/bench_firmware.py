@@ -36,14 +36,14 @@ def board_run(traj: Path, mode: str, rate: int, work: Path) -> dict:
     dump = work / f"{mode}_{rate}.bin"
     with contextlib.redirect_stdout(_io.StringIO()):
         rc = cli(["hil", str(traj), "-o", str(work / f"{mode}_{rate}.csv"), "--mode", mode,
-                  "--rate", str(rate), "--mag-ref", *PAPER_MAG_REF, "--uart-dump", str(dump),
-                  "--no-build"])
+                  "--rate", str(rate), "--mag-ref", *PAPER_MAG_REF, "--uart-dump", str(dump)])
     assert rc == 0
     rows, dec, conv = hil.decode(dump.read_bytes())
     from strapdown import io
     rec = io.load(traj)
-    res = hil.compare(rows, mode, "ned", np.array(PAPER_MAG_REF, float), "balanced",
-                      hil.host_params(conv.config), rec, 0.0)
+    params = {} if mode == "mekf" else hil.host_params(conv.config)
+    res = hil.compare(rows, mode, "ned", np.array(PAPER_MAG_REF, float), "balanced", params,
+                      rec, 0.0)
     busy = np.array([r["busy_us"] for r in rows])
     res.update(busy_med=float(np.median(busy)), busy_max=int(busy.max()),
                missed=int(rows[-1]["missed"]), frames=dec.stats()["frames"],
@@ -59,7 +59,7 @@ def main() -> int:
     sec = rep["sections"]
     print("## Cycles on the ATmega328P (simavr, interrupts off, median of the bench ELF)")
     print(f"{'section':<20}{'cycles':>10}{'max':>10}{'ms @16MHz':>11}{'max rate Hz':>12}  target")
-    for name in ["triad", "ekf_step", "ekf_rw_step", "ekf_predict", "ekf_update",
+    for name in ["triad", "ekf_step", "ekf_rw_step", "mekf_step", "ekf_predict", "ekf_update",
                  "ekf_rw_predict", "ekf_rw_update", "kin_transition", "kf_congruence4",
                  "kf_add_gyro_noise", "triad_dcm", "dcm_to_quat", "quat_normalize",
                  "fp_mul", "fp_add", "fp_div", "fp_sqrt"]:
@@ -71,6 +71,10 @@ def main() -> int:
     print()
     print(f"flash {rep['flash_bytes']} B (target <= 20480), static RAM {rep['ram_bytes']} B "
           f"(target <= 1229), of 32256 / 2048")
+    for v in ["ekf", "ekf_rw", "mekf"]:
+        r = subprocess.run(["make", "-s", "-C", str(REPO), "firmware", f"FW_VARIANT={v}"],
+                           check=True, capture_output=True, text=True)
+        print(f"  variant {v:<7} " + r.stdout.strip().splitlines()[-1])
     print()
     print("## Protocol bandwidth at 115200 baud (11520 B/s, 8N1)")
     for name, ftype, rate in [("RAW", sp.RAW, 50), ("EST", sp.EST, 40), ("EST", sp.EST, 50),
@@ -87,7 +91,8 @@ def main() -> int:
         print(f"## Paper motion ({a.duration:.0f} s, simulated SEN-10724 noise), board vs host")
         print(f"{'mode':<8}{'rate':>5}{'samples':>8}{'max deg':>10}{'rms deg':>10}"
               f"{'truth rms':>10}{'step us':>9}{'missed':>7}")
-        for mode, rate in [("ekf", 40), ("ekf_rw", 40), ("ekf", 50), ("ekf_rw", 50)]:
+        for mode, rate in [("ekf", 40), ("ekf_rw", 40), ("ekf", 50), ("ekf_rw", 50),
+                           ("mekf", 45), ("mekf", 50)]:
             r = board_run(traj, mode, rate, work)
             print(f"{mode:<8}{rate:>5}{r['n']:>8}{r['max_deg']:>10.5f}{r['rms_deg']:>10.5f}"
                   f"{r.get('truth_rms_deg', float('nan')):>10.3f}{r['busy_med']:>9.0f}"

@@ -211,8 +211,9 @@ def run(args) -> int:
         print(f"  no on-board estimate (flags {rows[-1]['flags']:#04x}, status "
               f"{rows[-1]['status']:#04x})")
         return 0
-    res = compare(rows, args.mode, args.frame, mag_ref_ned, args.triad, host_params(conv.config),
-                  rec, t_off)
+    # the board's mekf mode runs with its defaults (modes.c); the EKFs take the config's
+    params = host_params(conv.config) if args.mode in ("ekf", "ekf_rw") else {}
+    res = compare(rows, args.mode, args.frame, mag_ref_ned, args.triad, params, rec, t_off)
     busy = np.array([r["busy_us"] for r in rows])
     print(f"  on-board step {np.median(busy):.0f} us median, {busy.max()} us max "
           f"(period {1e6 / args.rate:.0f} us)")

@@ -86,11 +86,13 @@ firmware: $(FW_ELF)
 	@avr-size $(FW_ELF) | awk 'NR==2 {printf "flash %d bytes (of 32256), static RAM %d bytes (of 2048)\n", $$1+$$2, $$2+$$3}'
 
 # The same sketch through arduino-builder (the IDE's build): the repository
-# is the library, linked in as libraries/Strapdown.
+# is the library; its library.properties and src/ are copied in as
+# libraries/Strapdown (a copy, not a link: no loop of the repository in build/).
 FW_AB := $(FW_DIR)/arduino-builder
 firmware-arduino-builder:
-	@mkdir -p $(FW_AB)/build $(FW_AB)/libraries $(FW_AB)/sketch/strapdown_imu
-	ln -sfn $(CURDIR) $(FW_AB)/libraries/Strapdown
+	@rm -rf $(FW_AB)/libraries
+	@mkdir -p $(FW_AB)/build $(FW_AB)/libraries/Strapdown $(FW_AB)/sketch/strapdown_imu
+	cp -r library.properties src $(FW_AB)/libraries/Strapdown/
 	cp $(FW_SKETCH)/*.ino $(FW_SKETCH)/*.h $(FW_SKETCH)/*.c $(FW_SKETCH)/*.cpp $(FW_AB)/sketch/strapdown_imu/
 	arduino-builder -compile -hardware /usr/share/arduino/hardware -tools /usr/bin \
 		-libraries $(CURDIR)/$(FW_AB)/libraries -fqbn arduino:avr:uno \

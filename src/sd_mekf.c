@@ -43,11 +43,13 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->heading_init = SD_C(0.2);
 }
 
+/* a in [-2 pi, 2 pi] (a difference of two atan2) -> [-pi, pi]; no loop,
+ * so no input can hang it */
 static sd_real wrap_pi(sd_real a)
 {
-    while (a > SD_PI)
+    if (a > SD_PI)
         a -= SD_C(2.0) * SD_PI;
-    while (a < -SD_PI)
+    else if (a < -SD_PI)
         a += SD_C(2.0) * SD_PI;
     return a;
 }
@@ -238,9 +240,6 @@ static void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], 
     }
 }
 
-/* Magnetic reference bookkeeping on the field's heading-invariant parts
- * (h horizontal, v vertical, both µT): returns 1 when the field agrees with
- * the learned reference, and sets *d2 to the squared deviation. */
 /* squared distance of (h, v) from (h0, v0); *inside: within gate |(h0, v0)| */
 static sd_real field_dist(sd_real h, sd_real v, sd_real h0, sd_real v0, sd_real gate, int *inside)
 {
@@ -249,6 +248,10 @@ static sd_real field_dist(sd_real h, sd_real v, sd_real h0, sd_real v0, sd_real 
     return d2;
 }
 
+/* Magnetic reference bookkeeping on the field's heading-invariant parts
+ * (h horizontal, v vertical, in the magnetometer's unit): returns 1 when the
+ * field agrees with the learned reference, and sets *d2 to the squared
+ * deviation. dt = 0 (re)starts the 50 ms low-pass on this sample. */
 static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
 {
     const sd_mekf_params *p = &f->par;
@@ -432,9 +435,6 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
          * up e_z + up e_z x dtheta: u_y = up dth_x, u_x = -up dth_y. */
         sd_real an[3], n, dev, r, g2dt = p->gravity * p->gravity * dt;
         sd_real w0 = SD_C(1.41421356) / p->acc_lp_tau, c2 = SD_C(2.0) * p->acc_lp_zeta * w0;
-        /* after a gap in the data the low-pass history is stale (and one
-         * Euler step over it unstable): restart it like at rest */
-        int restart = f->rest || dt > SD_C(0.25) * p->acc_lp_tau;
         rot(R, acc, an);
         for (i = 0; i < 3; i++) {
             /* 2nd-order low-pass x'' = w0^2 (a - x) - 2 zeta w0 x',
@@ -442,23 +442,20 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             f->acc_n1[i] += dt * (w0 * w0 * (an[i] - f->acc_n[i]) - c2 * f->acc_n1[i]);
             f->acc_n[i] += dt * f->acc_n1[i];
         }
-        if (restart) {
+        /* Restart the low-pass on this sample at rest (what it held from
+         * before the rest was seen with the uncorrected attitude) and after
+         * a gap (its history is stale, one Euler step over it unstable). */
+        if (f->rest || dt > SD_C(0.25) * p->acc_lp_tau)
             for (i = 0; i < 3; i++) {
                 f->acc_n[i] = an[i];
                 f->acc_n1[i] = SD_C(0.0);
             }
-        }
-        if (f->rest) {
-            /* at rest there is no motion acceleration: the sensor's own noise
-             * is all; the low-pass restarts on the current gravity (what it
-             * held from before the rest was seen with the uncorrected attitude) */
-            r = p->acc_noise * p->acc_noise / g2dt;
-        } else {
-            r = SD_C(0.0); /* set below, once |a_lp| is known */
-        }
         n = SD_SQRT(f->acc_n[0] * f->acc_n[0] + f->acc_n[1] * f->acc_n[1] +
                     f->acc_n[2] * f->acc_n[2]);
-        if (!f->rest) {
+        if (f->rest) {
+            /* no motion acceleration at rest: the sensor's own noise is all */
+            r = p->acc_noise * p->acc_noise / g2dt;
+        } else {
             /* the residual motion acceleration, at least | |a_lp| - g |, as
              * white noise of density 2 acc_tau sigma^2 */
             dev = n - p->gravity;

@@ -88,7 +88,7 @@ typedef struct {
     /* magnetic reference, as (horizontal, vertical) components */
     sd_real mh_ref, mv_ref, mh_lp, mv_lp;
     sd_real mh_cand, mv_cand, cand_t;
-    int have_mref, mag_ok;
+    int have_mref, mag_ok; /* mag_ok: the last field sample agreed with the reference */
     int restart;     /* restarting after a gap: keep bias and field reference */
     int initialized;
 } sd_mekf;

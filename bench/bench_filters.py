@@ -2,12 +2,15 @@
 and ahrs' EKF timed on the same data in the same run.
 
     .venv/bin/python bench/bench_filters.py [--n 1000000] [--repeat 5] [--ahrs-n 20000]
+                                            [--core-dir DIR ...]
 
 Data: smooth random motion at 100 Hz (numpy/scipy, seeded), NED sensors with
 white noise and a constant gyro bias. Every figure is the best of --repeat
 runs; inputs are converted to each core's dtype before timing. ahrs is pure
 Python, so it runs on the first --ahrs-n samples and is extrapolated (its
 cost per sample is constant). The table's last column is the ratio to VQF.
+--core-dir also times the _core64/_core32 extensions found in DIR (e.g. the
+build/ of a candidate core change) in the same run, next to the installed ones.
 """
 from __future__ import annotations
 
@@ -54,12 +57,22 @@ def simulate(n: int, seed: int = 1):
     return t, gyr, acc, mag, q_truth
 
 
-def best_of(fn, repeat: int) -> float:
-    best = np.inf
+def clock() -> float:
+    """CPU time of this thread: every timed call runs in it (the C loops and
+    VQF's), and unlike wall time it does not count the time another process
+    holds the core, so figures from a shared machine stay comparable."""
+    return time.thread_time()
+
+
+def best_times(jobs: dict, repeat: int) -> dict:
+    """Best time of each job over `repeat` rounds; the rounds interleave the
+    jobs so a slow spell of the machine hits all of them alike."""
+    best = {k: np.inf for k in jobs}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
+        for k, fn in jobs.items():
+            t0 = clock()
+            fn()
+            best[k] = min(best[k], clock() - t0)
     return best
 
 
@@ -94,6 +107,25 @@ def _version(dist: str) -> str:
         return "?"
 
 
+def load_cores(d: str):
+    """_core64 and _core32 extension modules from a build directory."""
+    import glob
+    import importlib.machinery
+    import importlib.util
+
+    mods = []
+    for name in ("_core64", "_core32"):
+        paths = glob.glob(os.path.join(d, name + ".*.so")) + glob.glob(os.path.join(d, name + ".*.pyd"))
+        if not paths:
+            raise SystemExit(f"{name} not found in {d}")
+        loader = importlib.machinery.ExtensionFileLoader(name, paths[0])
+        spec = importlib.util.spec_from_loader(name, loader)
+        mod = importlib.util.module_from_spec(spec)
+        loader.exec_module(mod)
+        mods.append(mod)
+    return mods
+
+
 def cpu_name() -> str:
     try:
         with open("/proc/cpuinfo") as fh:
@@ -110,6 +142,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=1_000_000, help="samples (default 1e6 = 10^4 s at 100 Hz)")
     ap.add_argument("--repeat", type=int, default=5, help="runs per filter, best taken")
     ap.add_argument("--ahrs-n", type=int, default=20_000, help="samples for ahrs.filters.EKF")
+    ap.add_argument("--core-dir", action="append", default=[],
+                    help="also time the core extensions built in this directory")
     args = ap.parse_args(argv)
 
     import ahrs
@@ -119,27 +153,34 @@ def main(argv=None) -> int:
     n, skip = len(t), int(60 * RATE)
     rows = []  # (name, precision, samples/s, rms deg or None, note)
 
-    for prec, core, dt in (("float64", _core64, np.float64), ("float32", _core32, np.float32)):
-        for name, fn in ours(core, dt, t, gyr, acc, mag).items():
-            sec = best_of(fn, args.repeat)
-            rows.append((name, prec, n / sec, rms_deg(fn()[0], q_truth, skip), ""))
-
+    builds = [("", _core64, _core32)] + [(d, *load_cores(d)) for d in args.core_dir]
+    jobs, meta = {}, {}
+    for note, c64, c32 in builds:
+        for prec, core, dt in (("float64", c64, np.float64), ("float32", c32, np.float32)):
+            for name, fn in ours(core, dt, t, gyr, acc, mag).items():
+                if note and name in ("triad", "gyro"):
+                    continue
+                key = (name, prec, note)
+                jobs[key] = fn
+                meta[key] = (rms_deg(fn()[0], q_truth, skip), f"core from {note}" if note else "")
     # the public API end to end (validation, dtype conversion, float64 output)
-    sec = best_of(lambda: strapdown.estimate(gyr, acc, mag, rate=RATE, filter="ekf_rw",
-                                             mag_ref=MAG_NED), args.repeat)
-    rows.append(("estimate(ekf_rw)", "float64", n / sec, None, "Python API incl. conversions"))
-
+    jobs["estimate"] = lambda: strapdown.estimate(gyr, acc, mag, rate=RATE, filter="ekf_rw",
+                                                  mag_ref=MAG_NED)
     # VQF (C++ via Cython); it expects float64 C-contiguous arrays
     g64, a64, m64 = (np.ascontiguousarray(x, np.float64) for x in (gyr, acc, mag))
-    sec = best_of(lambda: vqf.VQF(1.0 / RATE).updateBatch(g64, a64, m64), args.repeat)
-    vqf_rate = n / sec
+    jobs["vqf"] = lambda: vqf.VQF(1.0 / RATE).updateBatch(g64, a64, m64)
+    best = best_times(jobs, args.repeat)
+    vqf_rate = n / best["vqf"]
+    for key, (err, note) in meta.items():
+        rows.append((key[0], key[1], n / best[key], err, note))
+    rows.append(("estimate(ekf_rw)", "float64", n / best["estimate"], None, "Python API incl. conversions"))
     rows.append(("vqf.VQF.updateBatch", "float64", vqf_rate, None, f"vqf {_version('vqf')}"))
 
     # ahrs EKF: pure Python per-sample loop, timed on a prefix and extrapolated
     m_ = min(args.ahrs_n, n)
-    t0 = time.perf_counter()
+    t0 = clock()
     ahrs.filters.EKF(gyr=gyr[:m_], acc=acc[:m_], mag=mag[:m_], frequency=RATE)
-    sec = time.perf_counter() - t0
+    sec = clock() - t0
     rows.append(("ahrs.filters.EKF", "float64", m_ / sec, None,
                  f"ahrs {_version('ahrs')}, {m_} samples, 1 run, extrapolated"))
 
@@ -148,7 +189,7 @@ def main(argv=None) -> int:
     print(f"Machine: {cpu}, {os.cpu_count()} logical CPUs; {platform.python_implementation()} "
           f"{platform.python_version()}, numpy {np.__version__}; {when}")
     print(f"Data: {n} samples at {RATE:g} Hz (smooth random motion, noisy NED sensors, gyro bias), "
-          f"best of {args.repeat}; one thread")
+          f"best of {args.repeat} interleaved runs, thread CPU time; one thread")
     print()
     print("| filter | precision | M samples/s | × VQF | rms error (deg) | note |")
     print("|---|---|---:|---:|---:|---|")

@@ -4,7 +4,8 @@
  * configuration frame once the board's HELLO has gone out.
  *
  *   hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin]
- *           [--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--quiet]
+ *           [--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S]
+ *           [--quiet]
  *   hil_sim --bench BENCH.elf      cycle counts of the bench sections (JSON)
  */
 #include <fcntl.h>
@@ -184,14 +185,14 @@ static uint8_t *read_file(const char *path, size_t *len)
 static void usage(void)
 {
     fprintf(stderr, "usage: hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin] "
-                    "[--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--quiet]\n"
+                    "[--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S] [--quiet]\n"
                     "       hil_sim --bench BENCH.elf\n");
 }
 
 int main(int argc, char **argv)
 {
     const char *elf = NULL, *traj_path = NULL, *uin = NULL, *uout = NULL;
-    double duration = -1;
+    double duration = -1, reset_at = -1;
     int quiet = 0, i, absent[3] = {0, 0, 0};
     elf_firmware_t fw;
     traj_t tr;
@@ -217,6 +218,8 @@ int main(int argc, char **argv)
             duration = atof(argv[++i]);
         else if (!strcmp(argv[i], "--quiet"))
             quiet = 1;
+        else if (!strcmp(argv[i], "--reset-at") && i + 1 < argc)
+            reset_at = atof(argv[++i]);
         else if (!strcmp(argv[i], "--absent") && i + 1 < argc) {
             const char *w = argv[++i];
             int k = !strcmp(w, "acc") ? 0 : !strcmp(w, "gyr") ? 1 : !strcmp(w, "mag") ? 2 : -1;
@@ -271,6 +274,14 @@ int main(int argc, char **argv)
             fprintf(stderr, "hil_sim: firmware stopped (%s) at %.6f s\n",
                     st == cpu_Crashed ? "crashed" : "done", (double)avr->cycle / F_CPU);
             break;
+        }
+        /* a reset (the Uno's DTR, a brown-out): RAM and registers go, EEPROM
+         * stays; the PC's bytes are not sent again */
+        if (reset_at >= 0 && avr->cycle >= (avr_cycle_count_t)(reset_at * F_CPU)) {
+            avr_reset(avr);
+            reset_at = -1;
+            u.hello_seen = 0;
+            u.in_pos = u.in_len;
         }
         /* the PC's bytes, one character time apart, after HELLO */
         if (u.hello_seen && u.in_pos < u.in_len && avr->cycle >= u.next_in) {

@@ -221,3 +221,30 @@ def test_missing_magnetometer_never_hangs(tmp_path, built, capsys):
     assert np.all(np.isnan(a[:, 7:10])) and np.all(np.isfinite(a[:, 1:7]))
     assert np.all(a[:, head.index("status")].astype(int) & sp.ST_MAG_ERR)
     assert np.all(a[:, head.index("flags")].astype(int) & 0x02)  # not initialised
+
+
+def test_config_saved_in_eeprom_survives_a_reset(tmp_path, built):
+    """CONFIG with save=1, then a reset without the PC sending it again: the board takes
+    the EEPROM copy (CONFIG_ACK source 'eeprom'); the recorder's time axis stays increasing."""
+    import subprocess
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=3.5)
+    cfg = tmp_path / "cfg.bin"
+    cfg.write_bytes(sp.config_frame({"mode": "ekf_rw", "rate_hz": 40, "save": 1,
+                                     "mag_ref": MAG_REF.tolist(), "mag_offset": [1.5, -2.0, 0.25]}))
+    dump = tmp_path / "uart.bin"
+    d = hil.fw_dir("ekf_rw")
+    subprocess.run([str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj",
+                    str(traj), "--uart-in", str(cfg), "--uart-out", str(dump), "--reset-at", "1.0",
+                    "--quiet"], check=True)
+    dec = sp.Decoder()
+    frames = dec.feed(dump.read_bytes())
+    acks = [f.fields for f in frames if f.type == sp.CONFIG_ACK]
+    assert [a["source"] for a in acks] == ["frame", "eeprom"]
+    assert acks[1]["mode"] == "ekf_rw" and acks[1]["rate_hz"] == 40
+    assert np.allclose(acks[1]["mag_offset"], [1.5, -2.0, 0.25])
+    assert dec.resets == 1 and dec.dropped == 0
+    rows, _, _ = hil.decode(dump.read_bytes())
+    t = np.array([r["t"] for r in rows])
+    assert np.all(np.diff(t) > 0)
+    assert np.all(np.abs(np.diff(t)[:10] - 0.025) < 2e-4)  # 40 Hz from the stored config

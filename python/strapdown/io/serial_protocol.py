@@ -206,11 +206,15 @@ class SampleConverter:
         self.hello = None
         self._wraps = 0
         self._last_t = None
+        self._base = 0.0
+        self._last_abs = None
 
     def update(self, fr: Frame) -> None:
         if fr.type == HELLO:
             self.hello = fr.fields
             self.scale = {k: fr.fields[k] for k in DEFAULT_SCALE}
+            if self._last_abs is not None:  # reset: continue after the last sample
+                self._base = self._last_abs - fr.t_us * 1e-6
             self._wraps, self._last_t = 0, None
         elif fr.type == CONFIG_ACK:
             self.config = fr.fields
@@ -221,7 +225,9 @@ class SampleConverter:
         if self._last_t is not None and t_us < self._last_t and self._last_t - t_us > 2**31:
             self._wraps += 1
         self._last_t = t_us
-        return (t_us + self._wraps * 2**32) * 1e-6
+        t = self._base + (t_us + self._wraps * 2**32) * 1e-6
+        self._last_abs = t
+        return t
 
     def row(self, fr: Frame) -> dict | None:
         """A data row (t, gyr, acc, mag in SI; q if EST), or None for other frames."""

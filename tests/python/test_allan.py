@@ -209,3 +209,20 @@ def test_cli_errors_exit_2(tmp_path, capsys):
     assert main(["allan", str(tmp_path / "y.npy"), "--rate", "50", "--max-tau", "soon"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 6 and all(line.startswith("strapdown allan: error:") for line in err)
+
+
+def test_long_record_with_large_offset_is_exact():
+    """2 M samples of 9.81 m/s^2 + 1e-3 noise, on a 2^-20 grid so that an exact
+    int64 reference exists: the running sums reach 2e7 while the differences
+    are ~1e-3, yet the engine matches to 1e-12 (a plain prefix sum in double
+    would lose ~6 digits)."""
+    n = 2_000_000
+    rng = np.random.default_rng(9)
+    k = np.round((9.81 + 1e-3 * rng.standard_normal(n)) * 2**20).astype(np.int64)
+    y = k / 2.0**20
+    r = allan_deviation(y, FS)
+    P = np.concatenate([[0], np.cumsum(k)])
+    for t, m in enumerate(r.clusters):
+        d = (P[2 * m:] - 2 * P[m:-m] + P[:-2 * m]).astype(float) / 2.0**20
+        ref = np.sqrt(np.sum(d * d) / (2.0 * m * m * len(d)))
+        assert r.adev[t, 0] == pytest.approx(ref, rel=1e-12)

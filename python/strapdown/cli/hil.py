@@ -39,7 +39,8 @@ def add_parser(sub) -> None:
     p.add_argument("--rate", type=int, default=50, help="board sample rate, Hz (default 50)")
     p.add_argument("--mag-ref", nargs=3, type=float, metavar=("N", "E", "D"),
                    help="reference field, uT (default: dip from the first second at rest)")
-    p.add_argument("--frame", choices=["ned", "enu"], default="ned")
+    p.add_argument("--frame", choices=["ned", "enu"], default=None,
+                   help="navigation frame (default: the trajectory's, else NED)")
     p.add_argument("--triad", choices=["balanced", "gravity_first"], default="balanced")
     p.add_argument("--mag-offset", nargs=3, type=float, metavar=("X", "Y", "Z"),
                    help="hard-iron offset sent to the board, uT")
@@ -170,6 +171,7 @@ def run(args) -> int:
     if not 1 <= args.rate <= 500:
         raise InputError("--rate must be 1..500 Hz")
     rec = io.load(args.trajectory)
+    args.frame = args.frame or getattr(rec, "frame", None) or "ned"
     if args.mag_ref is not None:
         mag_ref_ned = np.array(args.mag_ref, float)
     else:

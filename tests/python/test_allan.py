@@ -149,7 +149,8 @@ def test_npy_and_csv_sources(tmp_path):
 
 def test_broad_trial(broad_dir):
     path = sorted(broad_dir.glob("*.mat"))[0]
-    r, _ = allan_from_source(open_source(path).select("gyr"), max_tau=10.0, progress=False)
+    r, warn = allan_from_source(open_source(path).select("gyr"), max_tau=10.0, progress=False)
+    assert any("moving" in w for w in warn)  # BROAD trials are not static: said so
     assert r.rate == pytest.approx(285.714, rel=1e-4)
     assert r.adev.shape[1] == 3 and np.all(np.isfinite(r.adev)) and np.all(r.adev > 0)
 

@@ -123,6 +123,7 @@ class Source:
     scale: np.ndarray | None = None  # per-channel factor applied to the deviations (raw counts)
     timing: TimeCheck = field(default_factory=TimeCheck)
     select_idx: list | None = None
+    notes: list = field(default_factory=list)  # warnings known from the file itself
 
     def select(self, names) -> "Source":
         """Keep some columns: names, groups ('gyr', 'acc', 'mag') or indices."""
@@ -148,7 +149,7 @@ class Source:
         base = self.select_idx if self.select_idx is not None else list(range(len(self.columns)))
         return Source(self.name, [self.columns[i] for i in idx], self.rate, self.total, self._chunks,
                       None if self.scale is None else self.scale[idx], self.timing,
-                      [base[i] for i in idx])
+                      [base[i] for i in idx], list(self.notes))
 
     def chunks(self) -> Iterator[np.ndarray]:
         for x, t in self._chunks():
@@ -341,7 +342,11 @@ def _open_recording(path: Path, columns=None) -> Source:
             yield x[i:i + CHUNK_ROWS], t[i:i + CHUNK_ROWS]
 
     rate = float(rec.meta.get("rate") or rec.rate)
-    return Source(path.name, names, rate, len(t), gen)
+    src = Source(path.name, names, rate, len(t), gen)
+    if rec.movement is not None and np.any(rec.movement):
+        src.notes.append(f"{100 * np.mean(rec.movement):.0f}% of the samples are marked as moving: "
+                         f"the noise model assumes a static recording")
+    return src
 
 
 def open_source(path, fmt: str = "auto", channels: int | None = None, rate: float | None = None,
@@ -416,7 +421,7 @@ def allan_from_source(src: Source, taus="octave", max_tau=None, *, rate_given: b
     finally:
         if bar is not None:
             bar.stop()
-    warnings = []
+    warnings = list(src.notes)
     if src.timing.n:
         w = src.timing.check()
         if w:

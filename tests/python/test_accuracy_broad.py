@@ -86,3 +86,17 @@ def test_float32_agrees_with_float64(results):
         assert worst < 0.2, (n, worst)
         assert abs(r["rmse"]["float32"]["total_rmse_deg"]
                    - r["rmse"]["float64"]["total_rmse_deg"]) < 0.02, n
+
+
+def test_parameters_from_the_allan_analysis_are_accepted(broad_dir):
+    """Per-axis N and K (strapdown.analysis.noise.filter_params) enter the isotropic model as
+    their RMS; keys of other filters (meas_var) are ignored; the result stays finite."""
+    rec = io.load(sorted(broad_dir.glob("*.mat"))[0])
+    n = 3000
+    p = {"gyr_noise": [9e-5, 1e-4, 1.1e-4], "bias_rw": [1e-5, 1e-5, 1e-5], "meas_var": [1e-2] * 4}
+    q = attitude.estimate(rec.gyr[:n], rec.acc[:n], rec.mag[:n], t=rec.t[:n], filter="mekf",
+                          frame="enu", **p)
+    q0 = attitude.estimate(rec.gyr[:n], rec.acc[:n], rec.mag[:n], t=rec.t[:n], filter="mekf",
+                           frame="enu")
+    assert np.isfinite(q).all()
+    assert np.degrees(2 * np.arccos(min(1.0, abs(float(np.sum(q[-1] * q0[-1])))))) < 0.5

@@ -339,7 +339,8 @@ def filter_params(noise: dict, rate: float, acc_ref=None, mag_ref=None, frame: s
     TRIAD (strapdown._core64.triad) of accelerometer and magnetometer white
     noise at `rate` (per-sample std N sqrt(rate)), averaged over uniformly
     random attitudes. acc_ref (m/s^2) defaults to gravity in `frame`, mag_ref
-    (uT, navigation frame) to a mid-latitude field [20, 0, 45] NED.
+    (uT, navigation frame) to a mid-latitude field [20, 0, 45] NED. A sensor
+    (or axis) without an identified N contributes no measurement noise.
     """
     from .. import _core64 as core
 

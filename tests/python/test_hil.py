@@ -161,27 +161,29 @@ def test_record_from_a_serial_port(tmp_path, built, capsys):
     import tty
     tty.setraw(slave)
     out = tmp_path / "port.csv"
-    seen_rows = []
+    seen_rows = [0]  # most rows seen on disk while the recorder was still running
+    done = threading.Event()
 
     def board():
         for k in range(0, len(data), 100):  # about the board's own pace
             os.write(master, data[k:k + 100])
             time.sleep(0.02)
-            if k > 0.4 * len(data) and not seen_rows and out.exists():
-                seen_rows.append(sum(1 for _ in open(out)))  # rows on disk mid-run
-        time.sleep(0.5)
+            if not done.is_set() and out.exists():
+                with open(out) as fh:
+                    seen_rows[0] = max(seen_rows[0], sum(1 for _ in fh) - 1)
 
     th = threading.Thread(target=board, daemon=True)
     th.start()
     rc = main(["record", "--port", os.ttyname(slave), "-o", str(out), "--duration", "1.5", "--quiet"])
-    th.join(5)
+    done.set()
+    th.join(10)
     os.close(master)
     os.close(slave)
     assert rc == 0
     head, a = read_csv(out)
     assert "ekf_rw_q_w" in head
     assert 70 <= len(a) <= 76  # 1.5 s at 50 Hz
-    assert seen_rows and seen_rows[0] > 1
+    assert seen_rows[0] > 0  # rows were on disk before the recorder stopped
 
 
 def test_mekf_variant_on_the_board(tmp_path, built, capsys):

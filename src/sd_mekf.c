@@ -232,8 +232,10 @@ static void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], 
     /* a slow steady rotation is no rest: |gyr_lp| must also be small */
     if (dg < p->rest_gyr * p->rest_gyr && da < p->rest_acc * p->rest_acc &&
         gl < SD_C(4.0) * p->rest_gyr * p->rest_gyr) {
+        /* half a step of slack: a rest_time that is a whole number of steps
+         * would otherwise be a rounding tie between float and double */
         f->rest_t += dt;
-        f->rest = f->rest_t >= p->rest_time;
+        f->rest = f->rest_t + SD_C(0.5) * dt >= p->rest_time;
     } else {
         f->rest_t = SD_C(0.0);
         f->rest = 0;
@@ -286,7 +288,7 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
             f->cand_t += dt;
         f->mh_cand += ar * (f->mh_lp - f->mh_cand);
         f->mv_cand += ar * (f->mv_lp - f->mv_cand);
-        if (!ok && f->cand_t >= p->mag_new_time) {
+        if (!ok && f->cand_t + SD_C(0.5) * dt >= p->mag_new_time) {
             f->mh_ref = f->mh_cand;
             f->mv_ref = f->mv_cand;
             ok = 1;

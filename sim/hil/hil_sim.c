@@ -268,8 +268,15 @@ int main(int argc, char **argv)
         bus.chips[i].absent = absent[i];
 
     end = (avr_cycle_count_t)(duration * F_CPU);
+    uint16_t sp_min = 0xFFFF;
+    uint32_t pc_min = 0;
     while (avr->cycle < end) {
         int st = avr_run(avr);
+        uint16_t sp = (uint16_t)(avr->data[R_SPL] | (avr->data[R_SPH] << 8));
+        if (sp < sp_min) { /* stack high-water mark, and where */
+            sp_min = sp;
+            pc_min = avr->pc;
+        }
         if (st == cpu_Done || st == cpu_Crashed) {
             fprintf(stderr, "hil_sim: firmware stopped (%s) at %.6f s\n",
                     st == cpu_Crashed ? "crashed" : "done", (double)avr->cycle / F_CPU);
@@ -293,11 +300,14 @@ int main(int argc, char **argv)
         fclose(u.out);
     if (!quiet) {
         double wall = (double)(clock() - c0) / CLOCKS_PER_SEC;
+        /* RAM ends at 0x8FF; static data from 0x100 up to __heap_start */
+        unsigned stack = 0x8FFu - sp_min;
         fprintf(stderr, "hil_sim: %.3f s simulated in %.2f s, %lu UART bytes, config %s; "
+                        "stack peak %u B (RAM free at the peak %d B, pc 0x%x); "
                         "I2C reads acc %u gyr %u mag %u, saturated %u/%u/%u\n",
                 (double)avr->cycle / F_CPU, wall, u.bytes_out,
-                !u.in ? "none" : (u.in_pos == u.in_len ? "sent" : "NOT sent"),
-                bus.chips[0].reads, bus.chips[1].reads, bus.chips[2].reads,
+                !u.in ? "none" : (u.in_pos == u.in_len ? "sent" : "NOT sent"), stack,
+                (int)sp_min + 1 - (int)(0x100 + fw.datasize + fw.bsssize), pc_min, bus.chips[0].reads, bus.chips[1].reads, bus.chips[2].reads,
                 bus.chips[0].saturated, bus.chips[1].saturated, bus.chips[2].saturated);
     }
     return 0;

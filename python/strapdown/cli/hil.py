@@ -203,6 +203,10 @@ def run(args) -> int:
     print(f"strapdown hil: {len(rows)} samples in {t[-1] - t[0]:.2f} s at {args.rate} Hz, mode "
           f"{args.mode}; frames {st['frames']}, dropped {st['dropped']}, corrupted "
           f"{st['corrupted']}; missed deadlines {rows[-1]['missed']} ({time.time() - t0:.1f} s wall)")
+    import re
+    m = re.search(r"stack peak (\d+) B \(RAM free at the peak (-?\d+) B", sim_log)
+    if m:
+        print(f"  stack peak {m.group(1)} B, RAM free at the peak {m.group(2)} B (of 2048)")
     if conv.hello and conv.hello["chips"] != 7:
         missing = [n for b, n in ((1, "ADXL345"), (2, "ITG-3200"), (4, "HMC5883L"))
                    if not conv.hello["chips"] & b]

@@ -92,7 +92,7 @@ def main() -> int:
         print(f"{'mode':<8}{'rate':>5}{'samples':>8}{'max deg':>10}{'rms deg':>10}"
               f"{'truth rms':>10}{'step us':>9}{'missed':>7}")
         for mode, rate in [("ekf", 40), ("ekf_rw", 40), ("ekf", 50), ("ekf_rw", 50),
-                           ("mekf", 45), ("mekf", 50)]:
+                           ("mekf", 40), ("mekf", 50)]:
             r = board_run(traj, mode, rate, work)
             print(f"{mode:<8}{rate:>5}{r['n']:>8}{r['max_deg']:>10.5f}{r['rms_deg']:>10.5f}"
                   f"{r.get('truth_rms_deg', float('nan')):>10.3f}{r['busy_med']:>9.0f}"

@@ -188,12 +188,11 @@ def test_record_from_a_serial_port(tmp_path, built, capsys):
 
 def test_mekf_variant_on_the_board(tmp_path, built, capsys):
     """issue 6's filter through the mode table, in its own firmware image (it does not fit
-    the flash with the two EKFs). 45 Hz: at 50 Hz its 1.5 s rest timer is a rounding tie
-    between board and host (see docs/firmware.md)."""
+    the flash with the two EKFs)."""
     traj = tmp_path / "traj.csv"
     trajectory(traj, seconds=4.0)
     out, dump = tmp_path / "mekf.csv", tmp_path / "uart.bin"
-    rc = main(["hil", str(traj), "-o", str(out), "--mode", "mekf", "--rate", "45", "--mag-ref",
+    rc = main(["hil", str(traj), "-o", str(out), "--mode", "mekf", "--mag-ref",
                *map(str, MAG_REF), "--uart-dump", str(dump)])
     assert rc == 0
     rows, dec, conv = hil.decode(dump.read_bytes())

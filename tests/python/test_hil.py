@@ -249,3 +249,61 @@ def test_config_saved_in_eeprom_survives_a_reset(tmp_path, built):
     t = np.array([r["t"] for r in rows])
     assert np.all(np.diff(t) > 0)
     assert np.all(np.abs(np.diff(t)[:10] - 0.025) < 2e-4)  # 40 Hz from the stored config
+
+
+def test_record_sends_the_configuration_after_hello(tmp_path, built):
+    """A real board resets when the port opens: the recorder waits for its HELLO, then
+    sends the CONFIG frame of --config (the reference field and calibration reach the
+    board without rebuilding)."""
+    import json
+    import os
+    import select
+    import threading
+    import time
+    import tty
+
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=2.5)
+    dump = tmp_path / "uart.bin"
+    assert main(["hil", str(traj), "-o", str(tmp_path / "h.csv"), "--mode", "ekf", "--mag-ref",
+                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build"]) == 0
+    data = dump.read_bytes()
+    hello_len = sp.OVERHEAD + sp.PAYLOAD_LEN[sp.HELLO]
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"mode": "ekf_rw", "rate_hz": 40, "mag_ref": [20.0, 1.0, 40.0],
+                               "mag_offset": [3.0, 0.0, -1.0]}))
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    got = {}
+
+    def board():
+        time.sleep(0.5)  # the port is open (pyserial flushes input on open), the board boots
+        os.write(master, data[:hello_len])
+        buf = b""
+        while select.select([master], [], [], 5.0)[0]:
+            buf += os.read(master, 256)
+            frames = sp.Decoder().feed(buf)
+            if frames:
+                got["frames"] = frames
+                break
+        for k in range(hello_len, len(data), 200):
+            os.write(master, data[k:k + 200])
+
+    th = threading.Thread(target=board, daemon=True)
+    th.start()
+    out = tmp_path / "port.csv"
+    rc = main(["record", "--port", os.ttyname(slave), "-o", str(out), "--duration", "1.0",
+               "--config", str(cfg), "--quiet"])
+    th.join(10)
+    os.close(master)
+    os.close(slave)
+    assert rc == 0
+    f = got["frames"][0]
+    assert f.type == sp.CONFIG
+    assert f.fields["mode"] == "ekf_rw" and f.fields["rate_hz"] == 40
+    assert f.fields["mag_ref"] == [20.0, 1.0, 40.0] and f.fields["mag_offset"] == [3.0, 0.0, -1.0]
+    head, a = read_csv(out)
+    assert len(a) >= 45
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert main(["record", "--input", str(dump), "-o", str(out), "--config", str(bad)]) == 2

@@ -60,8 +60,8 @@ def main() -> int:
     print("## Cycles on the ATmega328P (simavr, interrupts off, median of the bench ELF)")
     print(f"{'section':<20}{'cycles':>10}{'max':>10}{'ms @16MHz':>11}{'max rate Hz':>12}  target")
     for name in ["triad", "ekf_step", "ekf_rw_step", "mekf_step", "ekf_predict", "ekf_update",
-                 "ekf_rw_predict", "ekf_rw_update", "kin_transition", "kf_congruence4",
-                 "kf_add_gyro_noise", "triad_dcm", "dcm_to_quat", "quat_normalize",
+                 "ekf_rw_predict", "ekf_rw_update", "kin_transition",
+                 "triad_dcm", "dcm_to_quat", "quat_normalize",
                  "fp_mul", "fp_add", "fp_div", "fp_sqrt"]:
         s = sec[name]
         tgt = TARGETS.get(name)

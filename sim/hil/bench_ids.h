@@ -13,11 +13,9 @@
     X(6, ekf_rw_predict)        /* sd_ekf_rw_predict */                                          \
     X(7, ekf_rw_update)         /* sd_ekf_rw_update = sd_kf_quat_update(n = 7) */                \
     X(8, kin_transition)        /* sd_kin_transition */                                          \
-    X(9, kf_add_gyro_noise)     /* sd_kf_add_gyro_noise(n = 4) */                                \
     X(10, triad_dcm)            /* sd_triad_dcm */                                               \
     X(11, dcm_to_quat)          /* sd_dcm_to_quat */                                             \
     X(12, quat_normalize)       /* sd_quat_normalize */                                          \
-    X(13, kf_congruence4)       /* sd_kf_congruence4 */                                          \
     X(14, fp_mul)               /* one float multiply (volatile operands) */                     \
     X(15, fp_add)               /* one float add */                                              \
     X(16, fp_div)               /* one float divide */                                           \

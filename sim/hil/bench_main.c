@@ -71,7 +71,7 @@ int main(void)
     bench_begin(0);
     bench_end(0);
     for (k = 0; k < N_SAMPLES; k++) {
-        sd_real qc[4], acc[3], mag[3], gyr[3], z[4], R[9], A[16], P[16], q[4];
+        sd_real qc[4], acc[3], mag[3], gyr[3], z[4], R[9], A[16], q[4];
         sd_real g_nav[3] = {SD_C(0.0), SD_C(0.0), SD_C(-9.81)};
         /* body-frame observations of the true attitude, slightly perturbed */
         sd_quat_conj(qt, qc);
@@ -97,12 +97,7 @@ int main(void)
         bench_begin(8);
         sd_kin_transition(gyr, dt, A);
         bench_end(8);
-        bench_begin(13);
-        sd_kf_congruence4(A, ekf->P, P);
-        bench_end(13);
-        bench_begin(9);
-        sd_kf_add_gyro_noise(4, P, q, ekf->par.gyr_noise, dt);
-        bench_end(9);
+        /* (sd_kf.h internals are not timed here: they change with the core) */
 
 #ifdef BENCH_MEKF
         bench_begin(18);

@@ -134,10 +134,9 @@ def truth_at(rec, t: np.ndarray) -> np.ndarray | None:
     if rec.q_ref is None:
         return None
     q = np.array(rec.q_ref, float)
-    q[1:][np.sum(q[1:] * q[:-1], axis=1) < 0] *= -1  # continuous hemisphere
-    for k in range(1, len(q)):
-        if np.dot(q[k], q[k - 1]) < 0:
-            q[k:] *= -1
+    # continuous hemisphere: flip where consecutive samples disagree, cumulatively
+    flip = np.concatenate([[1.0], np.where(np.sum(q[1:] * q[:-1], axis=1) < 0, -1.0, 1.0)])
+    q *= np.cumprod(flip)[:, None]
     out = np.column_stack([np.interp(t, rec.t, q[:, i]) for i in range(4)])
     return out / np.linalg.norm(out, axis=1, keepdims=True)
 

@@ -247,7 +247,7 @@ def compare(rows, mode, frame, mag_ref_ned, triad, params, rec=None, t_off=0.0) 
     if rec is not None:
         qt = truth_at(rec, t + t_off)
         if qt is not None:
-            sel = ok & (t + t_off >= rec.t[0] + 1.0)
+            sel = ok & (t + t_off >= rec.t[0] + 1.0) & np.all(np.isfinite(qt), axis=1)
             if sel.any():
                 e = quat_angle_deg(qb[sel], qt[sel])
                 out.update(truth_rms_deg=float(np.sqrt(np.mean(e**2))), truth_max_deg=float(e.max()))

@@ -126,6 +126,22 @@ def load_cores(d: str):
     return mods
 
 
+def core_revision() -> str:
+    """Commit of the checkout the installed core comes from (+ "-dirty" when
+    src/ has uncommitted changes), so a table says which core it measured."""
+    import subprocess
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        rev = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", root, "status", "--porcelain", "--", "src", "python/bind",
+                                "CMakeLists.txt"], capture_output=True, text=True, check=True).stdout
+        return rev + ("-dirty" if dirty.strip() else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
 def cpu_name() -> str:
     try:
         with open("/proc/cpuinfo") as fh:
@@ -188,6 +204,9 @@ def main(argv=None) -> int:
     when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     print(f"Machine: {cpu}, {os.cpu_count()} logical CPUs; {platform.python_implementation()} "
           f"{platform.python_version()}, numpy {np.__version__}; {when}")
+    built = datetime.datetime.fromtimestamp(os.path.getmtime(_core64.__file__), datetime.timezone.utc)
+    print(f"Core: installed extension built {built:%H:%M UTC}, checkout now at {core_revision()} "
+          f"({os.path.dirname(_core64.__file__)})")
     print(f"Data: {n} samples at {RATE:g} Hz (smooth random motion, noisy NED sensors, gyro bias), "
           f"best of {args.repeat} interleaved runs, thread CPU time; one thread")
     print()

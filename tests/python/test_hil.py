@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from strapdown.cli import hil
 from strapdown.cli.main import main
+from strapdown import io as strapdown_io
 from strapdown.io import serial_protocol as sp
 
 MAG_REF = np.array([17.0, -6.5, -13.9])  # uT, N E D
@@ -307,3 +308,27 @@ def test_record_sends_the_configuration_after_hello(tmp_path, built):
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
     assert main(["record", "--input", str(dump), "-o", str(out), "--config", str(bad)]) == 2
+
+
+def test_magnetometer_calibration_reaches_the_board(tmp_path, built):
+    """Hard and soft iron in the sensor, the inverse sent in the CONFIG frame: what the
+    board feeds its filter (and the PC logs) is the calibrated field."""
+    traj = tmp_path / "static.csv"
+    _, _, _, mag, _ = trajectory(traj, seconds=1.5, moving=False)
+    soft = np.array([[1.05, 0.02, 0.0], [0.02, 0.97, 0.0], [0.0, 0.0, 1.01]])
+    offset = np.array([6.0, -4.0, 2.5])
+    raw = np.loadtxt(traj, delimiter=",", skiprows=1)
+    raw[:, 7:10] = (np.linalg.inv(soft) @ raw[:, 7:10].T).T + offset  # what the chip sees
+    dist = tmp_path / "distorted.csv"
+    np.savetxt(dist, raw, delimiter=",", comments="", fmt="%.10g",
+               header="t,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,q_w,q_x,q_y,q_z")
+    out = tmp_path / "cal.csv"
+    assert main(["hil", str(dist), "-o", str(out), "--mode", "ekf", "--mag-ref",
+                 *map(str, MAG_REF), "--mag-offset", *map(str, offset),
+                 "--mag-soft", *map(str, soft.ravel()), "--no-build"]) == 0
+    head, a = read_csv(out)
+    lsb = sp.DEFAULT_SCALE["mag_lsb"]
+    assert np.all(np.abs(a[:, 7:10] - mag[0]) <= 1.1 * lsb)  # within a count after S
+    err = hil.quat_angle_deg(a[:, [head.index(f"ekf_q_{c}") for c in "wxyz"]],
+                             hil.truth_at(strapdown_io.load(dist), a[:, 0]))
+    assert err.max() < 0.5

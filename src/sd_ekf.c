@@ -39,18 +39,17 @@ void sd_ekf_reset(sd_ekf *f, const sd_real q0[4])
 
 void sd_ekf_predict(sd_ekf *f, const sd_real gyr[3], sd_real dt)
 {
-    sd_real A[16], P[16], q[4];
+    sd_real A[16], q[4];
     int i;
-    /* eq. 7: the kinematics are linear in q, so F = A exactly */
+    /* eq. 8 at the last estimate: P += dt (F P + P F^T) + Q', F = Omega(w)/2,
+     * Q' = G Q G^T dt with G = Xi(q)/2 */
+    sd_kf_cov_step(4, f->P, gyr, dt, 0);
+    sd_kf_add_gyro_noise(4, f->P, f->q, f->par.gyr_noise, dt);
+    /* eq. 7 exactly: the kinematics are linear in q, q+ = exp(Omega dt/2) q */
     sd_kin_transition(gyr, dt, A);
     for (i = 0; i < 4; i++)
         q[i] = A[i * 4] * f->q[0] + A[i * 4 + 1] * f->q[1] + A[i * 4 + 2] * f->q[2] +
                A[i * 4 + 3] * f->q[3];
-    sd_kf_congruence4(A, f->P, P);
-    /* eq. 8: Q' = G Q G^T with G = Xi(q)/2, at the propagated attitude */
-    sd_kf_add_gyro_noise(4, P, q, f->par.gyr_noise, dt);
-    for (i = 0; i < 16; i++)
-        f->P[i] = P[i];
     for (i = 0; i < 4; i++)
         f->q[i] = q[i];
     sd_quat_normalize(f->q);

@@ -52,57 +52,25 @@ void sd_ekf_rw_reset(sd_ekf_rw *f, const sd_real q0[4])
 
 void sd_ekf_rw_predict(sd_ekf_rw *f, const sd_real gyr[3], sd_real dt)
 {
-    /* Phi = [[A, B], [0, I]], A = exp(Omega(w - b) dt / 2), B = -dt/2 Xi(q).
-     * With P = [[Pqq, Pqb], [Pqb^T, Pbb]]:
-     *   Pqb' = A Pqb + B Pbb,  Pqq' = (A Pqq + B Pqb^T) A^T + Pqb' B^T. */
-    sd_real w[3], A[16], B[12], Xi[12], M[12], Nq[16], q[4];
-    sd_real *P = f->P;
-    int i, j, k;
+    /* x = [q, b]: dq/dt = 1/2 Omega(w - b) q = 1/2 Xi(q) (w - b), db/dt = noise.
+     * eq. 8 at the last estimate: F = [[Omega(w - b)/2, -Xi(q)/2], [0, 0]],
+     * P += dt (F P + P F^T) + diag(G Qw G^T, Qb) dt. */
+    sd_real w[3], A[16], B[12], q[4];
+    int i;
     for (i = 0; i < 3; i++)
         w[i] = gyr[i] - f->x[4 + i];
-    sd_kin_transition(w, dt, A);
-    sd_kin_xi(f->x, Xi);
+    sd_kin_xi(f->x, B);
     for (i = 0; i < 12; i++)
-        B[i] = SD_C(-0.5) * dt * Xi[i];
-    for (i = 0; i < 4; i++)
-        for (j = 0; j < 3; j++) {
-            sd_real s = SD_C(0.0);
-            for (k = 0; k < 4; k++)
-                s += A[i * 4 + k] * P[k * N7 + 4 + j];
-            for (k = 0; k < 3; k++)
-                s += B[i * 3 + k] * P[(4 + k) * N7 + 4 + j];
-            M[i * 3 + j] = s;
-        }
-    for (i = 0; i < 4; i++)
-        for (j = 0; j < 4; j++) {
-            sd_real s = SD_C(0.0);
-            for (k = 0; k < 4; k++)
-                s += A[i * 4 + k] * P[k * N7 + j];
-            for (k = 0; k < 3; k++)
-                s += B[i * 3 + k] * P[j * N7 + 4 + k];
-            Nq[i * 4 + j] = s;
-        }
-    for (i = 0; i < 4; i++)
-        for (j = i; j < 4; j++) {
-            sd_real s = SD_C(0.0);
-            for (k = 0; k < 4; k++)
-                s += Nq[i * 4 + k] * A[j * 4 + k];
-            for (k = 0; k < 3; k++)
-                s += M[i * 3 + k] * B[j * 3 + k];
-            P[i * N7 + j] = s;
-            P[j * N7 + i] = s;
-        }
-    for (i = 0; i < 4; i++)
-        for (j = 0; j < 3; j++) {
-            P[i * N7 + 4 + j] = M[i * 3 + j];
-            P[(4 + j) * N7 + i] = M[i * 3 + j];
-        }
+        B[i] *= SD_C(-0.5) * dt;
+    sd_kf_cov_step(N7, f->P, w, dt, B);
+    sd_kf_add_gyro_noise(N7, f->P, f->x, f->par.gyr_noise, dt);
+    for (i = 0; i < 3; i++)
+        f->P[(4 + i) * N7 + 4 + i] += f->par.bias_rw[i] * f->par.bias_rw[i] * dt;
+    /* eq. 7 exactly, for the rate held over the step */
+    sd_kin_transition(w, dt, A);
     for (i = 0; i < 4; i++)
         q[i] = A[i * 4] * f->x[0] + A[i * 4 + 1] * f->x[1] + A[i * 4 + 2] * f->x[2] +
                A[i * 4 + 3] * f->x[3];
-    sd_kf_add_gyro_noise(N7, P, q, f->par.gyr_noise, dt);
-    for (i = 0; i < 3; i++)
-        P[(4 + i) * N7 + 4 + i] += f->par.bias_rw[i] * f->par.bias_rw[i] * dt;
     for (i = 0; i < 4; i++)
         f->x[i] = q[i];
     sd_quat_normalize(f->x);

@@ -6,63 +6,41 @@
 /* Variance floor: keeps P positive when float32 round-off eats a diagonal. */
 #define SD_KF_VAR_FLOOR SD_C(1e-12)
 
-/* The body is inlined into two callers with n fixed (4 and 7) so the
- * compiler unrolls every loop: the update is the hot path of both EKFs.
- * With S = P[0:4,0:4] + R = L L^T and W = L^-1 P[0:4,:] (4 x n):
- *   K = W^T L^-1,  x += W^T (L^-1 y),  P -= W^T W,
- * which is the textbook update without forming K or a back-substitution,
- * and P stays exactly symmetric. */
+/* Sequential scalar updates, one per quaternion component: with H = [I4 0]
+ * and R diagonal this is exactly the joint update of eq. 9-11, but needs no
+ * 4x4 inverse or factorisation: four divisions in all, the cheapest form on
+ * the Uno's software floats. P is updated on its upper triangle and mirrored
+ * (exactly symmetric); each rank-one downdate P_ij -= P_ic P_cj / s is the
+ * textbook form. The body is inlined with n fixed (4, 7) so loops unroll. */
 SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_RESTRICT P,
                               const sd_real *SD_RESTRICT z, const sd_real *SD_RESTRICT r)
 {
-    sd_real L[4][4];
-    sd_real id[4] = {0, 0, 0, 0}; /* 1 / L[j][j]: one division per pivot */
-    sd_real W[4][SD_KF_MAX_N], u[4], zz[4];
-    int i, j, k;
-
-    for (i = 0; i < 4; i++) {
-        for (j = 0; j <= i; j++) {
-            sd_real s = P[i * n + j] + (i == j ? r[i] : SD_C(0.0));
-            for (k = 0; k < j; k++)
-                s -= L[i][k] * L[j][k];
-            if (i == j) {
-                if (!(s > SD_C(0.0)))
-                    return -1;
-                L[i][i] = SD_SQRT(s);
-                id[i] = SD_C(1.0) / L[i][i];
-            } else {
-                L[i][j] = s * id[j];
-            }
-        }
-    }
-    /* innovation with the measured quaternion on the prediction's hemisphere */
-    for (j = 0; j < 4; j++)
-        zz[j] = z[j];
+    sd_real zz[4], Pc[SD_KF_MAX_N], k[SD_KF_MAX_N];
+    int c, i, j;
+    for (c = 0; c < 4; c++)
+        if (!(r[c] > SD_C(0.0)) || !SD_FINITE(r[c]))
+            return -1;
+    /* the measured quaternion on the prediction's hemisphere */
+    for (c = 0; c < 4; c++)
+        zz[c] = z[c];
     sd_quat_align(x, zz);
-    /* forward substitutions: W = L^-1 P[0:4,:], u = L^-1 (z - x) */
-    for (i = 0; i < 4; i++) {
-        sd_real s = zz[i] - x[i];
-        for (k = 0; k < i; k++)
-            s -= L[i][k] * u[k];
-        u[i] = s * id[i];
+    for (c = 0; c < 4; c++) {
+        const sd_real inv = SD_C(1.0) / (P[c * n + c] + r[c]);
+        const sd_real y = zz[c] - x[c];
         for (j = 0; j < n; j++) {
-            s = P[i * n + j];
-            for (k = 0; k < i; k++)
-                s -= L[i][k] * W[k][j];
-            W[i][j] = s * id[i];
+            Pc[j] = P[c * n + j];
+            k[j] = Pc[j] * inv;
+            x[j] += k[j] * y;
         }
-    }
-    for (j = 0; j < n; j++)
-        x[j] += W[0][j] * u[0] + W[1][j] * u[1] + W[2][j] * u[2] + W[3][j] * u[3];
-    for (i = 0; i < n; i++) {
-        for (j = i; j < n; j++) {
-            sd_real s = P[i * n + j] -
-                        (W[0][i] * W[0][j] + W[1][i] * W[1][j] + W[2][i] * W[2][j] + W[3][i] * W[3][j]);
-            P[i * n + j] = s;
-            P[j * n + i] = s;
+        for (i = 0; i < n; i++) {
+            for (j = i; j < n; j++) {
+                sd_real v = P[i * n + j] - k[i] * Pc[j];
+                P[i * n + j] = v;
+                P[j * n + i] = v;
+            }
+            if (P[i * n + i] < SD_KF_VAR_FLOOR)
+                P[i * n + i] = SD_KF_VAR_FLOOR;
         }
-        if (P[i * n + i] < SD_KF_VAR_FLOOR)
-            P[i * n + i] = SD_KF_VAR_FLOOR;
     }
     sd_quat_normalize(x);
     return 0;
@@ -79,38 +57,82 @@ int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const s
     return quat_update(n, x, P, z, r);
 }
 
-void sd_kf_congruence4(const sd_real A[16], const sd_real P[16], sd_real out[16])
+/* P <- (I + dt F) P (I + dt F)^T with F = [1/2 Omega(w), B/dt; 0, 0]: the
+ * first-order transition of eq. 8, applied as a congruence so P stays
+ * positive (P + G + G^T alone loses it along q, where measurements squeeze
+ * the variance to ~0). With G = dt F P (rows 0..3; rows 4.. of F are zero)
+ * the qq block gains G + G^T + G (dt F)^T, the q-bias block G. Omega has
+ * three entries per row: 3 (+3 with B) products per element, not a dense
+ * 4x4 (x7) product. */
+SD_HOT_INLINE void cov_step(const int n, sd_real *SD_RESTRICT P, const sd_real h[3],
+                            const sd_real *SD_RESTRICT B)
 {
-    sd_real AP[16];
-    int i, j, k;
-    for (i = 0; i < 4; i++)
-        for (j = 0; j < 4; j++) {
-            sd_real s = SD_C(0.0);
-            for (k = 0; k < 4; k++)
-                s += A[i * 4 + k] * P[k * 4 + j];
-            AP[i * 4 + j] = s;
-        }
-    for (i = 0; i < 4; i++)
+    sd_real G[4][SD_KF_MAX_N];
+    const sd_real p = h[0], q = h[1], r = h[2];
+    int i, j, m;
+    for (j = 0; j < n; j++) {
+        const sd_real P0 = P[j], P1 = P[n + j], P2 = P[2 * n + j], P3 = P[3 * n + j];
+        G[0][j] = -p * P1 - q * P2 - r * P3;
+        G[1][j] = p * P0 + r * P2 - q * P3;
+        G[2][j] = q * P0 - r * P1 + p * P3;
+        G[3][j] = r * P0 + q * P1 - p * P2;
+        if (B)
+            for (i = 0; i < 4; i++)
+                for (m = 0; m < n - 4; m++)
+                    G[i][j] += B[i * (n - 4) + m] * P[(4 + m) * n + j];
+    }
+    for (i = 0; i < 4; i++) {
+        const sd_real *g = G[i];
         for (j = i; j < 4; j++) {
-            sd_real s = SD_C(0.0);
-            for (k = 0; k < 4; k++)
-                s += AP[i * 4 + k] * A[j * 4 + k];
-            out[i * 4 + j] = s;
-            out[j * 4 + i] = s;
+            /* (G (dt F)^T)_ij, only on the upper triangle */
+            sd_real h2 = j == 0   ? -p * g[1] - q * g[2] - r * g[3]
+                         : j == 1 ? p * g[0] + r * g[2] - q * g[3]
+                         : j == 2 ? q * g[0] - r * g[1] + p * g[3]
+                                  : r * g[0] + q * g[1] - p * g[2];
+            sd_real v;
+            if (B)
+                for (m = 0; m < n - 4; m++)
+                    h2 += g[4 + m] * B[j * (n - 4) + m];
+            v = P[i * n + j] + G[i][j] + G[j][i] + h2;
+            P[i * n + j] = v;
+            P[j * n + i] = v;
         }
+        for (j = 4; j < n; j++) {
+            sd_real v = P[i * n + j] + G[i][j];
+            P[i * n + j] = v;
+            P[j * n + i] = v;
+        }
+    }
+}
+
+void sd_kf_cov_step(int n, sd_real *P, const sd_real w[3], sd_real dt, const sd_real *B)
+{
+    sd_real h[3];
+    h[0] = SD_C(0.5) * dt * w[0];
+    h[1] = SD_C(0.5) * dt * w[1];
+    h[2] = SD_C(0.5) * dt * w[2];
+    if (n == 4)
+        cov_step(4, P, h, 0);
+    else if (n == 7)
+        cov_step(7, P, h, B);
+    else if (n > 4 && n <= SD_KF_MAX_N)
+        cov_step(n, P, h, B);
 }
 
 void sd_kf_add_gyro_noise(int n, sd_real *P, const sd_real q[4], const sd_real N[3], sd_real dt)
 {
-    sd_real Xi[12], v[3];
-    int i, j;
-    for (j = 0; j < 3; j++)
-        v[j] = SD_C(0.25) * dt * N[j] * N[j];
+    sd_real Xi[12], XD[12];
+    int i, j, k;
     sd_kin_xi(q, Xi);
+    for (k = 0; k < 3; k++) {
+        const sd_real v = SD_C(0.25) * dt * N[k] * N[k];
+        for (i = 0; i < 4; i++)
+            XD[i * 3 + k] = Xi[i * 3 + k] * v;
+    }
     for (i = 0; i < 4; i++)
         for (j = i; j < 4; j++) {
-            sd_real s = Xi[i * 3] * v[0] * Xi[j * 3] + Xi[i * 3 + 1] * v[1] * Xi[j * 3 + 1] +
-                        Xi[i * 3 + 2] * v[2] * Xi[j * 3 + 2];
+            sd_real s = XD[i * 3] * Xi[j * 3] + XD[i * 3 + 1] * Xi[j * 3 + 1] +
+                        XD[i * 3 + 2] * Xi[j * 3 + 2];
             P[i * n + j] += s;
             if (j != i)
                 P[j * n + i] += s;

@@ -12,15 +12,19 @@ extern "C" {
 
 /* Measurement update for a state whose first four entries are a quaternion
  * observed directly (H = [I4 0], paper eq. 9-11), n <= SD_KF_MAX_N, P n x n
- * row-major. z is sign-aligned with x first. P is updated as P - K S K^T on
- * its upper triangle and mirrored, so it stays exactly symmetric; diagonals
- * are floored so it stays positive. The quaternion is renormalised.
- * Returns 0, or -1 when S is not positive definite (nothing changed). */
+ * row-major, R = diag(r). z is sign-aligned with x first. The update is done
+ * as four exact sequential scalar updates on the upper triangle, mirrored, so
+ * P stays exactly symmetric; diagonals are floored so it stays positive. The
+ * quaternion is renormalised. Returns 0, or -1 when r is not positive
+ * (nothing changed). */
 int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const sd_real r[4]);
 
-/* out = A P A^T (4x4, row-major, P symmetric); computes the upper triangle
- * and mirrors it. out must not alias P. */
-void sd_kf_congruence4(const sd_real A[16], const sd_real P[16], sd_real out[16]);
+/* Covariance prediction of the quaternion EKFs, paper eq. 8 integrated over
+ * one step: P += dt (F P + P F^T) with F = [1/2 Omega(w)  B/dt; 0  0] (n x n,
+ * first four states the quaternion). B (4 x (n-4), row-major, already times
+ * dt) couples the extra states (gyro bias: B = -dt/2 Xi(q)); NULL when n = 4.
+ * Uses P as it was (F at the last estimate, as eq. 8 says). */
+void sd_kf_cov_step(int n, sd_real *P, const sd_real w[3], sd_real dt, const sd_real *B);
 
 /* Quaternion process noise over dt for a gyro white-noise density N (rad/s/
  * sqrt(Hz)) per axis: Qd = dt/4 Xi(q) diag(N^2) Xi(q)^T, added to P (n x n,

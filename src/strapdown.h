@@ -12,6 +12,9 @@
 #include "sd_kf.h"
 #include "sd_ekf.h"
 #include "sd_ekf_rw.h"
+#include "sd_mekf.h"
+#include "sd_allan.h"
+#include "sd_protocol.h"
 #include "sd_batch.h"
 
 #endif

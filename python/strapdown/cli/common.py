@@ -58,7 +58,7 @@ def attitude_inputs(rec, args):
         p = noise.filter_params(noise.load_noise(args.noise), rec.rate,
                                 inp.acc_ref.astype(float) * 9.80665,
                                 mag_ref_frame / np.linalg.norm(mag_ref_frame) * mag_norm, frame)
-        params = {"ekf": p, "ekf_rw": p}
+        params = {"ekf": p, "ekf_rw": p, "mekf": p}
         info["noise_params"] = p
     return inp, info, params
 

@@ -227,33 +227,15 @@ def refined_intervals(res: AllanResult, noise: dict) -> AllanResult:
 # --- simulation from parameters (for the plot and the tests) ----------------------------
 
 def simulate(params: dict, n: int, rate: float, rng=None) -> np.ndarray:
-    """(n,) rate samples with the given Q, N, B, K, R (None = absent)."""
-    rng = np.random.default_rng(rng)
-    fs = float(rate)
-    y = np.zeros(n)
-    g = lambda k: params.get(k) or 0.0  # noqa: E731
-    if g("N"):
-        y += g("N") * math.sqrt(fs) * rng.standard_normal(n)
-    if g("K"):
-        y += np.cumsum(g("K") / math.sqrt(fs) * rng.standard_normal(n))
-    if g("Q"):
-        x = g("Q") * rng.standard_normal(n + 1)  # white phase, unit * s
-        y += np.diff(x) * fs
-    if g("B"):
-        y += flicker(n, fs, g("B"), rng)
-    if g("R"):
-        y += g("R") * np.arange(n) / fs
-    return y
-
-
-def flicker(n: int, rate: float, B: float, rng) -> np.ndarray:
-    """1/f noise with two-sided PSD B^2 / (2 pi f): flat ADEV of sqrt(2 ln2 / pi) B."""
-    m = 1 << int(math.ceil(math.log2(max(n, 2))))
-    W = np.fft.rfft(rng.standard_normal(2 * m))
-    f = np.fft.rfftfreq(2 * m, 1.0 / rate)
-    H = np.zeros_like(f)
-    H[1:] = B * np.sqrt(rate / (2 * math.pi * f[1:]))
-    return np.fft.irfft(W * H, 2 * m)[:n]
+    """(n,) rate samples with the given Q, N, B, K, R (None = absent), drawn by
+    the simulator's sensor model (strapdown.sensors) on one axis: one noise
+    generator for the whole project."""
+    from ..sensors.sensor_models import SensorModel
+    g = lambda k: params.get(k) or None  # noqa: E731
+    model = SensorModel(white=g("N"), random_walk=g("K"), bias_instability=g("B"),
+                        bias_model="fft", quant_noise=g("Q"), rate_ramp=g("R"))
+    y, _ = model.apply(np.zeros((n, 3)), float(rate), np.random.default_rng(rng))
+    return y[:, 0]
 
 
 # --- files ------------------------------------------------------------------------------

@@ -37,7 +37,9 @@ _B_FLOOR = math.sqrt(2.0 * math.log(2.0) / math.pi)        # 0.6643
 _GM_PEAK = 0.6173642831444407
 GM_PEAK_TAU = 1.892617680884225
 DEFAULT_B_TAU = 100.0  # s, correlation time when a noise file gives none
-BIAS_MODELS = ("flicker", "gm")
+BIAS_MODELS = ("flicker", "gm", "fft")
+# "fft": exact 1/f noise shaped in the frequency domain (flat Allan floor at
+# every tau, no correlation time); the Allan analysis simulates its fits so.
 # Flicker approximation: equal-variance Gauss-Markov terms with log-spaced
 # correlation times tau_c * 10^FLICKER_SPAN; their summed PSD is ~1/f over
 # three decades, and the Allan deviation is flat within ~5 % for tau in
@@ -61,6 +63,16 @@ def _flicker_unit_adev() -> float:
 
 
 _FLICKER_UNIT = _flicker_unit_adev()
+
+
+def flicker_fft(n: int, rate: float, B: float, rng) -> np.ndarray:
+    """1/f noise with two-sided PSD B^2 / (2 pi f): flat ADEV of sqrt(2 ln2 / pi) B."""
+    m = 1 << int(math.ceil(math.log2(max(n, 2))))
+    W = np.fft.rfft(rng.standard_normal(2 * m))
+    f = np.fft.rfftfreq(2 * m, 1.0 / rate)
+    H = np.zeros_like(f)
+    H[1:] = B * np.sqrt(rate / (2 * math.pi * f[1:]))
+    return np.fft.irfft(W * H, 2 * m)[:n]
 
 
 def _vec3(x, name, nonneg=True):
@@ -170,7 +182,11 @@ class SensorModel:
             inc = rng.standard_normal((n, 3)) * (self.random_walk * math.sqrt(dt))
             inc[0] = 0.0
             bias += np.cumsum(inc, axis=0)
-        if self.bias_instability is not None and np.any(self.bias_instability > 0):
+        if self.bias_model == "fft" and self.bias_instability is not None:
+            for i in range(3):
+                if self.bias_instability[i] > 0:
+                    bias[:, i] += flicker_fft(n, rate, self.bias_instability[i], rng)
+        elif self.bias_instability is not None and np.any(self.bias_instability > 0):
             from scipy.signal import lfilter   # here: scipy.signal costs ~1 s to import
             for sig, tau_c in self.gm_terms():        # 1 or 13 terms; lfilter loops samples in C
                 phi = np.exp(-dt / tau_c)

@@ -332,3 +332,43 @@ def test_magnetometer_calibration_reaches_the_board(tmp_path, built):
     err = hil.quat_angle_deg(a[:, [head.index(f"ekf_q_{c}") for c in "wxyz"]],
                              hil.truth_at(strapdown_io.load(dist), a[:, 0]))
     assert err.max() < 0.5
+
+
+def test_recorder_killed_mid_run_leaves_a_valid_file(tmp_path, built):
+    """SIGKILL while recording from a port: the CSV up to the last row is readable by the
+    loaders (`strapdown estimate`/`allan` input)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    import tty
+
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=3.0)
+    dump = tmp_path / "uart.bin"
+    assert main(["hil", str(traj), "-o", str(tmp_path / "h.csv"), "--mode", "ekf", "--mag-ref",
+                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build"]) == 0
+    data = dump.read_bytes()
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    out = tmp_path / "killed.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "strapdown.cli.main", "record", "--port",
+                             os.ttyname(slave), "-o", str(out), "--quiet"])
+    try:
+        time.sleep(1.5)  # interpreter start-up, port open
+        for k in range(0, len(data) // 2, 100):
+            os.write(master, data[k:k + 100])
+            time.sleep(0.005)
+        deadline = time.time() + 10
+        while time.time() < deadline and (not out.exists() or out.stat().st_size < 2000):
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
+        os.close(slave)
+    rec = strapdown_io.load(out)
+    assert len(rec) >= 10 and np.all(np.isfinite(rec.gyr)) and np.all(np.diff(rec.t) > 0)

@@ -35,7 +35,10 @@ foreach(prec 32 64)
   set_target_properties(sdcore${prec} PROPERTIES POSITION_INDEPENDENT_CODE ON)
   target_include_directories(sdcore${prec} PUBLIC ${CMAKE_SOURCE_DIR}/src)
   # no errno from sqrt (the core never reads errno): lets it inline; small fixed loops unroll
-  target_compile_options(sdcore${prec} PRIVATE -Wall -Wextra -Werror -O3 -funroll-loops -fno-math-errno ${SD_ARCH_FLAGS})
+  # GCC's default limits stop short of fully unrolling the EKFs' fixed 4x7 and
+  # 7x7 loops (bench/bench_filters.py --core-dir: ekf_rw +15-30% with these raised)
+  target_compile_options(sdcore${prec} PRIVATE -Wall -Wextra -Werror -O3 -funroll-loops -fno-math-errno ${SD_ARCH_FLAGS}
+    "$<$<C_COMPILER_ID:GNU>:--param=max-completely-peeled-insns=2000;--param=max-completely-peel-times=64;--param=max-unrolled-insns=2000>")
   if(prec EQUAL 64)
     target_compile_definitions(sdcore${prec} PUBLIC SD_DOUBLE)
   endif()

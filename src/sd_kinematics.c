@@ -6,16 +6,16 @@
  * needs no libm call or division; it also avoids dividing by |w| ~ 0. */
 static void half_angle(const sd_real w[3], sd_real dt, sd_real *c, sd_real *s_over_w)
 {
+    /* the series needs only a^2 = |w|^2 dt^2 / 4: no square root on the hot path */
     sd_real n2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
-    sd_real n = SD_SQRT(n2);
-    sd_real a = SD_C(0.5) * n * dt;
-    if (a < SD_C(0.05)) {
-        sd_real a2 = a * a;
+    sd_real a2 = SD_C(0.25) * n2 * dt * dt;
+    if (a2 < SD_C(0.0025)) { /* a < 0.05 */
         *c = SD_C(1.0) - a2 * (SD_C(0.5) - a2 * (SD_C(1.0) / SD_C(24.0) - a2 / SD_C(720.0)));
         *s_over_w = SD_C(0.5) * dt *
                     (SD_C(1.0) - a2 * (SD_C(1.0) / SD_C(6.0) - a2 * (SD_C(1.0) / SD_C(120.0) -
                                                                     a2 / SD_C(5040.0))));
     } else {
+        sd_real n = SD_SQRT(n2), a = SD_C(0.5) * n * dt;
         *c = SD_COS(a);
         *s_over_w = SD_SIN(a) / n;
     }

@@ -106,7 +106,19 @@ void sd_dcm_to_quat(const sd_real R[9], sd_real q[4])
         q[2] = -q[2];
         q[3] = -q[3];
     }
-    sd_quat_normalize(q);
+    /* For a rotation matrix |q| = 1 up to round-off: one first-order step,
+     * q *= (3 - |q|^2) / 2, restores it to O(eps^2) without sqrt or division;
+     * anything farther off (not a rotation) gets the full normalisation. */
+    s = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    if (SD_FABS(s - SD_C(1.0)) < SD_C(1e-3)) {
+        k = SD_C(1.5) - SD_C(0.5) * s;
+        q[0] *= k;
+        q[1] *= k;
+        q[2] *= k;
+        q[3] *= k;
+    } else {
+        sd_quat_normalize(q);
+    }
 }
 
 void sd_quat_to_euler(const sd_real q[4], sd_real *roll, sd_real *pitch, sd_real *yaw)

@@ -37,7 +37,8 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
         u2[i] = v2[i] * n2;
     }
     cross(u1, u2, t3);
-    if (!(norm3(t3) > min_sin))
+    n = t3[0] * t3[0] + t3[1] * t3[1] + t3[2] * t3[2]; /* sin^2 of the angle */
+    if (!(n > min_sin * min_sin))
         return SD_ERR_PARALLEL;
     if (m == SD_TRIAD_BALANCED) {
         for (i = 0; i < 3; i++) {
@@ -51,7 +52,7 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
             t2[i] *= n2;
         }
     } else {
-        n = SD_C(1.0) / norm3(t3);
+        n = SD_C(1.0) / SD_SQRT(n);
         for (i = 0; i < 3; i++) {
             t1[i] = u1[i];
             t2[i] = t3[i] * n;

@@ -56,8 +56,13 @@ pytest: install
 
 test: ctest pytest
 
+# Peers measured in the same run; figures go to docs/benchmarks.md (never a timed test).
 bench: install
 	$(PY) bench/bench_filters.py
+	$(PY) bench/bench_allan.py
+	$(PY) bench/bench_broad.py
+	$(MAKE) firmware-report
+	$(PY) bench/bench_firmware.py
 
 clean:
 	rm -rf build results

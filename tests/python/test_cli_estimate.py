@@ -106,3 +106,12 @@ def test_nan_sensor_rows_are_kept_and_counted(tmp_path):
     assert code == 0, se
     data = np.loadtxt(out, delimiter=",", skiprows=1)
     assert data.shape[0] == 100 and np.all(np.isfinite(data))
+
+
+def test_gyro_from_zero_as_in_fig3(sim_csv, tmp_path):
+    path, _ = sim_csv
+    out = tmp_path / "g.csv"
+    code, _, se = cli("estimate", path, "-o", out, "--filter", "gyro", "--gyro-start", "zero")
+    assert code == 0, se
+    first = np.loadtxt(out, delimiter=",", skiprows=1)[0]
+    assert np.allclose(first[1:5], [1, 0, 0, 0])

@@ -24,6 +24,9 @@ def add_attitude_options(p) -> None:
     p.add_argument("--triad", choices=["balanced", "gravity_first"], default="balanced",
                    help="TRIAD variant for the measurement (default: the paper's balanced TRIAD3)")
     p.add_argument("--precision", choices=["float64", "float32"], default="float64")
+    p.add_argument("--gyro-start", choices=["triad", "zero"], default="triad",
+                   help="initial attitude of the gyro-only estimate: the first TRIAD (default) "
+                   "or zero, as in the paper's Fig. 3")
 
 
 def _mag_ref(args):
@@ -48,7 +51,7 @@ def attitude_inputs(rec, args):
     mag_ref = _mag_ref(args)
     inp, info = attitude.prepare(rec.gyr, rec.acc, mag, t=rec.t, frame=frame, mag_ref=mag_ref,
                                  precision=args.precision, triad=args.triad)
-    params = {}
+    params = {"gyro": {"q0": "zero" if getattr(args, "gyro_start", "triad") == "zero" else None}}
     if args.noise:
         from ..analysis import noise
         # the Monte Carlo through TRIAD needs the references in the sensors' units:
@@ -58,7 +61,7 @@ def attitude_inputs(rec, args):
         p = noise.filter_params(noise.load_noise(args.noise), rec.rate,
                                 inp.acc_ref.astype(float) * 9.80665,
                                 mag_ref_frame / np.linalg.norm(mag_ref_frame) * mag_norm, frame)
-        params = {"ekf": p, "ekf_rw": p, "mekf": p}
+        params.update({"ekf": p, "ekf_rw": p, "mekf": p})
         info["noise_params"] = p
     return inp, info, params
 

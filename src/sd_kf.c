@@ -69,17 +69,18 @@ SD_HOT_INLINE void cov_step(const int n, sd_real *SD_RESTRICT P, const sd_real h
 {
     sd_real G[4][SD_KF_MAX_N];
     const sd_real p = h[0], q = h[1], r = h[2];
-    int i, j, m;
+    int i, j;
     for (j = 0; j < n; j++) {
         const sd_real P0 = P[j], P1 = P[n + j], P2 = P[2 * n + j], P3 = P[3 * n + j];
         G[0][j] = -p * P1 - q * P2 - r * P3;
         G[1][j] = p * P0 + r * P2 - q * P3;
         G[2][j] = q * P0 - r * P1 + p * P3;
         G[3][j] = r * P0 + q * P1 - p * P2;
-        if (B)
+        if (B) { /* n = 7: three bias states, written out (loops cost on the AVR) */
+            const sd_real Q4 = P[4 * n + j], Q5 = P[5 * n + j], Q6 = P[6 * n + j];
             for (i = 0; i < 4; i++)
-                for (m = 0; m < n - 4; m++)
-                    G[i][j] += B[i * (n - 4) + m] * P[(4 + m) * n + j];
+                G[i][j] += B[3 * i] * Q4 + B[3 * i + 1] * Q5 + B[3 * i + 2] * Q6;
+        }
     }
     for (i = 0; i < 4; i++) {
         const sd_real *g = G[i];
@@ -91,8 +92,7 @@ SD_HOT_INLINE void cov_step(const int n, sd_real *SD_RESTRICT P, const sd_real h
                                   : r * g[0] + q * g[1] - p * g[2];
             sd_real v;
             if (B)
-                for (m = 0; m < n - 4; m++)
-                    h2 += g[4 + m] * B[j * (n - 4) + m];
+                h2 += g[4] * B[3 * j] + g[5] * B[3 * j + 1] + g[6] * B[3 * j + 2];
             v = P[i * n + j] + G[i][j] + G[j][i] + h2;
             P[i * n + j] = v;
             P[j * n + i] = v;
@@ -111,12 +111,11 @@ void sd_kf_cov_step(int n, sd_real *P, const sd_real w[3], sd_real dt, const sd_
     h[0] = SD_C(0.5) * dt * w[0];
     h[1] = SD_C(0.5) * dt * w[1];
     h[2] = SD_C(0.5) * dt * w[2];
+    /* the two filters of the core: the written-out bias terms assume n = 7 */
     if (n == 4)
         cov_step(4, P, h, 0);
     else if (n == 7)
         cov_step(7, P, h, B);
-    else if (n > 4 && n <= SD_KF_MAX_N)
-        cov_step(n, P, h, B);
 }
 
 void sd_kf_add_gyro_noise(int n, sd_real *P, const sd_real q[4], const sd_real N[3], sd_real dt)

@@ -23,7 +23,8 @@ int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const s
  * one step: P += dt (F P + P F^T) with F = [1/2 Omega(w)  B/dt; 0  0] (n x n,
  * first four states the quaternion). B (4 x (n-4), row-major, already times
  * dt) couples the extra states (gyro bias: B = -dt/2 Xi(q)); NULL when n = 4.
- * Uses P as it was (F at the last estimate, as eq. 8 says). */
+ * Uses P as it was (F at the last estimate, as eq. 8 says). n is 4 (no B) or
+ * 7 (three bias states); other sizes are ignored. */
 void sd_kf_cov_step(int n, sd_real *P, const sd_real w[3], sd_real dt, const sd_real *B);
 
 /* Quaternion process noise over dt for a gyro white-noise density N (rad/s/

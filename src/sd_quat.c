@@ -28,12 +28,27 @@ void sd_quat_conj(const sd_real q[4], sd_real out[4])
 
 int sd_quat_normalize(sd_real q[4])
 {
-    sd_real n = SD_SQRT(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-    if (!(n > SD_EPS) || !SD_FINITE(n)) {
-        sd_quat_identity(q);
-        return -1;
+    /* Near unit norm (every call after a rotation or a small update) one
+     * first-order step q *= (3 - |q|^2) / 2 leaves |q|^2 - 1 = -3/4 e^2, below
+     * round-off for |e| under the threshold, without sqrt or division; farther
+     * off, the full normalisation. */
+#ifdef SD_DOUBLE
+    const sd_real fast = 1e-8;
+#else
+    const sd_real fast = 1e-5f;
+#endif
+    sd_real s = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    sd_real n;
+    if (SD_FABS(s - SD_C(1.0)) < fast) {
+        n = SD_C(1.5) - SD_C(0.5) * s;
+    } else {
+        n = SD_SQRT(s);
+        if (!(n > SD_EPS) || !SD_FINITE(n)) {
+            sd_quat_identity(q);
+            return -1;
+        }
+        n = SD_C(1.0) / n;
     }
-    n = SD_C(1.0) / n;
     q[0] *= n;
     q[1] *= n;
     q[2] *= n;
@@ -106,19 +121,7 @@ void sd_dcm_to_quat(const sd_real R[9], sd_real q[4])
         q[2] = -q[2];
         q[3] = -q[3];
     }
-    /* For a rotation matrix |q| = 1 up to round-off: one first-order step,
-     * q *= (3 - |q|^2) / 2, restores it to O(eps^2) without sqrt or division;
-     * anything farther off (not a rotation) gets the full normalisation. */
-    s = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
-    if (SD_FABS(s - SD_C(1.0)) < SD_C(1e-3)) {
-        k = SD_C(1.5) - SD_C(0.5) * s;
-        q[0] *= k;
-        q[1] *= k;
-        q[2] *= k;
-        q[3] *= k;
-    } else {
-        sd_quat_normalize(q);
-    }
+    sd_quat_normalize(q); /* |q| = 1 up to round-off: the cheap path */
 }
 
 void sd_quat_to_euler(const sd_real q[4], sd_real *roll, sd_real *pitch, sd_real *yaw)

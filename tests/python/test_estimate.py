@@ -4,14 +4,16 @@ import pytest
 
 import strapdown
 from strapdown import InputError
+from strapdown.analysis.evaluate import error_angles
 from strapdown.attitude import prepare, run
 from strapdown.sensors import simulate
 from strapdown.sensors.sensor_models import paper_sensors, with_overrides
 
 
 def angle_deg(q, r):
-    d = np.abs(np.sum(q * r, axis=1))
-    return np.degrees(2 * np.arccos(np.clip(d, 0.0, 1.0)))
+    # the project's metric (error quaternion, renormalised): a float32 quaternion's
+    # norm error of 1e-7 would otherwise read as 0.05 deg through acos(|q . r|)
+    return np.degrees(error_angles(q, r)["total"])
 
 
 def rmse(q, r):
@@ -54,7 +56,7 @@ def test_float32_agrees_with_float64():
     r32 = run_all(rec, precision="float32")
     for name in r64:
         worst = float(np.max(angle_deg(r64[name].q, r32[name].q)))
-        assert worst < 0.05, (name, worst)
+        assert worst < 0.01, (name, worst)
 
 
 def test_estimate_api_shapes_and_units():

@@ -12,7 +12,16 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from pathlib import Path
+
     from ..demo import format_table, run_demo
+    from ..errors import InputError
+    # checked before any work: the demo writes its first files minutes before the last
+    if args.seed < 0:
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a directory")
     rows = run_demo(args.output, seed=args.seed)
     print(format_table(rows))
     print(f"results in {args.output}/ (CSVs, *_attitude.png, errors.md, errors.json)")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from ..errors import InputError
@@ -27,12 +28,43 @@ COMMANDS = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (like InputError), not the usage dump."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} -h)\n")
+
+
+# options naming a file the command writes (demo's -o is a directory it creates)
+_OUTPUTS = ("output", "plot", "json", "kalibr", "header", "uart_dump")
+
+
+def _check_outputs(args) -> None:
+    """Refuses an output path that cannot be written before any work is done."""
+    for key in _OUTPUTS:
+        path = getattr(args, key, None)
+        if not isinstance(path, str) or path == "-" or (key == "output" and args.command == "demo"):
+            continue
+        if os.path.isdir(path):
+            raise InputError(f"cannot write {path}: is a directory")
+        parent = os.path.dirname(path) or "."
+        if not os.path.isdir(parent):
+            raise InputError(f"cannot write {path}: no directory {parent}")
+        if not os.access(parent, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+            raise InputError(f"cannot write {path}: permission denied")
+
+
+def _one_line(text: str) -> str:
+    """A message quoting a library's multi-line error (YAML, HDF5...) kept on one line."""
+    return " | ".join(part.strip() for part in text.splitlines() if part.strip())
+
+
 def _load(name: str):
     return importlib.import_module(f"strapdown.cli.{COMMANDS[name]}")
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="strapdown", description="Attitude estimation and noise "
+    parser = _Parser(prog="strapdown", description="Attitude estimation and noise "
                                      "characterisation for low-cost IMUs.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
@@ -55,11 +87,22 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()
+        print("strapdown: error: no command given (see the list above)", file=sys.stderr)
         return 2
     try:
+        _check_outputs(args)
         return int(args.func(args) or 0)
     except InputError as e:
-        print(f"strapdown {args.command}: error: {e}", file=sys.stderr)
+        print(f"strapdown {args.command}: error: {_one_line(str(e))}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        # `strapdown ... | head`: the reader left; stop quietly, as a shell tool does
+        sys.stdout = open(os.devnull, "w")
+        return 0
+    except OSError as e:
+        # a file the checks above could not foresee (disk full, vanished directory...)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"strapdown {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"strapdown {args.command}: interrupted", file=sys.stderr)

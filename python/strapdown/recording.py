@@ -34,7 +34,11 @@ class Recording:
         """Nominal sample rate from the median time step."""
         if len(self.t) < 2:
             return float(self.meta.get("rate", 0.0))
-        return float(1.0 / np.median(np.diff(self.t)))
+        dt = float(np.median(np.diff(self.t)))
+        if not dt > 0:  # mostly duplicate timestamps: the mean step over the span
+            span = float(self.t[-1] - self.t[0])
+            return (len(self.t) - 1) / span if span > 0 else float(self.meta.get("rate", 0.0))
+        return 1.0 / dt
 
     def slice(self, sl: slice) -> "Recording":
         cut = lambda a: None if a is None else a[sl]  # noqa: E731

@@ -265,6 +265,8 @@ def load_noise(path) -> dict:
         raise InputError(f"{p}: cannot read noise file ({e.strerror})")
     except json.JSONDecodeError as e:
         raise InputError(f"{p.name}: not JSON ({e.msg} at line {e.lineno})")
+    except UnicodeDecodeError:
+        raise InputError(f"{p.name}: not JSON (binary data)")
     if not isinstance(d, dict) or not isinstance(d.get("rate"), (int, float)) or not d["rate"] > 0:
         raise InputError(f"{p.name}: noise file needs a positive 'rate'")
     groups = [g for g in UNITS if g in d]

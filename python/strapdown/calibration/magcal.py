@@ -86,6 +86,8 @@ def load(path) -> MagCal:
         raise InputError(f"{path}: cannot read ({e.strerror})")
     except json.JSONDecodeError as e:
         raise InputError(f"{path}: not JSON ({e.msg} at line {e.lineno})")
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not JSON (binary data)")
     if not isinstance(d, dict):
         raise InputError(f"{path}: not a magnetometer calibration")
     return from_dict(d)

@@ -50,6 +50,9 @@ def load(path, columns=None, gyr_unit=None, acc_unit=None, mag_unit=None, **kw) 
     if not path.exists():
         raise InputError(f"{path}: no such file")
     fmt = detect_format(path)
+    rate = kw.get("rate")
+    if rate is not None and not (isinstance(rate, (int, float)) and 0 < rate < float("inf")):
+        raise InputError(f"--rate must be a positive number of Hz, got {rate}")
     opts = dict(gyr_unit=gyr_unit, acc_unit=acc_unit, mag_unit=mag_unit, **kw)
     if fmt == "csv":
         from .csvfile import read_csv

@@ -46,6 +46,8 @@ def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="n
         i = back[0]
         raise InputError(f"{source}: time goes backwards at row {i + 2} ({t[i]:.6g} s -> "
                          f"{t[i + 1]:.6g} s; {len(back)} such step(s))")
+    if n > 1 and t[-1] == t[0]:
+        raise InputError(f"{source}: time does not advance (all {n} rows at t = {t[0]:.6g} s)")
     nan_any = np.zeros(n, bool)
     nan_rows = {}
     for k, a in arrays.items():
@@ -103,6 +105,8 @@ def summary(rec: Recording) -> str:
     nr = m.get("nan_rows", {})
     if nr.get("any"):
         parts.append(f"{nr['any']} row(s) with NaN kept")
+    if m.get("duplicate_times"):
+        parts.append(f"{m['duplicate_times']} duplicate timestamp(s)")
     g = m.get("gaps", {})
     if g.get("count"):
         parts.append(f"{g['count']} gap(s) > {g['threshold_s'] * 1e3:.3g} ms (longest "

@@ -93,6 +93,20 @@ def _is_number(s: str) -> bool:
         return s.strip().lower() in _NAN_TEXT - {""}
 
 
+def check_text(path: Path) -> None:
+    """Refuses a binary file up front, so its bytes never reach an error message.
+    NUL bytes or a high share of bytes that are not UTF-8 mean binary; a Latin-1
+    '°' in a header is a few bytes, not a share."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(65536)
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})")
+    bad = len(head.decode("utf-8", errors="replace").encode("utf-8")) - len(head)  # ~2 per bad byte
+    if b"\0" in head or bad > 0.1 * len(head):
+        raise InputError(f"{path.name}: binary data, not a text (CSV) file")
+
+
 def _split(line: str, delim: str | None) -> list[str]:
     if delim is None:
         return line.split()
@@ -104,10 +118,15 @@ def read_csv(path: str | Path, columns=None, gyr_unit=None, acc_unit=None, mag_u
              require_mag: bool = True, **_ignored):
     path = Path(path)
     src = path.name
+    check_text(path)
     try:
-        text = path.read_text(encoding="utf-8-sig", errors="replace")
+        raw = path.read_bytes()
     except OSError as e:
         raise InputError(f"{path}: cannot read ({e.strerror})")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")  # e.g. 'Gyroscope X (\xb0/s)' from a Windows logger
     header_meta = {}
     lines = []
     for raw in text.splitlines():
@@ -243,11 +262,16 @@ def _plausibility(gyr, acc, mag, used, given, meta):
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns are caught later
         an = np.nanmedian(np.linalg.norm(acc, axis=1))
+        gn = np.nanmedian(np.linalg.norm(gyr, axis=1))
         mn = np.nanmedian(np.linalg.norm(mag, axis=1))
         # a repeating magnetometer (slower than the IMU, sample-and-hold) is normal; note its rate
         same = np.all(mag[1:] == mag[:-1], axis=1)
     if np.isfinite(an) and 0.5 < an < 1.5 and used["acc"] == "m/s2":
         w.append(f"accelerometer norm is {an:.2f} m/s2: if it is in g, pass --acc-unit g")
+    if np.isfinite(an) and an > 50 and used["acc"] == "g":
+        w.append(f"accelerometer norm is {an / units.G0:.1f} g: if it is in m/s2, drop --acc-unit g")
+    if np.isfinite(gn) and gn > 5 and used["gyr"] == "rad/s":
+        w.append(f"gyroscope median rate is {gn:.3g} rad/s: if it is in deg/s, pass --gyr-unit deg/s")
     if np.isfinite(mn) and mn > 1000 and used["mag"] == "uT":
         w.append(f"magnetometer norm is {mn:.0f} uT: if it is in nT, pass --mag-unit nT")
     if np.isfinite(mn) and mn < 2 and used["mag"] == "uT":

@@ -316,6 +316,8 @@ def sensors_from_noise(doc, keep: SensorSet | None = None) -> SensorSet:
             text = Path(doc).read_text()
         except OSError as e:
             raise InputError(f"cannot read noise file {doc}: {e.strerror}") from None
+        except UnicodeDecodeError:
+            raise InputError(f"noise file {src}: not valid JSON (binary data)") from None
         try:
             doc = json.loads(text)
         except json.JSONDecodeError as e:

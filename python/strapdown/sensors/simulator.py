@@ -128,6 +128,10 @@ def simulate(profile: str = "paper", rate: float = 40.0, duration=None, seed: in
     if not math.isfinite(lin_acc) or lin_acc < 0:
         raise InputError(f"lin_acc must be a finite number >= 0 (m/s^2), got {lin_acc}")
 
+    if soft_iron is not None:
+        m = np.asarray(soft_iron, float)
+        if m.size != 9 or not np.all(np.isfinite(m)) or abs(np.linalg.det(m.reshape(3, 3))) < 1e-12:
+            raise InputError("soft_iron must be 9 finite numbers (3x3, row-major) of a non-singular matrix")
     sensors = _sensors(noise)
     sensors = with_overrides(sensors, gyr_bias=gyr_bias, acc_bias=acc_bias, mag_bias=hard_iron,
                              mag_matrix=soft_iron)

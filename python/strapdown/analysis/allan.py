@@ -237,7 +237,11 @@ class AllanStream:
         const = np.all(sumsq[keep] == 0, axis=0)
         if const.any():
             names = ", ".join(c for c, k in zip(self.columns, const) if k)
-            raise InputError(f"constant channel ({names}): no noise to analyse")
+            hint = ""
+            if not const.all():  # the others can still be analysed
+                rest = ",".join(c for c, k in zip(self.columns, const) if not k)
+                hint = f"; leave it out with --columns {rest}"
+            raise InputError(f"constant channel ({names}): no noise to analyse{hint}")
         m = self.m[keep]
         adev = np.sqrt(avar[keep])
         edf = np.broadcast_to(edf_simple(n + 1, m[:, None], alpha), adev.shape).copy()

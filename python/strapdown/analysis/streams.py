@@ -172,6 +172,7 @@ def _sensor_names(names: list[str], given) -> list[str]:
 def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
     from ..io import csvfile, units
 
+    csvfile.check_text(path)
     try:
         fh = open(path, "r", encoding="utf-8-sig", errors="replace")
     except OSError as e:
@@ -233,6 +234,7 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
     if second.strip():
         total = max(int(size / max(len(second), 1)), 1)  # estimate for the progress bar
     src = Source(path.name, names, rate, total, gen)
+    _unit_hint(src, path, has_header, delim, cols, names, factors)
     if tcol is not None and rate is None:
         # nominal rate from the head of the file (the grid needs it up front)
         a = np.loadtxt(_head_lines(path, has_header, 2000), delimiter=delim, usecols=[tcol], ndmin=1)
@@ -240,7 +242,26 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
         dt = dt[dt > 0]
         if dt.size:
             src.rate = float(1.0 / np.median(dt))
+        else:
+            raise InputError(f"{path.name}: the time column does not advance ({a.size} row(s) at the "
+                             f"start of the file); give --rate HZ or fix the times")
     return src
+
+
+def _unit_hint(src: Source, path: Path, has_header, delim, cols, names, factors) -> None:
+    """The CSV reader's hint for an accelerometer in g read as m/s^2 (static log: norm ~1)."""
+    acc = [i for i, nm in enumerate(names) if nm.startswith("acc_")]
+    if len(acc) != 3 or any(factors[i] != 1.0 for i in acc):
+        return
+    try:
+        a = np.loadtxt(_head_lines(path, has_header, 200), delimiter=delim,
+                       usecols=[cols[i] for i in acc], ndmin=2)
+    except ValueError:
+        return  # the full read names the bad row
+    n = float(np.nanmedian(np.linalg.norm(a, axis=1))) if a.size else float("nan")
+    if 0.5 < n < 1.5:
+        src.notes.append(f"accelerometer norm is {n:.2f} m/s2: if it is in g, the acc results "
+                         f"are 9.81 times too small (label the header 'acc_x (g)')")
 
 
 def _head_lines(path: Path, skip_header: bool, n: int) -> list[str]:
@@ -259,6 +280,8 @@ def _head_lines(path: Path, skip_header: bool, n: int) -> list[str]:
 def _open_npy(path: Path, rate, names, chunk_rows: int) -> Source:
     try:
         a = np.load(path, mmap_mode="r", allow_pickle=False)
+    except EOFError:
+        raise InputError(f"{path.name}: empty .npy file")
     except (ValueError, OSError) as e:
         raise InputError(f"{path.name}: not a readable .npy file ({e})")
     if a.ndim == 1:
@@ -357,6 +380,8 @@ def open_source(path, fmt: str = "auto", channels: int | None = None, rate: floa
     for npy/raw. scale: factor(s) turning raw values into SI units (applied
     to the deviations, so integer counts are still summed exactly)."""
     path = str(path)
+    if path != "-" and Path(path).is_dir():
+        raise InputError(f"{path}: is a directory, not a file")
     if fmt not in FORMATS:
         raise InputError(f"unknown format {fmt!r} (known: {', '.join(FORMATS)})")
     if fmt == "auto":
@@ -384,8 +409,11 @@ def open_source(path, fmt: str = "auto", channels: int | None = None, rate: floa
         if rate is not None:
             src.rate = float(rate)
     if scale is not None:
-        s = np.atleast_1d(np.asarray([float(v) for v in str(scale).split(",")] if isinstance(scale, str)
-                                     else scale, float))
+        try:
+            s = np.atleast_1d(np.asarray([float(v) for v in str(scale).split(",")]
+                                         if isinstance(scale, str) else scale, float))
+        except ValueError:
+            raise InputError(f"--scale: not a number or comma-separated numbers: {scale!r}") from None
         if s.size == 1:
             s = np.full(len(src.columns), s[0])
         if s.size != len(src.columns) or not np.all(np.isfinite(s)) or np.any(s == 0):

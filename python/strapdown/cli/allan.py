@@ -67,8 +67,12 @@ def run(args) -> int:
     bad = [t for t in terms if t not in nz.TERMS]
     if bad or not terms:
         raise InputError(f"--terms: unknown term(s) {', '.join(bad)} (use Q, N, B, K, R)")
-    if args.memory <= 1:
-        raise InputError("--memory must be more than 1 MB")
+    if not args.memory > 1 or args.memory == float("inf"):
+        raise InputError(f"--memory must be a number of MB above 1, got {args.memory}")
+    if args.threads < 1:
+        raise InputError(f"--threads must be >= 1, got {args.threads}")
+    if not 0 < args.inflate < float("inf"):  # checked before any output is written
+        raise InputError(f"--inflate must be positive, got {args.inflate}")
     src = open_source(args.input, fmt=args.format, channels=args.channels, rate=args.rate,
                       names=args.names, scale=args.scale)
     src = src.select(args.columns)
@@ -78,6 +82,10 @@ def run(args) -> int:
     for w in warnings:
         print(f"strapdown allan: warning: {w}", file=sys.stderr)
     noise = nz.identify(res, terms=terms)
+    groups = [d for d in noise.values() if isinstance(d, dict) and all(t in d for t in terms)]
+    if not any(v is not None for d in groups for t in terms for v in d[t]):
+        raise InputError(f"{src.name}: no noise term identified in any channel from {res.samples} "
+                         f"samples ({res.samples / res.rate:.3g} s): the record is too short")
     noise["source"] = src.name
     print(f"{src.name}: {res.samples} samples at {res.rate:.6g} Hz, tau {res.tau[0]:.4g} .. "
           f"{res.tau[-1]:.4g} s ({len(res.tau)} points)")

@@ -104,11 +104,12 @@ def _clean(a: np.ndarray) -> np.ndarray:
     # other libraries spread NaN; hold the last finite sample instead (counted by the reader)
     a = np.array(a, float)
     bad = ~np.isfinite(a).all(1)
-    if bad.any():
-        idx = np.where(~bad, np.arange(len(a)), 0)
+    if bad.any() and not bad.all():
+        # leading bad rows take the first finite sample: zeros would feed them a free fall
+        idx = np.where(~bad, np.arange(len(a)), int(np.argmax(~bad)))
         np.maximum.accumulate(idx, out=idx)
         a = a[idx]
-        a[~np.isfinite(a)] = 0.0
+    a[~np.isfinite(a)] = 0.0
     return np.ascontiguousarray(a)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 from .. import attitude, io
@@ -66,6 +67,8 @@ def run(args) -> int:
         if args.frame:
             rec.frame = args.frame
         ev_mod.require_truth(rec)
+        for w in rec.meta.get("warnings", []):
+            print(f"strapdown evaluate: {Path(path).name}: warning: {w}", file=sys.stderr)
         inp, info, params = attitude_inputs(rec, args)
         # a given field (not one taken from the data) puts true north in play for the baselines
         given_ref = None if "mag_ref_from_data" in info else info["mag_ref_ned"]

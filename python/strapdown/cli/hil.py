@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -164,12 +165,62 @@ def simulate(args, rec, mag_ref_ned, workdir: Path):
     return uart.read_bytes(), r.stderr.strip()
 
 
+def check_options(args) -> None:
+    """The numbers sent to the board: finite, and a soft iron that can be applied."""
+    if not 1 <= args.rate <= 500:
+        raise InputError("--rate must be 1..500 Hz")
+    for name in ("mag_ref", "mag_offset", "mag_soft"):
+        v = getattr(args, name)
+        if v is not None and not np.all(np.isfinite(v)):
+            raise InputError(f"--{name.replace('_', '-')}: values must be finite numbers")
+    if args.mag_ref is not None and not np.linalg.norm(args.mag_ref) > 0:
+        raise InputError("--mag-ref must not be zero")
+    if args.mag_soft is not None and abs(np.linalg.det(np.reshape(args.mag_soft, (3, 3)))) < 1e-12:
+        raise InputError("--mag-soft: the soft-iron matrix is singular")
+
+
+def board_samples(rec):
+    """The trajectory as the harness needs it: the simulated chips always read a
+    value, so a NaN sample of a sensor is the interpolation of its valid
+    neighbours (counted), and a repeated time keeps its first row (counted)."""
+    keep = np.concatenate([[True], np.diff(rec.t) > 0])
+    t = rec.t[keep]
+    if len(t) < 2:
+        raise InputError(f"{rec.meta.get('source', 'trajectory')}: {len(t)} distinct sample time(s); "
+                         f"the board needs at least 2")
+    out, filled = {}, 0
+    for k in ("gyr", "acc", "mag"):
+        a = getattr(rec, k)[keep]
+        ok = np.all(np.isfinite(a), axis=1)
+        if not ok.any():
+            raise InputError(f"{rec.meta.get('source', 'trajectory')}: no finite {k} sample")
+        if not ok.all():
+            a = np.column_stack([np.interp(t, t[ok], a[ok, i]) for i in range(3)])
+        filled = max(filled, int((~ok).sum()))
+        out[k] = a
+    notes = []
+    if filled:
+        notes.append(f"{filled} sample(s) with NaN interpolated from their neighbours")
+    if not keep.all():
+        notes.append(f"{int((~keep).sum())} repeated timestamp(s) dropped")
+    from ..recording import Recording
+    q = None if rec.q_ref is None else rec.q_ref[keep]
+    return Recording(t, out["gyr"], out["acc"], out["mag"], q, None, rec.frame, rec.meta), notes
+
+
 def run(args) -> int:
     from .. import io
     from ..attitude.reference import mag_ref_from_rest
-    if not 1 <= args.rate <= 500:
-        raise InputError("--rate must be 1..500 Hz")
-    rec = io.load(args.trajectory)
+    check_options(args)
+    rec, notes = board_samples(io.load(args.trajectory))
+    src = rec.meta.get("source", args.trajectory)
+    # hil has no unit options: a unit hint is fixed in the CSV header, e.g. 'acc_x (g)'
+    for w in rec.meta.get("warnings", []):
+        if ": if " in w:
+            w = w.split(": if ")[0] + " (if the unit is wrong, label it in the header: 'acc_x (g)')"
+        print(f"strapdown hil: {src}: warning: {w}", file=sys.stderr)
+    for n in notes:
+        print(f"strapdown hil: {src}: {n}", file=sys.stderr)
     args.frame = args.frame or getattr(rec, "frame", None) or "ned"
     if args.mag_ref is not None:
         mag_ref_ned = np.array(args.mag_ref, float)

@@ -113,6 +113,7 @@ def run(args) -> int:
             pass  # rows so far are on disk
         rec.show(final=True)
     if rec.out.rows == 0:
+        Path(args.output).unlink(missing_ok=True)  # no empty CSV left behind to be mistaken for a log
         raise InputError("no data frames decoded (wrong baud rate or not the Strapdown firmware?)")
     print(f"strapdown record: {rec.line()} -> {args.output}")
     return 0

@@ -2,6 +2,7 @@
 skipped and counted), never a traceback, a hang, a NaN that spreads or a usage dump."""
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -383,3 +384,25 @@ def test_hil_nan_rows_end_to_end(tmp_path, good, capsys):
     acc = data[:, 4:7]
     # the board read the interpolated trajectory: never an all-zero (NaN-cast) accelerometer
     assert np.all(np.linalg.norm(acc, axis=1) > 5.0) and np.all(np.isfinite(data))
+
+
+def test_record_config_with_nan_is_refused(tmp_path, capsys):
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text('{"mag_ref": [NaN, 0, 0]}')
+    src = tmp_path / "uart.bin"
+    src.write_bytes(b"")
+    code, _, err = run(capsys, "record", "--input", src, "-o", tmp_path / "r.csv", "--config", cfg)
+    assert_one_line_error(code, err, "record")
+    assert "finite" in err
+
+
+def test_allan_raw_floats_with_nan_one_line(tmp_path, capsys):
+    a = np.random.default_rng(2).normal(size=(2000, 6)).astype("<f4")
+    a.view("<u4")[51, 4] = 0x7FA00000  # a signalling NaN: numpy's cast warns on it
+    p = tmp_path / "log.f32"
+    p.write_bytes(a.tobytes())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a stray RuntimeWarning would be a second stderr line
+        code, _, err = run(capsys, "allan", p, "--channels", "6", "--rate", "100", "--no-progress")
+    assert_one_line_error(code, err, "allan")
+    assert "non-finite" in err and "sample 51" in err

@@ -335,7 +335,9 @@ def _open_raw(path: str, fmt: str, channels: int | None, rate, names, chunk_rows
                     got += k
                 whole = got // row * row
                 if whole:
-                    yield np.frombuffer(view[:whole], dtype=dt).reshape(-1, channels).astype(np.float64), None
+                    with np.errstate(invalid="ignore"):  # NaN in the file: the engine names it
+                        a = np.frombuffer(view[:whole], dtype=dt).reshape(-1, channels).astype(np.float64)
+                    yield a, None
                 carry = got - whole
                 if got < len(buf):
                     if carry:

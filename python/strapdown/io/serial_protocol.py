@@ -64,6 +64,8 @@ def pack_config(cfg: dict) -> bytes:
         v = np.atleast_1d(np.asarray(c[name], float)).ravel()
         if v.size != n:
             raise ValueError(f"config {name} needs {n} values")
+        if not np.all(np.isfinite(v)):  # the board would take NaN into its filter state
+            raise ValueError(f"config {name} must be finite numbers")
         out += struct.pack(f"<{n}f", *v)
     return out
 

@@ -203,7 +203,8 @@ static void hmc_latch(imu_chip *c, traj_t *tr, double t)
     for (i = 0; i < 3; i++) {
         double v = s[6 + order[i]];
         double n = floor(v / lsb + 0.5);
-        int16_t q = (n < -2048 || n > 2047) ? -4096 : (int16_t)n; /* overflow code */
+        /* out of range (or NaN, never cast to int): the chip's overflow code */
+        int16_t q = (n >= -2048 && n <= 2047) ? (int16_t)n : -4096;
         if (q == -4096)
             c->saturated++;
         c->regs[3 + 2 * i] = (uint8_t)((uint16_t)q >> 8);

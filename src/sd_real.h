@@ -46,7 +46,8 @@ typedef float sd_real;
 #define SD_HOT_INLINE static
 #endif
 
-/* isfinite without relying on C99 classification macros on every libc */
-#define SD_FINITE(x) ((x) == (x) && (x) - (x) == (x) - (x))
+/* C99 isfinite: an exponent-bit test, far cheaper on the Uno than float
+ * arithmetic (avr-libc and glibc both provide it) */
+#define SD_FINITE(x) isfinite(x)
 
 #endif

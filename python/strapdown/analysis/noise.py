@@ -258,15 +258,9 @@ def save_noise(noise: dict, path) -> None:
 
 def load_noise(path) -> dict:
     """Reads and checks a noise JSON file (InputError when unusable)."""
+    from ..io.jsonfile import read_json
     p = Path(path)
-    try:
-        d = json.loads(p.read_text())
-    except OSError as e:
-        raise InputError(f"{p}: cannot read noise file ({e.strerror})")
-    except json.JSONDecodeError as e:
-        raise InputError(f"{p.name}: not JSON ({e.msg} at line {e.lineno})")
-    except UnicodeDecodeError:
-        raise InputError(f"{p.name}: not JSON (binary data)")
+    d = read_json(p, "noise file")
     if not isinstance(d, dict) or not isinstance(d.get("rate"), (int, float)) or not d["rate"] > 0:
         raise InputError(f"{p.name}: noise file needs a positive 'rate'")
     groups = [g for g in UNITS if g in d]

@@ -79,15 +79,8 @@ def from_dict(d: dict) -> MagCal:
 
 
 def load(path) -> MagCal:
-    try:
-        with open(path) as fh:
-            d = json.load(fh)
-    except OSError as e:
-        raise InputError(f"{path}: cannot read ({e.strerror})")
-    except json.JSONDecodeError as e:
-        raise InputError(f"{path}: not JSON ({e.msg} at line {e.lineno})")
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not JSON (binary data)")
+    from ..io.jsonfile import read_json
+    d = read_json(path, "magnetometer calibration")
     if not isinstance(d, dict):
         raise InputError(f"{path}: not a magnetometer calibration")
     return from_dict(d)

@@ -18,7 +18,6 @@ Order: y = M x + biases + noises, clipped to +-range, rounded to the LSB.
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -311,17 +310,9 @@ def sensors_from_noise(doc, keep: SensorSet | None = None) -> SensorSet:
     kept; their LSB rounding is not added, since identified N already holds it."""
     src = "noise file"
     if isinstance(doc, (str, Path)):
+        from ..io.jsonfile import read_json
         src = str(doc)
-        try:
-            text = Path(doc).read_text()
-        except OSError as e:
-            raise InputError(f"cannot read noise file {doc}: {e.strerror}") from None
-        except UnicodeDecodeError:
-            raise InputError(f"noise file {src}: not valid JSON (binary data)") from None
-        try:
-            doc = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise InputError(f"noise file {src}: not valid JSON ({e.msg}, line {e.lineno})") from None
+        doc = read_json(doc, "noise file")
     if not isinstance(doc, dict):
         raise InputError(f"noise file {src}: expected a JSON object with gyr/acc/mag entries")
     found = [s for s in SENSORS if s in doc]

@@ -2,26 +2,14 @@
  * and positive definite over long noisy runs, prediction-only on unusable
  * samples, quaternion sign invariance, gyro-bias convergence. */
 #include "check.h"
+#include "truth.h"
 #include "sd_ekf.h"
 #include "sd_ekf_rw.h"
 #include "sd_kinematics.h"
 #include "sd_quat.h"
 #include "sd_triad.h"
 
-/* ---- truth simulation, in double whatever sd_real is ---- */
-typedef struct {
-    double q[4]; /* body -> NED */
-    double t;
-} truth;
-
-static void dmul(const double a[4], const double b[4], double o[4])
-{
-    double w = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
-    double x = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
-    double y = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
-    double z = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
-    o[0] = w, o[1] = x, o[2] = y, o[3] = z;
-}
+/* ---- truth: tests/c/truth.h integrates this rate ---- */
 
 /* smooth body rate, rad/s: a few incommensurate sinusoids per axis */
 static void truth_rate(double t, double w[3])
@@ -31,19 +19,6 @@ static void truth_rate(double t, double w[3])
     w[2] = 0.7 * sin(0.17 * t + 0.5) + 0.3 * sin(1.1 * t + 3.0);
 }
 
-static void truth_step(truth *s, double dt, double w[3])
-{
-    double n, a, k, d[4];
-    truth_rate(s->t + 0.5 * dt, w); /* the rate a gyro would average over the step */
-    n = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-    a = 0.5 * n * dt;
-    k = n > 0 ? sin(a) / n : 0.5 * dt;
-    d[0] = cos(a), d[1] = k * w[0], d[2] = k * w[1], d[3] = k * w[2];
-    dmul(s->q, d, s->q);
-    n = sqrt(s->q[0] * s->q[0] + s->q[1] * s->q[1] + s->q[2] * s->q[2] + s->q[3] * s->q[3]);
-    s->q[0] /= n, s->q[1] /= n, s->q[2] /= n, s->q[3] /= n;
-    s->t += dt;
-}
 
 static const double ZERO3[3] = {0, 0, 0};
 static const double G_NED[3] = {0, 0, -9.81};    /* specific force at rest, NED */
@@ -152,7 +127,7 @@ static void test_covariance_long(int augmented)
         sd_real gyr[3], acc[3], mag[3];
         const sd_real *P, *x;
         int n, fl;
-        truth_step(&s, (double)dt, w);
+        truth_step(&s, (double)dt, w, truth_rate);
         sensors(&s, w, bias, gyr, acc, mag);
         if (k % 997 == 500)
             acc[1] = zero / zero;
@@ -221,7 +196,7 @@ static void test_beats_triad(void)
     for (k = 0; k < 6000; k++) {
         double w[3];
         sd_real gyr[3], acc[3], mag[3], z[4];
-        truth_step(&s, (double)dt, w);
+        truth_step(&s, (double)dt, w, truth_rate);
         sensors(&s, w, nobias, gyr, acc, mag);
         CHECK_EQ_INT(sd_triad(&ref, acc, mag, z), SD_OK);
         sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
@@ -272,7 +247,7 @@ static void test_nan_acc(void)
     /* initialise and run a little */
     for (i = 0; i < 100; i++) {
         double ww[3];
-        truth_step(&s, (double)dt, ww);
+        truth_step(&s, (double)dt, ww, truth_rate);
         sensors(&s, ww, ZERO3, gyr, acc, mag);
         sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
         sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
@@ -334,7 +309,7 @@ static void test_sign_alignment(void)
         sd_real gyr[3], acc[3], mag[3], z[4], zn[4];
         sd_ekf f2;
         sd_ekf_rw g2;
-        truth_step(&s, (double)dt, w);
+        truth_step(&s, (double)dt, w, truth_rate);
         sensors(&s, w, ZERO3, gyr, acc, mag);
         if (!f.initialized) {
             sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
@@ -383,7 +358,7 @@ static void test_bias_convergence(void)
     for (k = 0; k < 60000; k++) { /* 10 min */
         double w[3];
         sd_real gyr[3], acc[3], mag[3];
-        truth_step(&s, (double)dt, w);
+        truth_step(&s, (double)dt, w, truth_rate);
         sensors(&s, w, bias, gyr, acc, mag);
         sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
     }

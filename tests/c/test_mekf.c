@@ -5,22 +5,10 @@
 #include <string.h>
 
 #include "check.h"
+#include "truth.h"
 #include "sd_mekf.h"
 #include "sd_quat.h"
 
-typedef struct {
-    double q[4]; /* body -> nav */
-    double t;
-} truth;
-
-static void dmul(const double a[4], const double b[4], double o[4])
-{
-    double w = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
-    double x = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
-    double y = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
-    double z = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
-    o[0] = w, o[1] = x, o[2] = y, o[3] = z;
-}
 
 /* rest for the first 3 s, then smooth motion */
 static void truth_rate(double t, double w[3])
@@ -31,19 +19,6 @@ static void truth_rate(double t, double w[3])
     w[2] = g * (0.7 * sin(0.17 * t + 0.5) + 0.3 * sin(1.1 * t + 3.0));
 }
 
-static void truth_step(truth *s, double dt, double w[3])
-{
-    double n, a, k, d[4];
-    truth_rate(s->t + 0.5 * dt, w);
-    n = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-    a = 0.5 * n * dt;
-    k = n > 0 ? sin(a) / n : 0.5 * dt;
-    d[0] = cos(a), d[1] = k * w[0], d[2] = k * w[1], d[3] = k * w[2];
-    dmul(s->q, d, s->q);
-    n = sqrt(s->q[0] * s->q[0] + s->q[1] * s->q[1] + s->q[2] * s->q[2] + s->q[3] * s->q[3]);
-    s->q[0] /= n, s->q[1] /= n, s->q[2] /= n, s->q[3] /= n;
-    s->t += dt;
-}
 
 static void body_vec(const double q[4], const double v[3], double sigma, sd_real out[3])
 {
@@ -60,7 +35,7 @@ static void body_vec(const double q[4], const double v[3], double sigma, sd_real
 static double tilt_err(const double qt[4], const sd_real qe[4])
 {
     double qi[4] = {qe[0], -qe[1], -qe[2], -qe[3]}, e[4];
-    dmul(qt, qi, e); /* same inclination as q_est q_true^-1 */
+    truth_qmul(qt, qi, e); /* same inclination as q_est q_true^-1 */
     return 2.0 * acos(fmin(1.0, sqrt(e[0] * e[0] + e[3] * e[3])));
 }
 
@@ -139,8 +114,8 @@ static outcome run(const scenario *sc)
         int fl;
         if (k == sc->gap_at) /* the sensor stream stops for 5 s */
             while (tr.t - t_prev < 5.0)
-                truth_step(&tr, dt0, w);
-        truth_step(&tr, dt, w);
+                truth_step(&tr, dt0, w, truth_rate);
+        truth_step(&tr, dt, w, truth_rate);
         for (i = 0; i < 3; i++)
             g[i] = (sd_real)(w[i] + bias[i] + 0.002 * check_normal());
         body_vec(tr.q, f_nav, 0.02, a);

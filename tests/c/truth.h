@@ -1,0 +1,40 @@
+/* Reference attitude for the filter tests, in double whatever sd_real is:
+ * exact integration of a smooth body rate given by the test. */
+#ifndef TRUTH_H
+#define TRUTH_H
+
+#include <math.h>
+
+typedef struct {
+    double q[4]; /* body -> navigation */
+    double t;
+} truth;
+
+typedef void (*truth_rate_fn)(double t, double w[3]);
+
+static inline void truth_qmul(const double a[4], const double b[4], double o[4])
+{
+    double w = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
+    double x = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
+    double y = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
+    double z = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
+    o[0] = w, o[1] = x, o[2] = y, o[3] = z;
+}
+
+/* Advances s by dt at the mid-step rate (what a gyro averages over the step),
+ * returned in w. */
+static inline void truth_step(truth *s, double dt, double w[3], truth_rate_fn rate)
+{
+    double n, a, k, d[4];
+    rate(s->t + 0.5 * dt, w);
+    n = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+    a = 0.5 * n * dt;
+    k = n > 0 ? sin(a) / n : 0.5 * dt;
+    d[0] = cos(a), d[1] = k * w[0], d[2] = k * w[1], d[3] = k * w[2];
+    truth_qmul(s->q, d, s->q);
+    n = sqrt(s->q[0] * s->q[0] + s->q[1] * s->q[1] + s->q[2] * s->q[2] + s->q[3] * s->q[3]);
+    s->q[0] /= n, s->q[1] /= n, s->q[2] /= n, s->q[3] /= n;
+    s->t += dt;
+}
+
+#endif

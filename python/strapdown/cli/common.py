@@ -41,6 +41,17 @@ def _mag_ref(args):
     return None
 
 
+def noise_filter_params(noise: dict, inp, mag, rate: float, frame: str) -> dict:
+    """EKF parameters from identified noise for prepared inputs. The Monte Carlo
+    through TRIAD needs the references in the sensors' units: g for the
+    accelerometer, the measured field strength for the magnetometer."""
+    from ..analysis.noise import filter_params
+    mag_norm = float(np.nanmedian(np.linalg.norm(mag, axis=1)))
+    mag_ref = inp.mag_ref.astype(float)
+    return filter_params(noise, rate, inp.acc_ref.astype(float) * 9.80665,
+                         mag_ref / np.linalg.norm(mag_ref) * mag_norm, frame)
+
+
 def attitude_inputs(rec, args):
     """Prepared inputs, info and per-filter parameters from a Recording and CLI args."""
     mag = rec.mag
@@ -53,14 +64,8 @@ def attitude_inputs(rec, args):
                                  precision=args.precision, triad=args.triad)
     params = {"gyro": {"q0": "zero" if getattr(args, "gyro_start", "triad") == "zero" else None}}
     if args.noise:
-        from ..analysis import noise
-        # the Monte Carlo through TRIAD needs the references in the sensors' units:
-        # g for the accelerometer, the measured field strength for the magnetometer
-        mag_norm = float(np.nanmedian(np.linalg.norm(mag, axis=1)))
-        mag_ref_frame = inp.mag_ref.astype(float)
-        p = noise.filter_params(noise.load_noise(args.noise), rec.rate,
-                                inp.acc_ref.astype(float) * 9.80665,
-                                mag_ref_frame / np.linalg.norm(mag_ref_frame) * mag_norm, frame)
+        from ..analysis.noise import load_noise
+        p = noise_filter_params(load_noise(args.noise), inp, mag, rec.rate, frame)
         params.update({"ekf": p, "ekf_rw": p, "mekf": p})
         info["noise_params"] = p
     return inp, info, params

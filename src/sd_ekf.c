@@ -23,6 +23,8 @@ void sd_ekf_init(sd_ekf *f, const sd_ekf_params *p)
     sd_quat_identity(f->q);
     for (i = 0; i < 16; i++)
         f->P[i] = SD_C(0.0);
+    for (i = 0; i < 3; i++)
+        f->qw[i] = SD_C(0.25) * p->gyr_noise[i] * p->gyr_noise[i];
     f->initialized = 0;
 }
 
@@ -32,27 +34,33 @@ void sd_ekf_reset(sd_ekf *f, const sd_real q0[4])
     for (i = 0; i < 4; i++)
         f->q[i] = q0[i];
     sd_quat_normalize(f->q);
+    /* p0 I is the same in every orthonormal frame */
     for (i = 0; i < 16; i++)
         f->P[i] = (i % 5 == 0) ? f->par.p0 : SD_C(0.0);
     f->initialized = 1;
 }
 
+/* eq. 7 exactly (q+ = q (x) exp([0, w dt / 2])) and eq. 8 in the estimate's
+ * frame: that frame turns with q, so P turns by -w dt, and the gyro noise
+ * G Q G^T is diagonal there (G = Xi(q)/2 maps the rates onto the body axes) */
+static void predict(sd_ekf *f, const sd_real gyr[3], sd_real dt, int normalize)
+{
+    sd_real d[4], th[3], qd[3];
+    int i;
+    for (i = 0; i < 3; i++) {
+        th[i] = gyr[i] * dt;
+        qd[i] = f->qw[i] * dt;
+    }
+    sd_kf_predict_cov(4, f->P, th, SD_C(0.0), qd);
+    sd_kin_delta(gyr, dt, d);
+    sd_quat_mul(f->q, d, f->q);
+    if (normalize)
+        sd_quat_normalize(f->q);
+}
+
 void sd_ekf_predict(sd_ekf *f, const sd_real gyr[3], sd_real dt)
 {
-    sd_real A[16], q[4];
-    int i;
-    /* eq. 8 at the last estimate: P += dt (F P + P F^T) + Q', F = Omega(w)/2,
-     * Q' = G Q G^T dt with G = Xi(q)/2 */
-    sd_kf_cov_step(4, f->P, gyr, dt, 0);
-    sd_kf_add_gyro_noise(4, f->P, f->q, f->par.gyr_noise, dt);
-    /* eq. 7 exactly: the kinematics are linear in q, q+ = exp(Omega dt/2) q */
-    sd_kin_transition(gyr, dt, A);
-    for (i = 0; i < 4; i++)
-        q[i] = A[i * 4] * f->q[0] + A[i * 4 + 1] * f->q[1] + A[i * 4 + 2] * f->q[2] +
-               A[i * 4 + 3] * f->q[3];
-    for (i = 0; i < 4; i++)
-        f->q[i] = q[i];
-    sd_quat_normalize(f->q);
+    predict(f, gyr, dt, 1);
 }
 
 int sd_ekf_update(sd_ekf *f, const sd_real z[4])
@@ -73,11 +81,14 @@ int sd_ekf_step(sd_ekf *f, const sd_triad_ref *ref, const sd_real gyr[3], const 
         return 0;
     }
     flags = sd_kf_input_flags(gyr, dt);
+    /* the update renormalises: the prediction need not */
     if (!flags)
-        sd_ekf_predict(f, gyr, dt);
+        predict(f, gyr, dt, !meas);
     if (!meas)
         flags |= SD_FLAG_NO_MEAS;
-    else if (sd_ekf_update(f, z) != 0)
+    else if (sd_ekf_update(f, z) != 0) {
         flags |= SD_FLAG_REJECTED;
+        sd_quat_normalize(f->q);
+    }
     return flags;
 }

@@ -32,6 +32,10 @@ void sd_ekf_rw_init(sd_ekf_rw *f, const sd_ekf_rw_params *p)
         f->x[i] = SD_C(0.0);
     for (i = 0; i < 49; i++)
         f->P[i] = SD_C(0.0);
+    for (i = 0; i < 3; i++) {
+        f->qd[i] = SD_C(0.25) * p->gyr_noise[i] * p->gyr_noise[i];
+        f->qd[3 + i] = p->bias_rw[i] * p->bias_rw[i];
+    }
     f->initialized = 0;
 }
 
@@ -50,30 +54,31 @@ void sd_ekf_rw_reset(sd_ekf_rw *f, const sd_real q0[4])
     f->initialized = 1;
 }
 
+/* x = [q, b]: dq/dt = 1/2 q (x) [0, w - b], db/dt = noise. eq. 7 exactly for
+ * the rate held over the step; eq. 8 in the estimate's frame, where the
+ * paper's F = [[Omega(w - b)/2, -Xi(q)/2], [0, 0]] becomes a turn of the
+ * attitude block by -(w - b) dt and a coupling -dt/2 I to the bias error, and
+ * the 6x6 process noise is diagonal. */
+static void predict(sd_ekf_rw *f, const sd_real gyr[3], sd_real dt, int normalize)
+{
+    sd_real w[3], th[3], qd[6], d[4];
+    int i;
+    for (i = 0; i < 3; i++) {
+        w[i] = gyr[i] - f->x[4 + i];
+        th[i] = w[i] * dt;
+    }
+    for (i = 0; i < 6; i++)
+        qd[i] = f->qd[i] * dt;
+    sd_kf_predict_cov(N7, f->P, th, SD_C(0.5) * dt, qd);
+    sd_kin_delta(w, dt, d);
+    sd_quat_mul(f->x, d, f->x);
+    if (normalize)
+        sd_quat_normalize(f->x);
+}
+
 void sd_ekf_rw_predict(sd_ekf_rw *f, const sd_real gyr[3], sd_real dt)
 {
-    /* x = [q, b]: dq/dt = 1/2 Omega(w - b) q = 1/2 Xi(q) (w - b), db/dt = noise.
-     * eq. 8 at the last estimate: F = [[Omega(w - b)/2, -Xi(q)/2], [0, 0]],
-     * P += dt (F P + P F^T) + diag(G Qw G^T, Qb) dt. */
-    sd_real w[3], A[16], B[12], q[4];
-    int i;
-    for (i = 0; i < 3; i++)
-        w[i] = gyr[i] - f->x[4 + i];
-    sd_kin_xi(f->x, B);
-    for (i = 0; i < 12; i++)
-        B[i] *= SD_C(-0.5) * dt;
-    sd_kf_cov_step(N7, f->P, w, dt, B);
-    sd_kf_add_gyro_noise(N7, f->P, f->x, f->par.gyr_noise, dt);
-    for (i = 0; i < 3; i++)
-        f->P[(4 + i) * N7 + 4 + i] += f->par.bias_rw[i] * f->par.bias_rw[i] * dt;
-    /* eq. 7 exactly, for the rate held over the step */
-    sd_kin_transition(w, dt, A);
-    for (i = 0; i < 4; i++)
-        q[i] = A[i * 4] * f->x[0] + A[i * 4 + 1] * f->x[1] + A[i * 4 + 2] * f->x[2] +
-               A[i * 4 + 3] * f->x[3];
-    for (i = 0; i < 4; i++)
-        f->x[i] = q[i];
-    sd_quat_normalize(f->x);
+    predict(f, gyr, dt, 1);
 }
 
 int sd_ekf_rw_update(sd_ekf_rw *f, const sd_real z[4])
@@ -95,10 +100,12 @@ int sd_ekf_rw_step(sd_ekf_rw *f, const sd_triad_ref *ref, const sd_real gyr[3], 
     }
     flags = sd_kf_input_flags(gyr, dt);
     if (!flags)
-        sd_ekf_rw_predict(f, gyr, dt);
+        predict(f, gyr, dt, !meas);
     if (!meas)
         flags |= SD_FLAG_NO_MEAS;
-    else if (sd_ekf_rw_update(f, z) != 0)
+    else if (sd_ekf_rw_update(f, z) != 0) {
         flags |= SD_FLAG_REJECTED;
+        sd_quat_normalize(f->x);
+    }
     return flags;
 }

@@ -14,14 +14,15 @@ extern "C" {
 typedef struct {
     sd_real gyr_noise[3]; /* gyro white-noise density N, rad/s/sqrt(Hz) */
     sd_real bias_rw[3];   /* bias random-walk density K, rad/s/sqrt(s) */
-    sd_real meas_var[4];  /* R diagonal for the TRIAD quaternion */
+    sd_real meas_var[4];  /* R diagonal for the TRIAD quaternion (as sd_ekf_params) */
     sd_real p0;           /* initial quaternion-component variance */
     sd_real p0_bias;      /* initial bias variance, (rad/s)^2 */
 } sd_ekf_rw_params;
 
 typedef struct {
     sd_real x[7];  /* q (4, body -> navigation), gyro bias b (3, rad/s) */
-    sd_real P[49]; /* 7x7 row-major, symmetric */
+    sd_real P[49]; /* 7x7 row-major, symmetric, in the estimate's frame (sd_kf.h) */
+    sd_real qd[6]; /* N^2 / 4 and K^2: variance per second of the error states */
     sd_ekf_rw_params par;
     int initialized;
 } sd_ekf_rw;

@@ -1,48 +1,128 @@
 #include "sd_kf.h"
-#include "sd_kinematics.h"
 #include "sd_quat.h"
 #include "sd_status.h"
 
 /* Variance floor: keeps P positive when float32 round-off eats a diagonal. */
 #define SD_KF_VAR_FLOOR SD_C(1e-12)
 
-/* Sequential scalar updates, one per quaternion component: with H = [I4 0]
- * and R diagonal this is exactly the joint update of eq. 9-11, but needs no
- * 4x4 inverse or factorisation: four divisions in all, the cheapest form on
- * the Uno's software floats. P is updated on its upper triangle and mirrored
- * (exactly symmetric); each rank-one downdate P_ij -= P_ic P_cj / s is the
- * textbook form. The body is inlined with n fixed (4, 7) so loops unroll. */
+/* The bodies are inlined with n fixed (4, 7) so loops unroll and the
+ * n = 4 build carries no bias code. Index 0 (radial) is never coupled to the
+ * others (prediction and noise leave it alone; with diagonal R its update is
+ * separate), so its row and column stay zero off the diagonal. */
+SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_real th[3],
+                               const sd_real c, const sd_real *SD_RESTRICT qd)
+{
+    const sd_real t1 = th[0], t2 = th[1], t3 = th[2];
+    sd_real G[3][SD_KF_MAX_N];
+    int r, j;
+    /* G = A P on the vector rows, A = I - [th x]: each column minus th x it */
+    for (j = 1; j < n; j++) {
+        const sd_real v1 = P[n + j], v2 = P[2 * n + j], v3 = P[3 * n + j];
+        G[0][j] = v1 - (t2 * v3 - t3 * v2);
+        G[1][j] = v2 - (t3 * v1 - t1 * v3);
+        G[2][j] = v3 - (t1 * v2 - t2 * v1);
+    }
+    /* vector block: G A^T, upper triangle mirrored; vector-bias block: G */
+    for (r = 0; r < 3; r++) {
+        const sd_real g1 = G[r][1], g2 = G[r][2], g3 = G[r][3];
+        const sd_real a[3] = {g1 - (t2 * g3 - t3 * g2), g2 - (t3 * g1 - t1 * g3),
+                              g3 - (t1 * g2 - t2 * g1)};
+        int s;
+        for (s = r; s < 3; s++) {
+            P[(1 + r) * n + 1 + s] = a[s];
+            P[(1 + s) * n + 1 + r] = a[s];
+        }
+        for (j = 4; j < n; j++) {
+            P[(1 + r) * n + j] = G[r][j];
+            P[j * n + 1 + r] = G[r][j];
+        }
+    }
+    if (n == 7) {
+        /* then [I -cI; 0 I] on (vector, bias): Pvb -= c Pbb,
+         * Pvv -= c (Pvb' + Pvb'^T) + c^2 Pbb */
+        sd_real B[3][3];
+        int s;
+        for (r = 0; r < 3; r++)
+            for (s = 0; s < 3; s++) {
+                B[r][s] = P[(1 + r) * n + 4 + s] - c * P[(4 + r) * n + 4 + s];
+                P[(1 + r) * n + 4 + s] = B[r][s];
+                P[(4 + s) * n + 1 + r] = B[r][s];
+            }
+        for (r = 0; r < 3; r++)
+            for (s = r; s < 3; s++) {
+                sd_real v = P[(1 + r) * n + 1 + s] -
+                            c * (B[r][s] + B[s][r] + c * P[(4 + r) * n + 4 + s]);
+                P[(1 + r) * n + 1 + s] = v;
+                P[(1 + s) * n + 1 + r] = v;
+            }
+    }
+    for (j = 1; j < n; j++)
+        P[j * n + j] += qd[j - 1];
+}
+
+void sd_kf_predict_cov(int n, sd_real *P, const sd_real th[3], sd_real c, const sd_real *qd)
+{
+    if (n == 4)
+        predict_cov(4, P, th, c, qd);
+    else if (n == 7)
+        predict_cov(7, P, th, c, qd);
+}
+
+SD_HOT_INLINE void floor_var(sd_real *v)
+{
+    if (*v < SD_KF_VAR_FLOOR)
+        *v = SD_KF_VAR_FLOOR;
+}
+
 SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_RESTRICT P,
                               const sd_real *SD_RESTRICT z, const sd_real *SD_RESTRICT r)
 {
-    sd_real zz[4], Pc[SD_KF_MAX_N], k[SD_KF_MAX_N];
+    sd_real zz[4], y[4], e[4], D[SD_KF_MAX_N], Pc[SD_KF_MAX_N], k[SD_KF_MAX_N], d, k0;
     int c, i, j;
     for (c = 0; c < 4; c++)
         if (!(r[c] > SD_C(0.0)) || !SD_FINITE(r[c]))
             return -1;
     /* the measured quaternion on the prediction's hemisphere */
+    d = x[0] * z[0] + x[1] * z[1] + x[2] * z[2] + x[3] * z[3];
     for (c = 0; c < 4; c++)
-        zz[c] = z[c];
-    sd_quat_align(x, zz);
-    for (c = 0; c < 4; c++) {
+        zz[c] = d < SD_C(0.0) ? -z[c] : z[c];
+    /* measured error quaternion y = q^* (x) z (its scalar is |q . z|) */
+    y[0] = SD_FABS(d);
+    y[1] = x[0] * zz[1] - zz[0] * x[1] - (x[2] * zz[3] - x[3] * zz[2]);
+    y[2] = x[0] * zz[2] - zz[0] * x[2] - (x[3] * zz[1] - x[1] * zz[3]);
+    y[3] = x[0] * zz[3] - zz[0] * x[3] - (x[1] * zz[2] - x[2] * zz[1]);
+    /* radial component: a scalar filter of its own */
+    k0 = P[0] / (P[0] + r[0]);
+    e[0] = SD_C(1.0) + k0 * (y[0] - SD_C(1.0));
+    P[0] -= k0 * P[0];
+    floor_var(&P[0]);
+    /* vector part (and bias): three scalar updates, innovation y_c - D_c */
+    for (j = 1; j < n; j++)
+        D[j] = SD_C(0.0);
+    for (c = 1; c < 4; c++) {
         const sd_real inv = SD_C(1.0) / (P[c * n + c] + r[c]);
-        const sd_real y = zz[c] - x[c];
-        for (j = 0; j < n; j++) {
+        const sd_real v = y[c] - D[c];
+        for (j = 1; j < n; j++) {
             Pc[j] = P[c * n + j];
             k[j] = Pc[j] * inv;
-            x[j] += k[j] * y;
+            D[j] += k[j] * v;
         }
-        for (i = 0; i < n; i++) {
+        for (i = 1; i < n; i++) {
             for (j = i; j < n; j++) {
-                sd_real v = P[i * n + j] - k[i] * Pc[j];
-                P[i * n + j] = v;
-                P[j * n + i] = v;
+                sd_real w = P[i * n + j] - k[i] * Pc[j];
+                P[i * n + j] = w;
+                P[j * n + i] = w;
             }
-            if (P[i * n + i] < SD_KF_VAR_FLOOR)
-                P[i * n + i] = SD_KF_VAR_FLOOR;
+            floor_var(&P[i * n + i]);
         }
     }
+    e[1] = D[1];
+    e[2] = D[2];
+    e[3] = D[3];
+    sd_quat_mul(x, e, x);
     sd_quat_normalize(x);
+    for (j = 4; j < n; j++)
+        x[j] += D[j];
     return 0;
 }
 
@@ -52,89 +132,39 @@ int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const s
         return quat_update(4, x, P, z, r);
     if (n == 7)
         return quat_update(7, x, P, z, r);
-    if (n < 4 || n > SD_KF_MAX_N)
-        return -1;
-    return quat_update(n, x, P, z, r);
+    return -1;
 }
 
-/* P <- (I + dt F) P (I + dt F)^T with F = [1/2 Omega(w), B/dt; 0, 0]: the
- * first-order transition of eq. 8, applied as a congruence so P stays
- * positive (P + G + G^T alone loses it along q, where measurements squeeze
- * the variance to ~0). With G = dt F P (rows 0..3; rows 4.. of F are zero)
- * the qq block gains G + G^T + G (dt F)^T, the q-bias block G. Omega has
- * three entries per row: 3 (+3 with B) products per element, not a dense
- * 4x4 (x7) product. */
-SD_HOT_INLINE void cov_step(const int n, sd_real *SD_RESTRICT P, const sd_real h[3],
-                            const sd_real *SD_RESTRICT B)
+void sd_kf_paper_cov(int n, const sd_real *x, const sd_real *P, sd_real *Pp)
 {
-    sd_real G[4][SD_KF_MAX_N];
-    const sd_real p = h[0], q = h[1], r = h[2];
-    int i, j;
-    for (j = 0; j < n; j++) {
-        const sd_real P0 = P[j], P1 = P[n + j], P2 = P[2 * n + j], P3 = P[3 * n + j];
-        G[0][j] = -p * P1 - q * P2 - r * P3;
-        G[1][j] = p * P0 + r * P2 - q * P3;
-        G[2][j] = q * P0 - r * P1 + p * P3;
-        G[3][j] = r * P0 + q * P1 - p * P2;
-        if (B) { /* n = 7: three bias states, written out (loops cost on the AVR) */
-            const sd_real Q4 = P[4 * n + j], Q5 = P[5 * n + j], Q6 = P[6 * n + j];
-            for (i = 0; i < 4; i++)
-                G[i][j] += B[3 * i] * Q4 + B[3 * i + 1] * Q5 + B[3 * i + 2] * Q6;
-        }
-    }
-    for (i = 0; i < 4; i++) {
-        const sd_real *g = G[i];
-        for (j = i; j < 4; j++) {
-            /* (G (dt F)^T)_ij, only on the upper triangle */
-            sd_real h2 = j == 0   ? -p * g[1] - q * g[2] - r * g[3]
-                         : j == 1 ? p * g[0] + r * g[2] - q * g[3]
-                         : j == 2 ? q * g[0] - r * g[1] + p * g[3]
-                                  : r * g[0] + q * g[1] - p * g[2];
-            sd_real v;
-            if (B)
-                h2 += g[4] * B[3 * j] + g[5] * B[3 * j + 1] + g[6] * B[3 * j + 2];
-            v = P[i * n + j] + G[i][j] + G[j][i] + h2;
-            P[i * n + j] = v;
-            P[j * n + i] = v;
-        }
-        for (j = 4; j < n; j++) {
-            sd_real v = P[i * n + j] + G[i][j];
-            P[i * n + j] = v;
-            P[j * n + i] = v;
-        }
-    }
-}
-
-void sd_kf_cov_step(int n, sd_real *P, const sd_real w[3], sd_real dt, const sd_real *B)
-{
-    sd_real h[3];
-    h[0] = SD_C(0.5) * dt * w[0];
-    h[1] = SD_C(0.5) * dt * w[1];
-    h[2] = SD_C(0.5) * dt * w[2];
-    /* the two filters of the core: the written-out bias terms assume n = 7 */
-    if (n == 4)
-        cov_step(4, P, h, 0);
-    else if (n == 7)
-        cov_step(7, P, h, B);
-}
-
-void sd_kf_add_gyro_noise(int n, sd_real *P, const sd_real q[4], const sd_real N[3], sd_real dt)
-{
-    sd_real Xi[12], XD[12];
-    int i, j, k;
-    sd_kin_xi(q, Xi);
-    for (k = 0; k < 3; k++) {
-        const sd_real v = SD_C(0.25) * dt * N[k] * N[k];
-        for (i = 0; i < 4; i++)
-            XD[i * 3 + k] = Xi[i * 3 + k] * v;
-    }
+    /* T = blockdiag(L(q), I): L(q) v = q (x) v */
+    sd_real T[SD_KF_MAX_N * SD_KF_MAX_N], TP[SD_KF_MAX_N * SD_KF_MAX_N];
+    const sd_real w = x[0], a = x[1], b = x[2], g = x[3];
+    const sd_real L[16] = {w, -a, -b, -g, a, w, -g, b, b, g, w, -a, g, -b, a, w};
+    int i, j, m;
+    if (n != 4 && n != 7)
+        return;
+    for (i = 0; i < n * n; i++)
+        T[i] = SD_C(0.0);
     for (i = 0; i < 4; i++)
-        for (j = i; j < 4; j++) {
-            sd_real s = XD[i * 3] * Xi[j * 3] + XD[i * 3 + 1] * Xi[j * 3 + 1] +
-                        XD[i * 3 + 2] * Xi[j * 3 + 2];
-            P[i * n + j] += s;
-            if (j != i)
-                P[j * n + i] += s;
+        for (j = 0; j < 4; j++)
+            T[i * n + j] = L[i * 4 + j];
+    for (i = 4; i < n; i++)
+        T[i * n + i] = SD_C(1.0);
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            sd_real s = SD_C(0.0);
+            for (m = 0; m < n; m++)
+                s += T[i * n + m] * P[m * n + j];
+            TP[i * n + j] = s;
+        }
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) { /* upper triangle, mirrored: exactly symmetric */
+            sd_real s = SD_C(0.0);
+            for (m = 0; m < n; m++)
+                s += TP[i * n + m] * T[j * n + m];
+            Pp[i * n + j] = s;
+            Pp[j * n + i] = s;
         }
 }
 

@@ -1,4 +1,15 @@
-/* Kalman-filter building blocks shared by the quaternion-state EKFs. */
+/* Kalman-filter building blocks shared by the quaternion-state EKFs.
+ *
+ * The state's first four entries are the attitude quaternion q (body ->
+ * navigation); the augmented filter appends three gyro-bias states. The
+ * covariance is held in the estimate's own frame: P describes the error
+ * quaternion e = q^* (x) q_true (index 0 its scalar, the radial direction;
+ * 1..3 its vector part, half the body-frame attitude error) followed by the
+ * additive bias error. This is the paper's covariance in an orthonormal
+ * basis that turns with q (P_paper = L(q) P L(q)^T, L(q) the left-product
+ * matrix, identity on the bias block; sd_kf_paper_cov): the same filter, but
+ * prediction no longer mixes all four quaternion components, process noise is
+ * diagonal, and the radial direction decouples. docs/filters.md derives it. */
 #ifndef SD_KF_H
 #define SD_KF_H
 
@@ -10,27 +21,27 @@ extern "C" {
 
 #define SD_KF_MAX_N 7
 
-/* Measurement update for a state whose first four entries are a quaternion
- * observed directly (H = [I4 0], paper eq. 9-11), n <= SD_KF_MAX_N, P n x n
- * row-major, R = diag(r). z is sign-aligned with x first. The update is done
- * as four exact sequential scalar updates on the upper triangle, mirrored, so
- * P stays exactly symmetric; diagonals are floored so it stays positive. The
- * quaternion is renormalised. Returns 0, or -1 when r is not positive
- * (nothing changed). */
+/* Covariance prediction over one step, n = 4 (quaternion) or 7 (+ bias), P
+ * n x n row-major: P <- F P F^T + diag(0, qd), F = [1 0 0; 0 A -c I; 0 0 I]
+ * with A = I - [th x] (the estimate's frame turned by th = (w - b) dt, to
+ * first order, applied as a congruence so P stays positive) and c = dt / 2
+ * (a bias error turns the attitude; ignored when n = 4). qd: n - 1 variance
+ * increments (vector part, then bias). Other n are ignored. */
+void sd_kf_predict_cov(int n, sd_real *P, const sd_real th[3], sd_real c, const sd_real *qd);
+
+/* Measurement update with a measured attitude quaternion z (TRIAD): z is put
+ * on q's hemisphere, the innovation is the error quaternion q^* (x) z minus
+ * [1 0 0 0], R = diag(r) in that frame (= the paper's R for r = r0 I: the
+ * frame is orthonormal). Four exact sequential scalar updates (no matrix
+ * inverse), on the upper triangle and mirrored, so P stays exactly symmetric;
+ * diagonals are floored so it stays positive. q <- q (x) (1 + correction),
+ * renormalised; the bias states take their additive correction. Returns 0,
+ * or -1 when r is not positive (nothing changed). */
 int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const sd_real r[4]);
 
-/* Covariance prediction of the quaternion EKFs, paper eq. 8 integrated over
- * one step: P += dt (F P + P F^T) with F = [1/2 Omega(w)  B/dt; 0  0] (n x n,
- * first four states the quaternion). B (4 x (n-4), row-major, already times
- * dt) couples the extra states (gyro bias: B = -dt/2 Xi(q)); NULL when n = 4.
- * Uses P as it was (F at the last estimate, as eq. 8 says). n is 4 (no B) or
- * 7 (three bias states); other sizes are ignored. */
-void sd_kf_cov_step(int n, sd_real *P, const sd_real w[3], sd_real dt, const sd_real *B);
-
-/* Quaternion process noise over dt for a gyro white-noise density N (rad/s/
- * sqrt(Hz)) per axis: Qd = dt/4 Xi(q) diag(N^2) Xi(q)^T, added to P (n x n,
- * leading 4x4 block). */
-void sd_kf_add_gyro_noise(int n, sd_real *P, const sd_real q[4], const sd_real N[3], sd_real dt);
+/* The covariance in the paper's form (the quaternion's own components in the
+ * navigation basis): Pp = T P T^T, T = blockdiag(L(q), I). n = 4 or 7. */
+void sd_kf_paper_cov(int n, const sd_real *x, const sd_real *P, sd_real *Pp);
 
 /* SD_FLAG_BAD_GYRO / SD_FLAG_BAD_DT when this sample cannot be propagated
  * (non-finite rate, dt <= 0 or non-finite), else 0: predict. */

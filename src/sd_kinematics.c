@@ -36,14 +36,19 @@ void sd_kin_transition(const sd_real w[3], sd_real dt, sd_real A[16])
     A[12] = r; A[13] = q; A[14] = -p; A[15] = c;
 }
 
-void sd_kin_step(sd_real q[4], const sd_real w[3], sd_real dt)
+void sd_kin_delta(const sd_real w[3], sd_real dt, sd_real d[4])
 {
-    sd_real c, k, d[4];
-    half_angle(w, dt, &c, &k);
-    d[0] = c;
+    sd_real k;
+    half_angle(w, dt, &d[0], &k);
     d[1] = k * w[0];
     d[2] = k * w[1];
     d[3] = k * w[2];
+}
+
+void sd_kin_step(sd_real q[4], const sd_real w[3], sd_real dt)
+{
+    sd_real d[4];
+    sd_kin_delta(w, dt, d);
     sd_quat_mul(q, d, q);
     sd_quat_normalize(q);
 }

@@ -206,6 +206,31 @@ void bind_filters(nb::module_ &m)
         return nb::make_tuple(q, bias, flags);
     });
 
+    // the augmented filter's final state and covariance after a run with the
+    // default parameters: its own frame (P) and the paper's (sd_kf_paper_cov)
+    m.def("ekf_rw_covariance", [](const V &t, const M &gyr, const M &acc, const M &mag,
+                                  const V &acc_ref, const V &mag_ref) {
+        size_t n = inputs(t, gyr, acc, mag);
+        sd_triad_ref ref = make_ref(acc_ref, mag_ref, SD_TRIAD_BALANCED);
+        sd_ekf_rw_params par;
+        sd_ekf_rw_default_params(&par);
+        sd_ekf_rw f;
+        sd_ekf_rw_init(&f, &par);
+        for (size_t k = 0; k < n; k++)
+            sd_ekf_rw_step(&f, &ref, gyr.data() + 3 * k, acc.data() + 3 * k, mag.data() + 3 * k,
+                           k ? t.data()[k] - t.data()[k - 1] : 0);
+        sd_real *P, *Pp, *x;
+        auto aP = new_array<sd_real>(7, 7, &P);
+        auto aPp = new_array<sd_real>(7, 7, &Pp);
+        auto ax = new_array<sd_real>(7, 0, &x);
+        for (int i = 0; i < 49; i++)
+            P[i] = f.P[i];
+        for (int i = 0; i < 7; i++)
+            x[i] = f.x[i];
+        sd_kf_paper_cov(7, f.x, f.P, Pp);
+        return nb::make_tuple(aP, aPp, ax);
+    });
+
     m.def("ekf_default_params", []() {
         sd_ekf_params p;
         sd_ekf_default_params(&p);

@@ -25,12 +25,22 @@ SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_rea
     /* vector block: G A^T, upper triangle mirrored; vector-bias block: G */
     for (r = 0; r < 3; r++) {
         const sd_real g1 = G[r][1], g2 = G[r][2], g3 = G[r][3];
-        const sd_real a[3] = {g1 - (t2 * g3 - t3 * g2), g2 - (t3 * g1 - t1 * g3),
-                              g3 - (t1 * g2 - t2 * g1)};
-        int s;
-        for (s = r; s < 3; s++) {
-            P[(1 + r) * n + 1 + s] = a[s];
-            P[(1 + s) * n + 1 + r] = a[s];
+        sd_real a;
+        /* entries s >= r of g - th x g */
+        switch (r) {
+        case 0:
+            a = g1 - (t2 * g3 - t3 * g2);
+            P[n + 1] = a;
+            /* fall through */
+        case 1:
+            a = g2 - (t3 * g1 - t1 * g3);
+            P[(1 + r) * n + 2] = a;
+            P[2 * n + 1 + r] = a;
+            /* fall through */
+        default:
+            a = g3 - (t1 * g2 - t2 * g1);
+            P[(1 + r) * n + 3] = a;
+            P[3 * n + 1 + r] = a;
         }
         for (j = 4; j < n; j++) {
             P[(1 + r) * n + j] = G[r][j];
@@ -79,8 +89,8 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
 {
     sd_real zz[4], y[4], e[4], D[SD_KF_MAX_N], Pc[SD_KF_MAX_N], k[SD_KF_MAX_N], d, k0;
     int c, i, j;
-    for (c = 0; c < 4; c++)
-        if (!(r[c] > SD_C(0.0)) || !SD_FINITE(r[c]))
+    for (c = 0; c < 4; c++) /* (r = inf only ignores that component) */
+        if (!(r[c] > SD_C(0.0)))
             return -1;
     /* the measured quaternion on the prediction's hemisphere */
     d = x[0] * z[0] + x[1] * z[1] + x[2] * z[2] + x[3] * z[3];

@@ -2,18 +2,22 @@
 #include "sd_quat.h"
 
 /* cos(a) and sin(a)/|w| for a = |w| dt / 2. Below a = 0.05 (every sample of
- * a normal IMU) the Taylor series to a^6 is exact to double round-off and
- * needs no libm call or division; it also avoids dividing by |w| ~ 0. */
+ * a normal IMU) the Taylor series is exact to round-off (to a^6 in double,
+ * a^4 in float: the next term is below 1e-10) and needs no libm call or
+ * division; it also avoids dividing by |w| ~ 0. */
 static void half_angle(const sd_real w[3], sd_real dt, sd_real *c, sd_real *s_over_w)
 {
     /* the series needs only a^2 = |w|^2 dt^2 / 4: no square root on the hot path */
     sd_real n2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
     sd_real a2 = SD_C(0.25) * n2 * dt * dt;
     if (a2 < SD_C(0.0025)) { /* a < 0.05 */
-        *c = SD_C(1.0) - a2 * (SD_C(0.5) - a2 * (SD_C(1.0) / SD_C(24.0) - a2 / SD_C(720.0)));
-        *s_over_w = SD_C(0.5) * dt *
-                    (SD_C(1.0) - a2 * (SD_C(1.0) / SD_C(6.0) - a2 * (SD_C(1.0) / SD_C(120.0) -
-                                                                    a2 / SD_C(5040.0))));
+#ifdef SD_DOUBLE
+        *c = 1.0 - a2 * (0.5 - a2 * (1.0 / 24.0 - a2 * (1.0 / 720.0)));
+        *s_over_w = 0.5 * dt * (1.0 - a2 * (1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 * (1.0 / 5040.0))));
+#else
+        *c = 1.0f - a2 * (0.5f - a2 * (1.0f / 24.0f));
+        *s_over_w = 0.5f * dt * (1.0f - a2 * (1.0f / 6.0f - a2 * (1.0f / 120.0f)));
+#endif
     } else {
         sd_real n = SD_SQRT(n2), a = SD_C(0.5) * n * dt;
         *c = SD_COS(a);

@@ -80,7 +80,7 @@ void sd_quat_rotate(const sd_real q[4], const sd_real v[3], sd_real out[3])
     out[2] = R[6] * a + R[7] * b + R[8] * c;
 }
 
-void sd_dcm_to_quat(const sd_real R[9], sd_real q[4])
+void sd_dcm_to_quat_raw(const sd_real R[9], sd_real q[4])
 {
     /* Shepperd: pivot on the largest of w, x, y, z so we never divide by a
      * small number (the paper's eq. 2 divides by q4 and fails near 180 deg). */
@@ -121,6 +121,11 @@ void sd_dcm_to_quat(const sd_real R[9], sd_real q[4])
         q[2] = -q[2];
         q[3] = -q[3];
     }
+}
+
+void sd_dcm_to_quat(const sd_real R[9], sd_real q[4])
+{
+    sd_dcm_to_quat_raw(R, q);
     sd_quat_normalize(q); /* |q| = 1 up to round-off: the cheap path */
 }
 

@@ -22,6 +22,9 @@ void sd_quat_rotate(const sd_real q[4], const sd_real v[3], sd_real out[3]);
 void sd_quat_to_dcm(const sd_real q[4], sd_real R[9]);
 /* Largest-pivot (Shepperd) conversion: robust at every angle, w >= 0 */
 void sd_dcm_to_quat(const sd_real R[9], sd_real q[4]);
+/* The same without the final renormalisation, for a matrix orthonormal to
+ * round-off (a TRIAD triad): |q| = 1 to round-off. */
+void sd_dcm_to_quat_raw(const sd_real R[9], sd_real q[4]);
 /* ZYX (yaw-pitch-roll) Euler angles in rad, R = Rz(yaw) Ry(pitch) Rx(roll) */
 void sd_quat_to_euler(const sd_real q[4], sd_real *roll, sd_real *pitch, sd_real *yaw);
 void sd_euler_to_quat(sd_real roll, sd_real pitch, sd_real yaw, sd_real q[4]);

@@ -13,13 +13,16 @@ static sd_real norm3(const sd_real v[3])
     return SD_SQRT(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
 }
 
-/* Builds the orthonormal triad (columns t1 t2 t3 of T) from two vectors.
+/* Builds the orthonormal triad (columns t1 t2 t3 of T, row-major) from two
+ * vectors, u1 = v1 / |v1|, u2 = v2 / |v2|:
  * Balanced:      t1 = (u1+u2)/|.|, t2 = (u2-u1)/|.|, t3 = t1 x t2 (eq. 4)
- * Gravity-first: t1 = u1, t2 = u1 x u2 / |.|, t3 = t1 x t2 */
+ * Gravity-first: t1 = u1, t2 = u1 x u2 / |.|, t3 = t1 x t2
+ * Degenerate when sin(u1, u2) < min_sin. For the balanced triad that is
+ * read off |u1+u2|^2 |u2-u1|^2 = 4 sin^2, with no cross product. */
 static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method m, sd_real min_sin,
                       sd_real T[9])
 {
-    sd_real u1[3], u2[3], t1[3], t2[3], t3[3], n1, n2, n;
+    sd_real u1[3], u2[3], t1[3], t2[3], t3[3], n1, n2, a, b;
     int i;
     for (i = 0; i < 3; i++)
         if (!SD_FINITE(v1[i]) || !SD_FINITE(v2[i]))
@@ -36,26 +39,30 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
         u1[i] = v1[i] * n1;
         u2[i] = v2[i] * n2;
     }
-    cross(u1, u2, t3);
-    n = t3[0] * t3[0] + t3[1] * t3[1] + t3[2] * t3[2]; /* sin^2 of the angle */
-    if (!(n > min_sin * min_sin))
-        return SD_ERR_PARALLEL;
     if (m == SD_TRIAD_BALANCED) {
         for (i = 0; i < 3; i++) {
             t1[i] = u2[i] + u1[i];
             t2[i] = u2[i] - u1[i];
         }
-        n = SD_C(1.0) / norm3(t1);
-        n2 = SD_C(1.0) / norm3(t2);
+        a = t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2];
+        b = t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2];
+        if (!(a * b > SD_C(4.0) * min_sin * min_sin))
+            return SD_ERR_PARALLEL;
+        a = SD_C(1.0) / SD_SQRT(a);
+        b = SD_C(1.0) / SD_SQRT(b);
         for (i = 0; i < 3; i++) {
-            t1[i] *= n;
-            t2[i] *= n2;
+            t1[i] *= a;
+            t2[i] *= b;
         }
     } else {
-        n = SD_C(1.0) / SD_SQRT(n);
+        cross(u1, u2, t3);
+        a = t3[0] * t3[0] + t3[1] * t3[1] + t3[2] * t3[2]; /* sin^2 */
+        if (!(a > min_sin * min_sin))
+            return SD_ERR_PARALLEL;
+        a = SD_C(1.0) / SD_SQRT(a);
         for (i = 0; i < 3; i++) {
             t1[i] = u1[i];
-            t2[i] = t3[i] * n;
+            t2[i] = t3[i] * a;
         }
     }
     cross(t1, t2, t3);
@@ -77,11 +84,15 @@ void sd_frame_acc_ref(sd_frame frame, sd_real out[3])
 int sd_triad_ref_init(sd_triad_ref *ref, const sd_real acc_ref[3], const sd_real mag_ref[3],
                       sd_triad_method method)
 {
+    int st;
     if (method != SD_TRIAD_BALANCED && method != SD_TRIAD_GRAVITY_FIRST)
         return SD_ERR_ARG;
     ref->method = method;
     ref->min_sin = SD_C(1e-3); /* ~0.06 deg between the observations */
-    return make_triad(acc_ref, mag_ref, method, ref->min_sin, ref->M);
+    st = make_triad(acc_ref, mag_ref, method, ref->min_sin, ref->M);
+    if (st == SD_OK)
+        sd_dcm_to_quat(ref->M, ref->qM);
+    return st;
 }
 
 int sd_triad_dcm(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3], sd_real R[9])
@@ -100,10 +111,23 @@ int sd_triad_dcm(const sd_triad_ref *ref, const sd_real acc[3], const sd_real ma
 
 int sd_triad(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3], sd_real q[4])
 {
-    sd_real R[9];
-    int st = sd_triad_dcm(ref, acc, mag, R);
+    /* R = M B^T as quaternions: q = q(M) (x) q(B)^*, q(M) precomputed. One
+     * Shepperd conversion of the body triad and one product are cheaper than
+     * the 3x3 product and the conversion of R (27 multiplications). */
+    sd_real B[9], qB[4];
+    int st = make_triad(acc, mag, ref->method, ref->min_sin, B);
     if (st != SD_OK)
         return st;
-    sd_dcm_to_quat(R, q);
+    sd_dcm_to_quat_raw(B, qB);
+    qB[1] = -qB[1];
+    qB[2] = -qB[2];
+    qB[3] = -qB[3];
+    sd_quat_mul(ref->qM, qB, q);
+    if (q[0] < SD_C(0.0)) { /* w >= 0, as sd_dcm_to_quat */
+        q[0] = -q[0];
+        q[1] = -q[1];
+        q[2] = -q[2];
+        q[3] = -q[3];
+    }
     return SD_OK;
 }

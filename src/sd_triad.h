@@ -20,7 +20,8 @@ typedef enum {
 typedef enum { SD_FRAME_NED = 0, SD_FRAME_ENU = 1 } sd_frame;
 
 typedef struct {
-    sd_real M[9]; /* reference triad as columns (row-major 3x3) */
+    sd_real M[9];  /* reference triad as columns (row-major 3x3) */
+    sd_real qM[4]; /* the same as a quaternion */
     sd_triad_method method;
     sd_real min_sin; /* |b1 x b2| below this is degenerate */
 } sd_triad_ref;
@@ -34,8 +35,9 @@ void sd_frame_acc_ref(sd_frame frame, sd_real out[3]);
 int sd_triad_ref_init(sd_triad_ref *ref, const sd_real acc_ref[3], const sd_real mag_ref[3],
                       sd_triad_method method);
 
-/* q: body -> navigation attitude. Returns SD_OK, or an error code when the
- * measurement is unusable; q is then left untouched (never NaN). */
+/* q: body -> navigation attitude, w >= 0, unit to round-off (a few ulps: not
+ * renormalised). Returns SD_OK, or an error code when the measurement is
+ * unusable; q is then left untouched (never NaN). */
 int sd_triad(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3], sd_real q[4]);
 
 /* The same with the rotation matrix (body -> navigation). */

@@ -55,8 +55,10 @@ static void test_exact(sd_triad_method m, sd_frame frame)
                 fprintf(stderr, "  triad method %d frame %d: error %.3g rad\n", (int)m, (int)frame, e);
             CHECK(e <= TOL(1e-9, 1e-5));
             CHECK(est[0] >= 0);
+            /* unit to round-off: a product of two Shepperd conversions, not
+             * renormalised (a few float ulps) */
             CHECK_NEAR(est[0] * est[0] + est[1] * est[1] + est[2] * est[2] + est[3] * est[3], 1.0,
-                       TOL(1e-14, 1e-6));
+                       TOL(1e-14, 4e-6));
             /* the matrix form is the same attitude */
             CHECK_EQ_INT(sd_triad_dcm(&ref, acc, mag, R), SD_OK);
             {

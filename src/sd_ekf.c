@@ -52,7 +52,7 @@ static void predict(sd_ekf *f, const sd_real gyr[3], sd_real dt, int normalize)
         qd[i] = f->qw[i] * dt;
     }
     sd_kf_predict_cov(4, f->P, th, SD_C(0.0), qd);
-    sd_kin_delta(gyr, dt, d);
+    sd_kin_delta(th, d);
     sd_quat_mul(f->q, d, f->q);
     if (normalize)
         sd_quat_normalize(f->q);

@@ -70,7 +70,7 @@ static void predict(sd_ekf_rw *f, const sd_real gyr[3], sd_real dt, int normaliz
     for (i = 0; i < 6; i++)
         qd[i] = f->qd[i] * dt;
     sd_kf_predict_cov(N7, f->P, th, SD_C(0.5) * dt, qd);
-    sd_kin_delta(w, dt, d);
+    sd_kin_delta(th, d);
     sd_quat_mul(f->x, d, f->x);
     if (normalize)
         sd_quat_normalize(f->x);

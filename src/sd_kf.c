@@ -117,15 +117,15 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
             k[j] = Pc[j] * inv;
             D[j] += k[j] * v;
         }
-        for (i = 1; i < n; i++) {
+        for (i = 1; i < n; i++)
             for (j = i; j < n; j++) {
                 sd_real w = P[i * n + j] - k[i] * Pc[j];
                 P[i * n + j] = w;
                 P[j * n + i] = w;
             }
-            floor_var(&P[i * n + i]);
-        }
     }
+    for (i = 1; i < n; i++)
+        floor_var(&P[i * n + i]);
     e[1] = D[1];
     e[2] = D[2];
     e[3] = D[3];

@@ -1,38 +1,41 @@
 #include "sd_kinematics.h"
 #include "sd_quat.h"
 
-/* cos(a) and sin(a)/|w| for a = |w| dt / 2. Below a = 0.05 (every sample of
- * a normal IMU) the Taylor series is exact to round-off (to a^6 in double,
- * a^4 in float: the next term is below 1e-10) and needs no libm call or
- * division; it also avoids dividing by |w| ~ 0. */
-static void half_angle(const sd_real w[3], sd_real dt, sd_real *c, sd_real *s_over_w)
+/* cos(a) and sin(a)/|th| for a = |th| / 2, th = w dt the rotation vector of
+ * the step. Below a = 0.05 (every sample of a normal IMU) the Taylor series
+ * is exact to round-off (to a^6 in double, a^4 in float: the next term is
+ * below 1e-10) and needs no libm call or division; it also avoids dividing
+ * by |th| ~ 0. */
+static void half_angle(const sd_real th[3], sd_real *c, sd_real *k)
 {
-    /* the series needs only a^2 = |w|^2 dt^2 / 4: no square root on the hot path */
-    sd_real n2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
-    sd_real a2 = SD_C(0.25) * n2 * dt * dt;
+    /* the series needs only a^2 = |th|^2 / 4: no square root on the hot path */
+    sd_real a2 = SD_C(0.25) * (th[0] * th[0] + th[1] * th[1] + th[2] * th[2]);
     if (a2 < SD_C(0.0025)) { /* a < 0.05 */
 #ifdef SD_DOUBLE
         *c = 1.0 - a2 * (0.5 - a2 * (1.0 / 24.0 - a2 * (1.0 / 720.0)));
-        *s_over_w = 0.5 * dt * (1.0 - a2 * (1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 * (1.0 / 5040.0))));
+        *k = 0.5 - a2 * (1.0 / 12.0 - a2 * (1.0 / 240.0 - a2 * (1.0 / 10080.0)));
 #else
         *c = 1.0f - a2 * (0.5f - a2 * (1.0f / 24.0f));
-        *s_over_w = 0.5f * dt * (1.0f - a2 * (1.0f / 6.0f - a2 * (1.0f / 120.0f)));
+        *k = 0.5f - a2 * (1.0f / 12.0f - a2 * (1.0f / 240.0f));
 #endif
     } else {
-        sd_real n = SD_SQRT(n2), a = SD_C(0.5) * n * dt;
+        sd_real a = SD_SQRT(a2);
         *c = SD_COS(a);
-        *s_over_w = SD_SIN(a) / n;
+        *k = SD_C(0.5) * SD_SIN(a) / a;
     }
 }
 
 void sd_kin_transition(const sd_real w[3], sd_real dt, sd_real A[16])
 {
-    sd_real c, k;
+    sd_real c, k, th[3];
     sd_real p, q, r;
-    half_angle(w, dt, &c, &k);
-    p = k * w[0];
-    q = k * w[1];
-    r = k * w[2];
+    th[0] = w[0] * dt;
+    th[1] = w[1] * dt;
+    th[2] = w[2] * dt;
+    half_angle(th, &c, &k);
+    p = k * th[0];
+    q = k * th[1];
+    r = k * th[2];
     /* c I + k Omega(w), Omega as in the paper's eq. 1 (scalar first) */
     A[0] = c;  A[1] = -p; A[2] = -q;  A[3] = -r;
     A[4] = p;  A[5] = c;  A[6] = r;   A[7] = -q;
@@ -40,19 +43,22 @@ void sd_kin_transition(const sd_real w[3], sd_real dt, sd_real A[16])
     A[12] = r; A[13] = q; A[14] = -p; A[15] = c;
 }
 
-void sd_kin_delta(const sd_real w[3], sd_real dt, sd_real d[4])
+void sd_kin_delta(const sd_real th[3], sd_real d[4])
 {
     sd_real k;
-    half_angle(w, dt, &d[0], &k);
-    d[1] = k * w[0];
-    d[2] = k * w[1];
-    d[3] = k * w[2];
+    half_angle(th, &d[0], &k);
+    d[1] = k * th[0];
+    d[2] = k * th[1];
+    d[3] = k * th[2];
 }
 
 void sd_kin_step(sd_real q[4], const sd_real w[3], sd_real dt)
 {
-    sd_real d[4];
-    sd_kin_delta(w, dt, d);
+    sd_real d[4], th[3];
+    th[0] = w[0] * dt;
+    th[1] = w[1] * dt;
+    th[2] = w[2] * dt;
+    sd_kin_delta(th, d);
     sd_quat_mul(q, d, q);
     sd_quat_normalize(q);
 }

@@ -12,8 +12,9 @@ extern "C" {
 
 /* The 4x4 transition A = exp(1/2 Omega(w) dt) (row-major), so q+ = A q. */
 void sd_kin_transition(const sd_real w[3], sd_real dt, sd_real A[16]);
-/* The step's rotation d = exp([0, w dt / 2]), so q+ = q (x) d. */
-void sd_kin_delta(const sd_real w[3], sd_real dt, sd_real d[4]);
+/* The step's rotation d = exp([0, th / 2]) for the rotation vector th = w dt,
+ * so q+ = q (x) d. */
+void sd_kin_delta(const sd_real th[3], sd_real d[4]);
 /* q <- q (x) exp([0, w dt / 2]), renormalised. */
 void sd_kin_step(sd_real q[4], const sd_real w[3], sd_real dt);
 /* Xi(q), 4x3 row-major, with Omega(w) q = Xi(q) w: maps a rate error into

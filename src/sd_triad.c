@@ -8,45 +8,39 @@ static void cross(const sd_real a[3], const sd_real b[3], sd_real o[3])
     o[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-static sd_real norm3(const sd_real v[3])
-{
-    return SD_SQRT(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-}
-
 /* Builds the orthonormal triad (columns t1 t2 t3 of T, row-major) from two
  * vectors, u1 = v1 / |v1|, u2 = v2 / |v2|:
  * Balanced:      t1 = (u1+u2)/|.|, t2 = (u2-u1)/|.|, t3 = t1 x t2 (eq. 4)
  * Gravity-first: t1 = u1, t2 = u1 x u2 / |.|, t3 = t1 x t2
- * Degenerate when sin(u1, u2) < min_sin. For the balanced triad that is
- * read off |u1+u2|^2 |u2-u1|^2 = 4 sin^2, with no cross product. */
+ * Degenerate when sin(u1, u2) < min_sin. The balanced triad is built from
+ * |v2| v1 +- |v1| v2 (the same directions, two divisions fewer), whose
+ * squared lengths multiply to 4 |v1|^4 |v2|^4 sin^2: no cross product. */
 static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method m, sd_real min_sin,
                       sd_real T[9])
 {
-    sd_real u1[3], u2[3], t1[3], t2[3], t3[3], n1, n2, a, b;
+    sd_real t1[3], t2[3], t3[3], n1, n2, a, b;
     int i;
     for (i = 0; i < 3; i++)
         if (!SD_FINITE(v1[i]) || !SD_FINITE(v2[i]))
             return SD_ERR_NAN;
-    n1 = norm3(v1);
-    n2 = norm3(v2);
+    a = v1[0] * v1[0] + v1[1] * v1[1] + v1[2] * v1[2];
+    b = v2[0] * v2[0] + v2[1] * v2[1] + v2[2] * v2[2];
+    n1 = SD_SQRT(a);
+    n2 = SD_SQRT(b);
     if (!(n1 > SD_EPS))
         return SD_ERR_ZERO_ACC;
     if (!(n2 > SD_EPS))
         return SD_ERR_ZERO_MAG;
-    n1 = SD_C(1.0) / n1;
-    n2 = SD_C(1.0) / n2;
-    for (i = 0; i < 3; i++) {
-        u1[i] = v1[i] * n1;
-        u2[i] = v2[i] * n2;
-    }
     if (m == SD_TRIAD_BALANCED) {
+        const sd_real p = SD_C(2.0) * min_sin * a * b;
         for (i = 0; i < 3; i++) {
-            t1[i] = u2[i] + u1[i];
-            t2[i] = u2[i] - u1[i];
+            sd_real x = n2 * v1[i], y = n1 * v2[i];
+            t1[i] = y + x;
+            t2[i] = y - x;
         }
         a = t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2];
         b = t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2];
-        if (!(a * b > SD_C(4.0) * min_sin * min_sin))
+        if (!(a * b > p * p))
             return SD_ERR_PARALLEL;
         a = SD_C(1.0) / SD_SQRT(a);
         b = SD_C(1.0) / SD_SQRT(b);
@@ -55,15 +49,19 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
             t2[i] *= b;
         }
     } else {
-        cross(u1, u2, t3);
-        a = t3[0] * t3[0] + t3[1] * t3[1] + t3[2] * t3[2]; /* sin^2 */
+        n1 = SD_C(1.0) / n1;
+        n2 = SD_C(1.0) / n2;
+        for (i = 0; i < 3; i++) {
+            t1[i] = v1[i] * n1;
+            t3[i] = v2[i] * n2;
+        }
+        cross(t1, t3, t2);
+        a = t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2]; /* sin^2 */
         if (!(a > min_sin * min_sin))
             return SD_ERR_PARALLEL;
         a = SD_C(1.0) / SD_SQRT(a);
-        for (i = 0; i < 3; i++) {
-            t1[i] = u1[i];
-            t2[i] = t3[i] * a;
-        }
+        for (i = 0; i < 3; i++)
+            t2[i] *= a;
     }
     cross(t1, t2, t3);
     for (i = 0; i < 3; i++) {

@@ -94,8 +94,12 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
             return -1;
     /* the measured quaternion on the prediction's hemisphere */
     d = x[0] * z[0] + x[1] * z[1] + x[2] * z[2] + x[3] * z[3];
-    for (c = 0; c < 4; c++)
-        zz[c] = d < SD_C(0.0) ? -z[c] : z[c];
+    if (d < SD_C(0.0))
+        for (c = 0; c < 4; c++)
+            zz[c] = -z[c];
+    else
+        for (c = 0; c < 4; c++)
+            zz[c] = z[c];
     /* measured error quaternion y = q^* (x) z (its scalar is |q . z|) */
     y[0] = SD_FABS(d);
     y[1] = x[0] * zz[1] - zz[0] * x[1] - (x[2] * zz[3] - x[3] * zz[2]);
@@ -106,26 +110,30 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
     e[0] = SD_C(1.0) + k0 * (y[0] - SD_C(1.0));
     P[0] -= k0 * P[0];
     floor_var(&P[0]);
-    /* vector part (and bias): three scalar updates, innovation y_c - D_c */
+    /* vector part (and bias): three scalar updates, innovation y_c - D_c,
+     * on the upper triangle only (mirrored once at the end) */
     for (j = 1; j < n; j++)
         D[j] = SD_C(0.0);
     for (c = 1; c < 4; c++) {
         const sd_real inv = SD_C(1.0) / (P[c * n + c] + r[c]);
         const sd_real v = y[c] - D[c];
         for (j = 1; j < n; j++) {
-            Pc[j] = P[c * n + j];
+            Pc[j] = j < c ? P[j * n + c] : P[c * n + j];
             k[j] = Pc[j] * inv;
             D[j] += k[j] * v;
         }
-        for (i = 1; i < n; i++)
-            for (j = i; j < n; j++) {
-                sd_real w = P[i * n + j] - k[i] * Pc[j];
-                P[i * n + j] = w;
-                P[j * n + i] = w;
-            }
+        for (i = 1; i < n; i++) {
+            sd_real *SD_RESTRICT Pi = P + i * n;
+            const sd_real ki = k[i];
+            for (j = i; j < n; j++)
+                Pi[j] -= ki * Pc[j];
+        }
     }
-    for (i = 1; i < n; i++)
+    for (i = 1; i < n; i++) {
         floor_var(&P[i * n + i]);
+        for (j = i + 1; j < n; j++)
+            P[j * n + i] = P[i * n + j];
+    }
     e[1] = D[1];
     e[2] = D[2];
     e[3] = D[3];

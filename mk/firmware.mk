@@ -27,20 +27,22 @@ HIL_SIM := $(FW_DIR)/hil_sim
 AVR_CC := avr-gcc
 AVR_CXX := avr-g++
 AVR_ARCH := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR $(FW_DEFS)
-# -mcall-prologues: shared register save/restore, -1.4 KB flash for +0.2 % cycles
-AVR_OPT := -Os -g -ffunction-sections -fdata-sections -flto -mcall-prologues
+# -mcall-prologues: shared register save/restore, -1.4 KB flash for +0.2 % cycles;
+# -mrelax: the linker shortens calls/jumps in reach to rcall/rjmp (~-250 B)
+AVR_OPT := -Os -g -ffunction-sections -fdata-sections -flto -mcall-prologues -mrelax
+# Wire is not built (the sketch has its own polling TWI master, twi_master.c);
+# its header path stays only for the .ino's leftover #include <Wire.h>
 AVR_INC := -I$(AVR_CORE_DIR)/cores/arduino -I$(AVR_CORE_DIR)/variants/standard \
-	-I$(AVR_CORE_DIR)/libraries/Wire/src -I$(AVR_CORE_DIR)/libraries/Wire/src/utility \
-	-Isrc -I$(FW_SKETCH)
+	-I$(AVR_CORE_DIR)/libraries/Wire/src -Isrc -I$(FW_SKETCH)
 # the core's own files are not warning-clean: built with the Arduino IDE's -w
 AVR_CFLAGS_ARD := $(AVR_ARCH) $(AVR_OPT) -w -std=gnu11 $(AVR_INC)
 AVR_CFLAGS := $(AVR_ARCH) $(AVR_OPT) -Wall -Wextra -pedantic -std=c99 $(AVR_INC)
 AVR_CXXFLAGS := $(AVR_ARCH) $(AVR_OPT) -Wall -std=gnu++11 -fpermissive -fno-exceptions \
 	-fno-threadsafe-statics -DDECIMAL_DIG=9 $(AVR_INC)
-AVR_LDFLAGS := $(AVR_ARCH) -Os -flto -mcall-prologues -fuse-linker-plugin -Wl,--gc-sections
+AVR_LDFLAGS := $(AVR_ARCH) -Os -flto -mcall-prologues -mrelax -fuse-linker-plugin -Wl,--gc-sections
 
-ARD_C := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.c) $(AVR_CORE_DIR)/libraries/Wire/src/utility/twi.c
-ARD_CXX := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.cpp) $(AVR_CORE_DIR)/libraries/Wire/src/Wire.cpp
+ARD_C := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.c)
+ARD_CXX := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.cpp)
 ARD_S := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.S)
 ARD_OBJ := $(patsubst $(AVR_CORE_DIR)/%,$(FW_DIR)/obj/ard/%.o,$(ARD_C) $(ARD_CXX) $(ARD_S))
 CORE_SRC := $(wildcard src/*.c)

@@ -2,8 +2,9 @@
 #include "sen10724.h"
 
 #include <Arduino.h>
-#include <Wire.h>
 #include <sd_protocol.h>
+
+#include "twi_master.h"
 
 // ADXL345 (datasheet rev. E)
 #define ADXL_DEVID 0x00       // reads 0xE5
@@ -24,33 +25,29 @@
 #define HMC_DATA_X_MSB 0x03   // X MSB, X LSB, Z MSB, Z LSB, Y MSB, Y LSB
 #define HMC_ID_A 0x0A         // 'H' '4' '3'
 
+// Every transfer ends with a STOP, also a failed one (the chip lets go).
 static bool write_reg(uint8_t addr, uint8_t reg, uint8_t val)
 {
-    Wire.beginTransmission(addr);
-    Wire.write(reg);
-    Wire.write(val);
-    return Wire.endTransmission() == 0;
+    const uint8_t b[2] = {reg, val};
+    bool ok = twim_start(addr, false) && twim_write(b, 2);
+    twim_stop();
+    return ok;
 }
 
+// Register pointer, then a repeated START into the read: the datasheets'
+// burst read; the chips auto-increment through the n registers.
 static bool read_regs(uint8_t addr, uint8_t reg, uint8_t *buf, uint8_t n)
 {
-    Wire.beginTransmission(addr);
-    Wire.write(reg);
-    if (Wire.endTransmission() != 0)
-        return false;
-    if (Wire.requestFrom(addr, n) != n)
-        return false;
-    for (uint8_t i = 0; i < n; i++)
-        buf[i] = (uint8_t)Wire.read();
-    return true;
+    bool ok = twim_start(addr, false) && twim_write(&reg, 1) && twim_start(addr, true) &&
+              twim_read(buf, n);
+    twim_stop();
+    return ok;
 }
 
 uint8_t sen10724_begin(uint16_t rate_hz)
 {
     uint8_t found = 0, b[3];
-    Wire.begin();
-    Wire.setClock(400000);
-    Wire.setWireTimeout(3000, true); // a missing chip must not hang the loop
+    twim_init(); // 400 kHz; bounded waits: a missing chip must not hang the loop
 
     // Output data rates at about twice the sample rate (anti-aliasing by the
     // chips' own filters). ADXL345 rate code 0x08 = 25 Hz, doubling per step.

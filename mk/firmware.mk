@@ -30,10 +30,9 @@ AVR_ARCH := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO
 # -mcall-prologues: shared register save/restore, -1.4 KB flash for +0.2 % cycles;
 # -mrelax: the linker shortens calls/jumps in reach to rcall/rjmp (~-250 B)
 AVR_OPT := -Os -g -ffunction-sections -fdata-sections -flto -mcall-prologues -mrelax
-# Wire is not built (the sketch has its own polling TWI master, twi_master.c);
-# its header path stays only for the .ino's leftover #include <Wire.h>
+# Wire is not built: the sketch has its own polling TWI master (twi_master.c)
 AVR_INC := -I$(AVR_CORE_DIR)/cores/arduino -I$(AVR_CORE_DIR)/variants/standard \
-	-I$(AVR_CORE_DIR)/libraries/Wire/src -Isrc -I$(FW_SKETCH)
+	-Isrc -I$(FW_SKETCH)
 # the core's own files are not warning-clean: built with the Arduino IDE's -w
 AVR_CFLAGS_ARD := $(AVR_ARCH) $(AVR_OPT) -w -std=gnu11 $(AVR_INC)
 AVR_CFLAGS := $(AVR_ARCH) $(AVR_OPT) -Wall -Wextra -pedantic -std=c99 $(AVR_INC)

@@ -6,7 +6,7 @@
 void sd_ekf_default_params(sd_ekf_params *p)
 {
     /* density N = sigma_per_sample / sqrt(rate) */
-    const sd_real k = SD_C(1.0) / SD_SQRT((sd_real)SD_PAPER_RATE_HZ);
+    const sd_real k = SD_C(1.0) / SD_PAPER_SQRT_RATE;
     int i;
     p->gyr_noise[0] = SD_PAPER_GYR_WN_X * k;
     p->gyr_noise[1] = SD_PAPER_GYR_WN_Y * k;
@@ -25,6 +25,7 @@ void sd_ekf_init(sd_ekf *f, const sd_ekf_params *p)
         f->P[i] = SD_C(0.0);
     for (i = 0; i < 3; i++)
         f->qw[i] = SD_C(0.25) * p->gyr_noise[i] * p->gyr_noise[i];
+    f->meas_ok = sd_kf_meas_var_ok(p->meas_var);
     f->initialized = 0;
 }
 
@@ -65,6 +66,8 @@ void sd_ekf_predict(sd_ekf *f, const sd_real gyr[3], sd_real dt)
 
 int sd_ekf_update(sd_ekf *f, const sd_real z[4])
 {
+    if (!f->meas_ok)
+        return -1;
     return sd_kf_quat_update(4, f->q, f->P, z, f->par.meas_var);
 }
 

@@ -24,6 +24,7 @@ typedef struct {
                       sd_kf_paper_cov gives the paper's) */
     sd_real qw[3]; /* N^2 / 4: quaternion variance per second from gyro noise */
     sd_ekf_params par;
+    int meas_ok; /* meas_var usable (checked at init; else updates are rejected) */
     int initialized;
 } sd_ekf;
 
@@ -41,6 +42,7 @@ int sd_ekf_step(sd_ekf *f, const sd_triad_ref *ref, const sd_real gyr[3], const 
 
 /* Table 2 of the paper (rad/s, per-sample at 50 Hz), shared with ekf_rw. */
 #define SD_PAPER_RATE_HZ 50
+#define SD_PAPER_SQRT_RATE SD_C(7.0710678118654752) /* sqrt(50): a constant, no libm call */
 #define SD_PAPER_GYR_WN_X SD_C(1.121e-3)
 #define SD_PAPER_GYR_WN_Y SD_C(1.046e-3)
 #define SD_PAPER_GYR_WN_Z SD_C(9.539e-4)

@@ -8,7 +8,7 @@
 
 void sd_ekf_rw_default_params(sd_ekf_rw_params *p)
 {
-    const sd_real rs = SD_SQRT((sd_real)SD_PAPER_RATE_HZ);
+    const sd_real rs = SD_PAPER_SQRT_RATE;
     int i;
     /* N = sigma_wn / sqrt(rate); K = sigma_rw * sqrt(rate) */
     p->gyr_noise[0] = SD_PAPER_GYR_WN_X / rs;
@@ -36,6 +36,7 @@ void sd_ekf_rw_init(sd_ekf_rw *f, const sd_ekf_rw_params *p)
         f->qd[i] = SD_C(0.25) * p->gyr_noise[i] * p->gyr_noise[i];
         f->qd[3 + i] = p->bias_rw[i] * p->bias_rw[i];
     }
+    f->meas_ok = sd_kf_meas_var_ok(p->meas_var);
     f->initialized = 0;
 }
 
@@ -83,6 +84,8 @@ void sd_ekf_rw_predict(sd_ekf_rw *f, const sd_real gyr[3], sd_real dt)
 
 int sd_ekf_rw_update(sd_ekf_rw *f, const sd_real z[4])
 {
+    if (!f->meas_ok)
+        return -1;
     return sd_kf_quat_update(N7, f->x, f->P, z, f->par.meas_var);
 }
 

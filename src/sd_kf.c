@@ -89,9 +89,6 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
 {
     sd_real zz[4], y[4], e[4], D[SD_KF_MAX_N], Pc[SD_KF_MAX_N], k[SD_KF_MAX_N], d, k0;
     int c, i, j;
-    for (c = 0; c < 4; c++) /* (r = inf only ignores that component) */
-        if (!(r[c] > SD_C(0.0)))
-            return -1;
     /* the measured quaternion on the prediction's hemisphere */
     d = x[0] * z[0] + x[1] * z[1] + x[2] * z[2] + x[3] * z[3];
     if (d < SD_C(0.0))
@@ -142,6 +139,12 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
     for (j = 4; j < n; j++)
         x[j] += D[j];
     return 0;
+}
+
+int sd_kf_meas_var_ok(const sd_real r[4])
+{
+    /* r = inf is allowed: that component is ignored */
+    return r[0] > SD_C(0.0) && r[1] > SD_C(0.0) && r[2] > SD_C(0.0) && r[3] > SD_C(0.0);
 }
 
 int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const sd_real r[4])

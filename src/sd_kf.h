@@ -35,9 +35,12 @@ void sd_kf_predict_cov(int n, sd_real *P, const sd_real th[3], sd_real c, const 
  * frame is orthonormal). Four exact sequential scalar updates (no matrix
  * inverse), on the upper triangle and mirrored, so P stays exactly symmetric;
  * diagonals are floored so it stays positive. q <- q (x) (1 + correction),
- * renormalised; the bias states take their additive correction. Returns 0,
- * or -1 when r is not positive (nothing changed). */
+ * renormalised; the bias states take their additive correction. r must
+ * pass sd_kf_meas_var_ok (the filters check it once, at init). Returns 0, or
+ * -1 for an n other than 4 or 7. */
 int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const sd_real r[4]);
+/* 1 when every r is > 0 (inf allowed: that component is ignored), else 0. */
+int sd_kf_meas_var_ok(const sd_real r[4]);
 
 /* The covariance in the paper's form (the quaternion's own components in the
  * navigation basis): Pp = T P T^T, T = blockdiag(L(q), I). n = 4 or 7. */

@@ -28,19 +28,19 @@ void sd_quat_conj(const sd_real q[4], sd_real out[4])
 
 int sd_quat_normalize(sd_real q[4])
 {
-    /* Near unit norm (every call after a rotation or a small update) one
-     * first-order step q *= (3 - |q|^2) / 2 leaves |q|^2 - 1 = -3/4 e^2, below
+    /* Near unit norm (every call after a rotation or an update) the series
+     * 1/sqrt(1 + e) = 1 - e/2 + 3e^2/8 leaves |q|^2 - 1 ~ 0.6 e^3, below
      * round-off for |e| under the threshold, without sqrt or division; farther
      * off, the full normalisation. */
 #ifdef SD_DOUBLE
-    const sd_real fast = 1e-8;
+    const sd_real fast = 4e-6;
 #else
-    const sd_real fast = 1e-5f;
+    const sd_real fast = 2e-3f;
 #endif
     sd_real s = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
-    sd_real n;
-    if (SD_FABS(s - SD_C(1.0)) < fast) {
-        n = SD_C(1.5) - SD_C(0.5) * s;
+    sd_real e = s - SD_C(1.0), n;
+    if (SD_FABS(e) < fast) {
+        n = SD_C(1.0) - e * (SD_C(0.5) - SD_C(0.375) * e);
     } else {
         n = SD_SQRT(s);
         if (!(n > SD_EPS) || !SD_FINITE(n)) {

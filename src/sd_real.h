@@ -46,6 +46,12 @@ typedef float sd_real;
 #define SD_HOT_INLINE static
 #endif
 
+#if defined(__GNUC__)
+#define SD_NOINLINE __attribute__((noinline))
+#else
+#define SD_NOINLINE
+#endif
+
 /* C99 isfinite: an exponent-bit test, far cheaper on the Uno than float
  * arithmetic (avr-libc and glibc both provide it) */
 #define SD_FINITE(x) isfinite(x)

@@ -7,7 +7,6 @@
 // field, magnetometer calibration, mode, rate) -> else the one stored in
 // EEPROM -> else defaults; CONFIG_ACK echoes what is in use.
 #include <Arduino.h>
-#include <Wire.h>
 #include <avr/eeprom.h>
 #include <avr/interrupt.h>
 #include <avr/sleep.h>

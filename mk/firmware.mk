@@ -29,7 +29,11 @@ AVR_CXX := avr-g++
 AVR_ARCH := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR $(FW_DEFS)
 # -mcall-prologues: shared register save/restore, -1.4 KB flash for +0.2 % cycles;
 # -mrelax: the linker shortens calls/jumps in reach to rcall/rjmp (~-250 B)
-AVR_OPT := -Os -g -ffunction-sections -fdata-sections -flto -mcall-prologues -mrelax
+# -mstrict-X -fno-move-loop-invariants -fno-split-wide-types: the usual AVR
+# size flags (no pointer arithmetic on X, no hoisted 4-byte temporaries that
+# spill; -480 B here)
+AVR_SIZE := -mstrict-X -fno-move-loop-invariants -fno-split-wide-types
+AVR_OPT := -Os -g -ffunction-sections -fdata-sections -flto -mcall-prologues -mrelax $(AVR_SIZE)
 # Wire is not built: the sketch has its own polling TWI master (twi_master.c)
 AVR_INC := -I$(AVR_CORE_DIR)/cores/arduino -I$(AVR_CORE_DIR)/variants/standard \
 	-Isrc -I$(FW_SKETCH)
@@ -38,7 +42,7 @@ AVR_CFLAGS_ARD := $(AVR_ARCH) $(AVR_OPT) -w -std=gnu11 $(AVR_INC)
 AVR_CFLAGS := $(AVR_ARCH) $(AVR_OPT) -Wall -Wextra -pedantic -std=c99 $(AVR_INC)
 AVR_CXXFLAGS := $(AVR_ARCH) $(AVR_OPT) -Wall -std=gnu++11 -fpermissive -fno-exceptions \
 	-fno-threadsafe-statics -DDECIMAL_DIG=9 $(AVR_INC)
-AVR_LDFLAGS := $(AVR_ARCH) -Os -flto -mcall-prologues -mrelax -fuse-linker-plugin -Wl,--gc-sections
+AVR_LDFLAGS := $(AVR_ARCH) -Os -flto -mcall-prologues $(AVR_SIZE) -mrelax -fuse-linker-plugin -Wl,--gc-sections
 
 ARD_C := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.c)
 ARD_CXX := $(wildcard $(AVR_CORE_DIR)/cores/arduino/*.cpp)
@@ -90,6 +94,8 @@ firmware: $(FW_ELF)
 # is the library; its library.properties and src/ are copied in as
 # libraries/Strapdown (a copy, not a link: no loop of the repository in build/).
 FW_AB := $(FW_DIR)/arduino-builder
+# the IDE's own -Os -flto plus the size flags of the make build
+AB_FLAGS := -mcall-prologues -mrelax $(AVR_SIZE)
 firmware-arduino-builder:
 	@rm -rf $(FW_AB)/libraries
 	@mkdir -p $(FW_AB)/build $(FW_AB)/libraries/Strapdown $(FW_AB)/sketch/strapdown_imu
@@ -97,7 +103,8 @@ firmware-arduino-builder:
 	cp $(FW_SKETCH)/*.ino $(FW_SKETCH)/*.h $(FW_SKETCH)/*.c $(FW_SKETCH)/*.cpp $(FW_AB)/sketch/strapdown_imu/
 	arduino-builder -compile -hardware /usr/share/arduino/hardware -tools /usr/bin \
 		-libraries $(CURDIR)/$(FW_AB)/libraries -fqbn arduino:avr:uno \
-		-prefs=compiler.cpp.extra_flags=-DDECIMAL_DIG=9 -prefs=compiler.c.elf.extra_flags=-lm \
+		-prefs="compiler.cpp.extra_flags=-DDECIMAL_DIG=9 $(AB_FLAGS)" \
+		-prefs="compiler.c.extra_flags=$(AB_FLAGS)" -prefs="compiler.c.elf.extra_flags=-lm $(AB_FLAGS)" \
 		-build-path $(CURDIR)/$(FW_AB)/build $(FW_AB)/sketch/strapdown_imu/strapdown_imu.ino
 	@avr-size $(FW_AB)/build/strapdown_imu.ino.elf
 

@@ -97,14 +97,15 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
     else
         for (c = 0; c < 4; c++)
             zz[c] = z[c];
-    /* measured error quaternion y = q^* (x) z (its scalar is |q . z|) */
-    y[0] = SD_FABS(d);
+    /* vector part of the measured error quaternion y = q^* (x) z (its scalar,
+     * |q . z|, is the radial component) */
     y[1] = x[0] * zz[1] - zz[0] * x[1] - (x[2] * zz[3] - x[3] * zz[2]);
     y[2] = x[0] * zz[2] - zz[0] * x[2] - (x[3] * zz[1] - x[1] * zz[3]);
     y[3] = x[0] * zz[3] - zz[0] * x[3] - (x[1] * zz[2] - x[2] * zz[1]);
-    /* radial component: a scalar filter of its own */
+    /* radial component: a scalar filter of its own. Its correction only
+     * rescales q, which the renormalisation undoes (to third order in the
+     * correction, < 1e-8 rad), so only its variance is updated. */
     k0 = P[0] / (P[0] + r[0]);
-    e[0] = SD_C(1.0) + k0 * (y[0] - SD_C(1.0));
     P[0] -= k0 * P[0];
     floor_var(&P[0]);
     /* vector part (and bias): three scalar updates, innovation y_c - D_c,
@@ -131,6 +132,8 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
         for (j = i + 1; j < n; j++)
             P[j * n + i] = P[i * n + j];
     }
+    /* q <- q (x) [1, D], renormalised */
+    e[0] = SD_C(1.0);
     e[1] = D[1];
     e[2] = D[2];
     e[3] = D[3];

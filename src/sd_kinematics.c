@@ -8,18 +8,18 @@
  * by |th| ~ 0. */
 static void half_angle(const sd_real th[3], sd_real *c, sd_real *k)
 {
-    /* the series needs only a^2 = |th|^2 / 4: no square root on the hot path */
-    sd_real a2 = SD_C(0.25) * (th[0] * th[0] + th[1] * th[1] + th[2] * th[2]);
-    if (a2 < SD_C(0.0025)) { /* a < 0.05 */
+    /* the series needs only t2 = |th|^2 = 4 a^2: no square root on the hot path */
+    sd_real t2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2];
+    if (t2 < SD_C(0.01)) { /* a < 0.05 */
 #ifdef SD_DOUBLE
-        *c = 1.0 - a2 * (0.5 - a2 * (1.0 / 24.0 - a2 * (1.0 / 720.0)));
-        *k = 0.5 - a2 * (1.0 / 12.0 - a2 * (1.0 / 240.0 - a2 * (1.0 / 10080.0)));
+        *c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0)));
+        *k = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0)));
 #else
-        *c = 1.0f - a2 * (0.5f - a2 * (1.0f / 24.0f));
-        *k = 0.5f - a2 * (1.0f / 12.0f - a2 * (1.0f / 240.0f));
+        *c = 1.0f - t2 * (1.0f / 8.0f - t2 * (1.0f / 384.0f));
+        *k = 0.5f - t2 * (1.0f / 48.0f - t2 * (1.0f / 3840.0f));
 #endif
     } else {
-        sd_real a = SD_SQRT(a2);
+        sd_real a = SD_C(0.5) * SD_SQRT(t2);
         *c = SD_COS(a);
         *k = SD_C(0.5) * SD_SIN(a) / a;
     }

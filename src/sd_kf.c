@@ -9,59 +9,67 @@
  * n = 4 build carries no bias code. Index 0 (radial) is never coupled to the
  * others (prediction and noise leave it alone; with diagonal R its update is
  * separate), so its row and column stay zero off the diagonal. */
+/* o = v - th x v, entries from..2: one turned vector. A small function of
+ * its own: on the AVR its operands stay in registers around the float calls
+ * (inlined into the bigger callers they spill to the stack). */
+SD_NOINLINE static void turn3(const sd_real *SD_RESTRICT t, const sd_real *SD_RESTRICT v,
+                              sd_real *SD_RESTRICT o, int from)
+{
+    switch (from) {
+    case 0:
+        o[0] = v[0] - (t[1] * v[2] - t[2] * v[1]);
+        /* fall through */
+    case 1:
+        o[1] = v[1] - (t[2] * v[0] - t[0] * v[2]);
+        /* fall through */
+    default:
+        o[2] = v[2] - (t[0] * v[1] - t[1] * v[0]);
+    }
+}
+
 SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_real th[3],
                                const sd_real c, const sd_real *SD_RESTRICT qd)
 {
-    const sd_real t1 = th[0], t2 = th[1], t3 = th[2];
-    sd_real G[3][SD_KF_MAX_N];
-    int r, j;
-    /* G = A P on the vector rows, A = I - [th x]: each column minus th x it */
+    sd_real G[3][3], v[3], g[3];
+    int r, s, j;
+    /* G = A P on the vector rows, A = I - [th x]: each column minus th x it.
+     * The vector-bias block is final here (A acts on rows only). */
     for (j = 1; j < n; j++) {
-        const sd_real v1 = P[n + j], v2 = P[2 * n + j], v3 = P[3 * n + j];
-        G[0][j] = v1 - (t2 * v3 - t3 * v2);
-        G[1][j] = v2 - (t3 * v1 - t1 * v3);
-        G[2][j] = v3 - (t1 * v2 - t2 * v1);
-    }
-    /* vector block: G A^T, upper triangle mirrored; vector-bias block: G */
-    for (r = 0; r < 3; r++) {
-        const sd_real g1 = G[r][1], g2 = G[r][2], g3 = G[r][3];
-        sd_real a;
-        /* entries s >= r of g - th x g */
-        switch (r) {
-        case 0:
-            a = g1 - (t2 * g3 - t3 * g2);
-            P[n + 1] = a;
-            /* fall through */
-        case 1:
-            a = g2 - (t3 * g1 - t1 * g3);
-            P[(1 + r) * n + 2] = a;
-            P[2 * n + 1 + r] = a;
-            /* fall through */
-        default:
-            a = g3 - (t1 * g2 - t2 * g1);
-            P[(1 + r) * n + 3] = a;
-            P[3 * n + 1 + r] = a;
+        v[0] = P[n + j];
+        v[1] = P[2 * n + j];
+        v[2] = P[3 * n + j];
+        turn3(th, v, g, 0);
+        for (r = 0; r < 3; r++) {
+            if (j < 4) {
+                G[r][j - 1] = g[r];
+            } else {
+                P[(1 + r) * n + j] = g[r];
+                P[j * n + 1 + r] = g[r];
+            }
         }
-        for (j = 4; j < n; j++) {
-            P[(1 + r) * n + j] = G[r][j];
-            P[j * n + 1 + r] = G[r][j];
+    }
+    /* vector block: G A^T (rows of G turned), upper triangle mirrored */
+    for (r = 0; r < 3; r++) {
+        turn3(th, G[r], g, r);
+        for (s = r; s < 3; s++) {
+            P[(1 + r) * n + 1 + s] = g[s];
+            P[(1 + s) * n + 1 + r] = g[s];
         }
     }
     if (n == 7) {
-        /* then [I -cI; 0 I] on (vector, bias): Pvb -= c Pbb,
+        /* then [I -cI; 0 I] on (vector, bias): Pvb' = Pvb - c Pbb,
          * Pvv -= c (Pvb' + Pvb'^T) + c^2 Pbb */
-        sd_real B[3][3];
-        int s;
         for (r = 0; r < 3; r++)
             for (s = 0; s < 3; s++) {
-                B[r][s] = P[(1 + r) * n + 4 + s] - c * P[(4 + r) * n + 4 + s];
-                P[(1 + r) * n + 4 + s] = B[r][s];
-                P[(4 + s) * n + 1 + r] = B[r][s];
+                sd_real v = P[(1 + r) * n + 4 + s] - c * P[(4 + r) * n + 4 + s];
+                P[(1 + r) * n + 4 + s] = v;
+                P[(4 + s) * n + 1 + r] = v;
             }
         for (r = 0; r < 3; r++)
             for (s = r; s < 3; s++) {
                 sd_real v = P[(1 + r) * n + 1 + s] -
-                            c * (B[r][s] + B[s][r] + c * P[(4 + r) * n + 4 + s]);
+                            c * (P[(1 + r) * n + 4 + s] + P[(1 + s) * n + 4 + r] +
+                                 c * P[(4 + r) * n + 4 + s]);
                 P[(1 + r) * n + 1 + s] = v;
                 P[(1 + s) * n + 1 + r] = v;
             }
@@ -87,21 +95,12 @@ SD_HOT_INLINE void floor_var(sd_real *v)
 SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_RESTRICT P,
                               const sd_real *SD_RESTRICT z, const sd_real *SD_RESTRICT r)
 {
-    sd_real zz[4], y[4], e[4], D[SD_KF_MAX_N], Pc[SD_KF_MAX_N], k[SD_KF_MAX_N], d, k0;
-    int c, i, j;
+    /* D: the correction, [1, vector, bias] (its head is the quaternion
+     * [1, D] the estimate is multiplied by); Pc: row c of P */
+    sd_real D[SD_KF_MAX_N], Pc[SD_KF_MAX_N - 1], k0;
+    int c, i, j, neg;
     /* the measured quaternion on the prediction's hemisphere */
-    d = x[0] * z[0] + x[1] * z[1] + x[2] * z[2] + x[3] * z[3];
-    if (d < SD_C(0.0))
-        for (c = 0; c < 4; c++)
-            zz[c] = -z[c];
-    else
-        for (c = 0; c < 4; c++)
-            zz[c] = z[c];
-    /* vector part of the measured error quaternion y = q^* (x) z (its scalar,
-     * |q . z|, is the radial component) */
-    y[1] = x[0] * zz[1] - zz[0] * x[1] - (x[2] * zz[3] - x[3] * zz[2]);
-    y[2] = x[0] * zz[2] - zz[0] * x[2] - (x[3] * zz[1] - x[1] * zz[3]);
-    y[3] = x[0] * zz[3] - zz[0] * x[3] - (x[1] * zz[2] - x[2] * zz[1]);
+    neg = x[0] * z[0] + x[1] * z[1] + x[2] * z[2] + x[3] * z[3] < SD_C(0.0);
     /* radial component: a scalar filter of its own. Its correction only
      * rescales q, which the renormalisation undoes (to third order in the
      * correction, < 1e-8 rad), so only its variance is updated. */
@@ -110,21 +109,29 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
     floor_var(&P[0]);
     /* vector part (and bias): three scalar updates, innovation y_c - D_c,
      * on the upper triangle only (mirrored once at the end) */
+    D[0] = SD_C(1.0);
     for (j = 1; j < n; j++)
         D[j] = SD_C(0.0);
     for (c = 1; c < 4; c++) {
+        /* y_c: component c of the measured error quaternion q^* (x) z */
+        const int a = c == 3 ? 1 : c + 1, b = a == 3 ? 1 : a + 1;
+        sd_real v = x[0] * z[c] - z[0] * x[c] - (x[a] * z[b] - x[b] * z[a]);
         const sd_real inv = SD_C(1.0) / (P[c * n + c] + r[c]);
-        const sd_real v = y[c] - D[c];
-        for (j = 1; j < n; j++) {
-            Pc[j] = j < c ? P[j * n + c] : P[c * n + j];
-            k[j] = Pc[j] * inv;
-            D[j] += k[j] * v;
-        }
+        v = (neg ? -v : v) - D[c];
+        for (j = 1; j < n; j++)
+            Pc[j - 1] = j < c ? P[j * n + c] : P[c * n + j];
         for (i = 1; i < n; i++) {
-            sd_real *SD_RESTRICT Pi = P + i * n;
-            const sd_real ki = k[i];
-            for (j = i; j < n; j++)
-                Pi[j] -= ki * Pc[j];
+            /* row i from the diagonal on, by walking pointers and a byte
+             * count: few live values across the float calls on the AVR */
+            sd_real *SD_RESTRICT pi = P + i * n + i;
+            const sd_real *SD_RESTRICT pc = Pc + i - 1;
+            const sd_real ki = *pc * inv;
+            unsigned char m = (unsigned char)(n - i);
+            D[i] += ki * v;
+            do {
+                *pi -= ki * *pc++;
+                pi++;
+            } while (--m);
         }
     }
     for (i = 1; i < n; i++) {
@@ -132,12 +139,8 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
         for (j = i + 1; j < n; j++)
             P[j * n + i] = P[i * n + j];
     }
-    /* q <- q (x) [1, D], renormalised */
-    e[0] = SD_C(1.0);
-    e[1] = D[1];
-    e[2] = D[2];
-    e[3] = D[3];
-    sd_quat_mul(x, e, x);
+    /* q <- q (x) [1, D], renormalised; the bias additively */
+    sd_quat_mul(x, D, x);
     sd_quat_normalize(x);
     for (j = 4; j < n; j++)
         x[j] += D[j];

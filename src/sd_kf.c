@@ -12,7 +12,7 @@
 /* o = v - th x v, entries from..2: one turned vector. A small function of
  * its own: on the AVR its operands stay in registers around the float calls
  * (inlined into the bigger callers they spill to the stack). */
-SD_NOINLINE static void turn3(const sd_real *SD_RESTRICT t, const sd_real *SD_RESTRICT v,
+SD_AVR_NOINLINE void turn3(const sd_real *SD_RESTRICT t, const sd_real *SD_RESTRICT v,
                               sd_real *SD_RESTRICT o, int from)
 {
     switch (from) {

@@ -46,10 +46,12 @@ typedef float sd_real;
 #define SD_HOT_INLINE static
 #endif
 
-#if defined(__GNUC__)
-#define SD_NOINLINE __attribute__((noinline))
+/* Small helpers kept out of line on the AVR (their operands stay in
+ * registers around the float calls, and flash is short); inlined on hosts. */
+#if defined(__GNUC__) && defined(__AVR__)
+#define SD_AVR_NOINLINE static __attribute__((noinline))
 #else
-#define SD_NOINLINE
+#define SD_AVR_NOINLINE SD_HOT_INLINE
 #endif
 
 /* C99 isfinite: an exponent-bit test, far cheaper on the Uno than float

@@ -2,7 +2,7 @@
 #include "sd_quat.h"
 
 /* not inlined: two calls, and flash is short on the Uno */
-SD_NOINLINE static void cross(const sd_real a[3], const sd_real b[3], sd_real o[3])
+SD_AVR_NOINLINE void cross(const sd_real a[3], const sd_real b[3], sd_real o[3])
 {
     o[0] = a[1] * b[2] - a[2] * b[1];
     o[1] = a[2] * b[0] - a[0] * b[2];

@@ -5,15 +5,15 @@
 /* Variance floor: keeps P positive when float32 round-off eats a diagonal. */
 #define SD_KF_VAR_FLOOR SD_C(1e-12)
 
-/* The bodies are inlined with n fixed (4, 7) so loops unroll and the
- * n = 4 build carries no bias code. Index 0 (radial) is never coupled to the
- * others (prediction and noise leave it alone; with diagonal R its update is
- * separate), so its row and column stay zero off the diagonal. */
-/* o = v - th x v, entries from..2: one turned vector. A small function of
- * its own: on the AVR its operands stay in registers around the float calls
- * (inlined into the bigger callers they spill to the stack). */
+/* On hosts the bodies are inlined with n fixed (4, 7) so loops unroll; on
+ * the AVR one copy serves both sizes. Index 0 (radial) is never coupled to
+ * the others (prediction and noise leave it alone; with diagonal R its update
+ * is separate), so its row and column stay zero off the diagonal. */
+
+/* o = v - th x v, entries from..2: one vector turned by A = I - [th x]. Out
+ * of line on the AVR: one copy for the six uses, and less flash. */
 SD_AVR_NOINLINE void turn3(const sd_real *SD_RESTRICT t, const sd_real *SD_RESTRICT v,
-                              sd_real *SD_RESTRICT o, int from)
+                           sd_real *SD_RESTRICT o, int from)
 {
     switch (from) {
     case 0:

@@ -1,6 +1,5 @@
 #include "sd_ekf.h"
 #include "sd_kf.h"
-#include "sd_kinematics.h"
 #include "sd_quat.h"
 
 void sd_ekf_default_params(sd_ekf_params *p)
@@ -41,27 +40,12 @@ void sd_ekf_reset(sd_ekf *f, const sd_real q0[4])
     f->initialized = 1;
 }
 
-/* eq. 7 exactly (q+ = q (x) exp([0, w dt / 2])) and eq. 8 in the estimate's
- * frame: that frame turns with q, so P turns by -w dt, and the gyro noise
- * G Q G^T is diagonal there (G = Xi(q)/2 maps the rates onto the body axes) */
-static void predict(sd_ekf *f, const sd_real gyr[3], sd_real dt, int normalize)
-{
-    sd_real d[4], th[3], qd[3];
-    int i;
-    for (i = 0; i < 3; i++) {
-        th[i] = gyr[i] * dt;
-        qd[i] = f->qw[i] * dt;
-    }
-    sd_kf_predict_cov(4, f->P, th, SD_C(0.0), qd);
-    sd_kin_delta(th, d);
-    sd_quat_mul(f->q, d, f->q);
-    if (normalize)
-        sd_quat_normalize(f->q);
-}
-
+/* eq. 7 exactly and eq. 8 in the estimate's frame: that frame turns with q,
+ * so P turns by -w dt, and the gyro noise G Q G^T is diagonal there
+ * (G = Xi(q)/2 maps the rates onto the body axes); sd_kf_predict */
 void sd_ekf_predict(sd_ekf *f, const sd_real gyr[3], sd_real dt)
 {
-    predict(f, gyr, dt, 1);
+    sd_kf_predict(4, f->q, f->P, f->qw, gyr, dt, 1);
 }
 
 int sd_ekf_update(sd_ekf *f, const sd_real z[4])
@@ -75,7 +59,6 @@ int sd_ekf_step(sd_ekf *f, const sd_triad_ref *ref, const sd_real gyr[3], const 
                 const sd_real mag[3], sd_real dt)
 {
     sd_real z[4];
-    int flags;
     int meas = sd_triad(ref, acc, mag, z) == SD_OK;
     if (!f->initialized) {
         if (!meas)
@@ -83,15 +66,6 @@ int sd_ekf_step(sd_ekf *f, const sd_triad_ref *ref, const sd_real gyr[3], const 
         sd_ekf_reset(f, z);
         return 0;
     }
-    flags = sd_kf_input_flags(gyr, dt);
-    /* the update renormalises: the prediction need not */
-    if (!flags)
-        predict(f, gyr, dt, !meas);
-    if (!meas)
-        flags |= SD_FLAG_NO_MEAS;
-    else if (sd_ekf_update(f, z) != 0) {
-        flags |= SD_FLAG_REJECTED;
-        sd_quat_normalize(f->q);
-    }
-    return flags;
+    return sd_kf_step(4, f->q, f->P, f->qw, f->meas_ok ? f->par.meas_var : 0, meas ? z : 0, gyr,
+                      dt);
 }

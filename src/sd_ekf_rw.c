@@ -1,7 +1,6 @@
 #include "sd_ekf_rw.h"
 #include "sd_ekf.h"
 #include "sd_kf.h"
-#include "sd_kinematics.h"
 #include "sd_quat.h"
 
 #define N7 7
@@ -59,27 +58,10 @@ void sd_ekf_rw_reset(sd_ekf_rw *f, const sd_real q0[4])
  * the rate held over the step; eq. 8 in the estimate's frame, where the
  * paper's F = [[Omega(w - b)/2, -Xi(q)/2], [0, 0]] becomes a turn of the
  * attitude block by -(w - b) dt and a coupling -dt/2 I to the bias error, and
- * the 6x6 process noise is diagonal. */
-static void predict(sd_ekf_rw *f, const sd_real gyr[3], sd_real dt, int normalize)
-{
-    sd_real w[3], th[3], qd[6], d[4];
-    int i;
-    for (i = 0; i < 3; i++) {
-        w[i] = gyr[i] - f->x[4 + i];
-        th[i] = w[i] * dt;
-    }
-    for (i = 0; i < 6; i++)
-        qd[i] = f->qd[i] * dt;
-    sd_kf_predict_cov(N7, f->P, th, SD_C(0.5) * dt, qd);
-    sd_kin_delta(th, d);
-    sd_quat_mul(f->x, d, f->x);
-    if (normalize)
-        sd_quat_normalize(f->x);
-}
-
+ * the 6x6 process noise is diagonal; sd_kf_predict */
 void sd_ekf_rw_predict(sd_ekf_rw *f, const sd_real gyr[3], sd_real dt)
 {
-    predict(f, gyr, dt, 1);
+    sd_kf_predict(N7, f->x, f->P, f->qd, gyr, dt, 1);
 }
 
 int sd_ekf_rw_update(sd_ekf_rw *f, const sd_real z[4])
@@ -93,7 +75,6 @@ int sd_ekf_rw_step(sd_ekf_rw *f, const sd_triad_ref *ref, const sd_real gyr[3], 
                    const sd_real mag[3], sd_real dt)
 {
     sd_real z[4];
-    int flags;
     int meas = sd_triad(ref, acc, mag, z) == SD_OK;
     if (!f->initialized) {
         if (!meas)
@@ -101,14 +82,6 @@ int sd_ekf_rw_step(sd_ekf_rw *f, const sd_triad_ref *ref, const sd_real gyr[3], 
         sd_ekf_rw_reset(f, z);
         return 0;
     }
-    flags = sd_kf_input_flags(gyr, dt);
-    if (!flags)
-        predict(f, gyr, dt, !meas);
-    if (!meas)
-        flags |= SD_FLAG_NO_MEAS;
-    else if (sd_ekf_rw_update(f, z) != 0) {
-        flags |= SD_FLAG_REJECTED;
-        sd_quat_normalize(f->x);
-    }
-    return flags;
+    return sd_kf_step(N7, f->x, f->P, f->qd, f->meas_ok ? f->par.meas_var : 0, meas ? z : 0, gyr,
+                      dt);
 }

@@ -1,4 +1,5 @@
 #include "sd_kf.h"
+#include "sd_kinematics.h"
 #include "sd_quat.h"
 #include "sd_status.h"
 
@@ -202,4 +203,38 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt)
     if (!(dt > SD_C(0.0)) || !SD_FINITE(dt))
         return SD_FLAG_BAD_DT;
     return 0;
+}
+
+void sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
+                   sd_real dt, int normalize)
+{
+    sd_real th[3], qd[SD_KF_MAX_N - 1], d[4];
+    int i;
+    for (i = 0; i < 3; i++)
+        th[i] = (n == 7 ? gyr[i] - x[4 + i] : gyr[i]) * dt;
+    for (i = 0; i < n - 1; i++)
+        qd[i] = qd_rate[i] * dt;
+    /* the bias error turns the attitude by -dt/2 (the paper's -Xi(q)/2) */
+    sd_kf_predict_cov(n, P, th, SD_C(0.5) * dt, qd);
+    sd_kin_delta(th, d);
+    sd_quat_mul(x, d, x);
+    if (normalize)
+        sd_quat_normalize(x);
+}
+
+int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real *r,
+               const sd_real *z, const sd_real gyr[3], sd_real dt)
+{
+    int flags = sd_kf_input_flags(gyr, dt);
+    if (!flags)
+        sd_kf_predict(n, x, P, qd_rate, gyr, dt, z == 0);
+    if (!z) {
+        flags |= SD_FLAG_NO_MEAS;
+    } else if (!r) {
+        flags |= SD_FLAG_REJECTED;
+        sd_quat_normalize(x);
+    } else {
+        sd_kf_quat_update(n, x, P, z, r);
+    }
+    return flags;
 }

@@ -50,6 +50,20 @@ void sd_kf_paper_cov(int n, const sd_real *x, const sd_real *P, sd_real *Pp);
  * (non-finite rate, dt <= 0 or non-finite), else 0: predict. */
 int sd_kf_input_flags(const sd_real gyr[3], sd_real dt);
 
+/* One prediction of the quaternion EKFs (n = 4, or 7 with the bias in
+ * x[4..6]): eq. 7 exactly, q <- q (x) exp([0, th / 2]), th = (w - b) dt, and
+ * eq. 8 in the estimate's frame (sd_kf_predict_cov), the process noise being
+ * qd_rate (n - 1 variances per second) times dt. q is renormalised when asked
+ * (an update that follows does it anyway). */
+void sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
+                   sd_real dt, int normalize);
+
+/* The part of a sample both EKFs share once initialised: predict (unless
+ * the gyro sample or dt is unusable), then update with z (NULL: no
+ * measurement) when r is not NULL (NULL: rejected). Returns SD_FLAG_* bits. */
+int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real *r,
+               const sd_real *z, const sd_real gyr[3], sd_real dt);
+
 #ifdef __cplusplus
 }
 #endif

@@ -25,7 +25,7 @@ def main() -> int:
     rep = {
         "f_cpu": bench["f_cpu"],
         "flash_bytes": text + data,  # .text + .data initialisers, both in flash
-        "ram_bytes": data + bss,     # static RAM: Serial and Wire buffers included
+        "ram_bytes": data + bss,     # static RAM: Serial buffers included (no Wire: own TWI master)
         "cycles": {"triad": sec["triad"]["median"], "ekf_step": sec["ekf_step"]["median"],
                    "ekf_rw_step": sec["ekf_rw_step"]["median"]},
         "cycles_max": {"triad": sec["triad"]["max"], "ekf_step": sec["ekf_step"]["max"],

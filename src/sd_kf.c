@@ -5,6 +5,11 @@
 
 /* Variance floor: keeps P positive when float32 round-off eats a diagonal. */
 #define SD_KF_VAR_FLOOR SD_C(1e-12)
+/* Variance ceiling of the error quaternion's vector part: |e_v| <= 1, so 1
+ * means "attitude unknown". Only reachable without measurements: the
+ * first-order turn inflates P by 1 + |th|^2 across the turn axis each step,
+ * which under a long spin would overflow float32 (then NaN). */
+#define SD_KF_VAR_MAX SD_C(1.0)
 
 /* On hosts the bodies are inlined with n fixed (4, 7) so loops unroll; on
  * the AVR one copy serves both sizes. Index 0 (radial) is never coupled to
@@ -205,8 +210,36 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt)
     return 0;
 }
 
+/* Attitude unknown about an axis (its variance past the ceiling): that row
+ * and column are scaled so the variance sits at the ceiling (a congruence
+ * with a diagonal matrix: symmetric, positive, correlations kept), and the
+ * attitude's correlation with the bias is dropped (a block-diagonal part of
+ * a positive matrix is positive), so the first measurement back resets the
+ * attitude without kicking the bias. */
+static void cap_cov(int n, sd_real *P)
+{
+    sd_real s[3];
+    int i, j, capped = 0;
+    for (i = 0; i < 3; i++) {
+        const sd_real v = P[(1 + i) * n + 1 + i];
+        s[i] = SD_C(1.0);
+        if (v > SD_KF_VAR_MAX) {
+            s[i] = SD_SQRT(SD_KF_VAR_MAX / v);
+            capped = 1;
+        }
+    }
+    if (!capped)
+        return;
+    for (i = 1; i < 4; i++) {
+        for (j = 1; j < 4; j++)
+            P[i * n + j] *= s[i - 1] * s[j - 1];
+        for (j = 4; j < n; j++)
+            P[i * n + j] = P[j * n + i] = SD_C(0.0);
+    }
+}
+
 void sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
-                   sd_real dt, int normalize)
+                   sd_real dt, int alone)
 {
     sd_real th[3], qd[SD_KF_MAX_N - 1], d[4];
     int i;
@@ -218,8 +251,10 @@ void sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const 
     sd_kf_predict_cov(n, P, th, SD_C(0.5) * dt, qd);
     sd_kin_delta(th, d);
     sd_quat_mul(x, d, x);
-    if (normalize)
+    if (alone) { /* no update follows: renormalise here, and bound P */
         sd_quat_normalize(x);
+        cap_cov(n, P);
+    }
 }
 
 int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real *r,
@@ -227,12 +262,11 @@ int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_r
 {
     int flags = sd_kf_input_flags(gyr, dt);
     if (!flags)
-        sd_kf_predict(n, x, P, qd_rate, gyr, dt, z == 0);
+        sd_kf_predict(n, x, P, qd_rate, gyr, dt, !z || !r);
     if (!z) {
         flags |= SD_FLAG_NO_MEAS;
     } else if (!r) {
         flags |= SD_FLAG_REJECTED;
-        sd_quat_normalize(x);
     } else {
         sd_kf_quat_update(n, x, P, z, r);
     }

@@ -370,6 +370,67 @@ static void test_bias_convergence(void)
     }
 }
 
+/* A drone spinning at 6 rad/s with its magnetometer gone for 5 min at 40 Hz:
+ * without measurements the covariance turn inflates P each step (1 + |th|^2
+ * across the axis), which used to overflow float32 into NaN. P must stay
+ * finite and positive, and the attitude come back once the field does. */
+static void spin_rate(double t, double w[3])
+{
+    (void)t;
+    w[0] = 0.0;
+    w[1] = 0.0;
+    w[2] = 6.0;
+}
+
+static void test_long_spin_without_mag(int augmented)
+{
+    const sd_real dt = SD_C(0.025);
+    const long N = 40L * 320, gap0 = 80, gap1 = 40L * 300;
+    sd_triad_ref ref;
+    sd_ekf f;
+    sd_ekf_rw g;
+    sd_ekf_params pe;
+    sd_ekf_rw_params pr;
+    truth s = {{1, 0, 0, 0}, 0};
+    volatile sd_real zero = 0;
+    long k, bad = 0;
+    make_ref(&ref);
+    sd_ekf_default_params(&pe);
+    sd_ekf_init(&f, &pe);
+    sd_ekf_rw_default_params(&pr);
+    sd_ekf_rw_init(&g, &pr);
+    for (k = 0; k < N; k++) {
+        double w[3];
+        sd_real gyr[3], acc[3], mag[3];
+        const sd_real *P;
+        int n, i;
+        truth_step(&s, (double)dt, w, spin_rate);
+        sensors(&s, w, ZERO3, gyr, acc, mag);
+        if (k >= gap0 && k < gap1)
+            mag[0] = mag[1] = mag[2] = zero / zero;
+        if (augmented) {
+            sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+            P = g.P, n = 7;
+        } else {
+            sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
+            P = f.P, n = 4;
+        }
+        for (i = 0; i < n * n; i++)
+            if (!isfinite((double)P[i]))
+                break;
+        if (i < n * n || !cholesky_ok(P, n))
+            bad++;
+    }
+    CHECK_EQ_INT(bad, 0);
+    /* 20 s after the field is back: on the truth again (TRIAD alone ~0.03) */
+    {
+        double e = err_to_truth(augmented ? g.x : f.q, &s);
+        if (!(e < 0.05))
+            fprintf(stderr, "  %s after the gap: error %.3g rad\n", augmented ? "ekf_rw" : "ekf", e);
+        CHECK(e < 0.05);
+    }
+}
+
 int main(void)
 {
     test_covariance_long(0);
@@ -378,5 +439,7 @@ int main(void)
     test_nan_acc();
     test_sign_alignment();
     test_bias_convergence();
+    test_long_spin_without_mag(0);
+    test_long_spin_without_mag(1);
     return check_done("test_ekf");
 }

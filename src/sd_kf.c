@@ -16,35 +16,35 @@
  * the others (prediction and noise leave it alone; with diagonal R its update
  * is separate), so its row and column stay zero off the diagonal. */
 
-/* o = v - th x v, entries from..2: one vector turned by A = I - [th x]. Out
+/* o = C v, entries from..2: one vector turned by the 3x3 C (row-major). Out
  * of line on the AVR: one copy for the six uses, and less flash. */
-SD_AVR_NOINLINE void turn3(const sd_real *SD_RESTRICT t, const sd_real *SD_RESTRICT v,
+SD_AVR_NOINLINE void turn3(const sd_real *SD_RESTRICT C, const sd_real *SD_RESTRICT v,
                            sd_real *SD_RESTRICT o, int from)
 {
-    switch (from) {
-    case 0:
-        o[0] = v[0] - (t[1] * v[2] - t[2] * v[1]);
-        /* fall through */
-    case 1:
-        o[1] = v[1] - (t[2] * v[0] - t[0] * v[2]);
-        /* fall through */
-    default:
-        o[2] = v[2] - (t[0] * v[1] - t[1] * v[0]);
-    }
+    int s;
+    for (s = from; s < 3; s++)
+        o[s] = C[3 * s] * v[0] + C[3 * s + 1] * v[1] + C[3 * s + 2] * v[2];
 }
 
-SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_real th[3],
+SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_real d[4],
                                const sd_real c, const sd_real *SD_RESTRICT qd)
 {
+    /* C = R(d)^T, the exact turn of the estimate's frame over the step:
+     * (w^2 - |v|^2) I + 2 v v^T - 2 w [v x] for d = [w, v] (unit) */
+    const sd_real w = d[0], u0 = SD_C(2.0) * d[1], u1 = SD_C(2.0) * d[2], u2 = SD_C(2.0) * d[3];
+    const sd_real xx = u0 * d[1], yy = u1 * d[2], zz = u2 * d[3];
+    const sd_real xy = u0 * d[2], xz = u0 * d[3], yz = u1 * d[3];
+    const sd_real wx = w * u0, wy = w * u1, wz = w * u2, a = SD_C(1.0) - (xx + yy + zz);
+    const sd_real C[9] = {a + xx, xy + wz, xz - wy, xy - wz, a + yy, yz + wx, xz + wy, yz - wx, a + zz};
     sd_real G[3][3], v[3], g[3];
     int r, s, j;
-    /* G = A P on the vector rows, A = I - [th x]: each column minus th x it.
-     * The vector-bias block is final here (A acts on rows only). */
+    /* G = C P on the vector rows: each column turned. The vector-bias block
+     * is final here (C acts on the attitude rows only). */
     for (j = 1; j < n; j++) {
         v[0] = P[n + j];
         v[1] = P[2 * n + j];
         v[2] = P[3 * n + j];
-        turn3(th, v, g, 0);
+        turn3(C, v, g, 0);
         for (r = 0; r < 3; r++) {
             if (j < 4) {
                 G[r][j - 1] = g[r];
@@ -54,9 +54,9 @@ SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_rea
             }
         }
     }
-    /* vector block: G A^T (rows of G turned), upper triangle mirrored */
+    /* vector block: G C^T (rows of G turned), upper triangle mirrored */
     for (r = 0; r < 3; r++) {
-        turn3(th, G[r], g, r);
+        turn3(C, G[r], g, r);
         for (s = r; s < 3; s++) {
             P[(1 + r) * n + 1 + s] = g[s];
             P[(1 + s) * n + 1 + r] = g[s];
@@ -84,12 +84,12 @@ SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_rea
         P[j * n + j] += qd[j - 1];
 }
 
-void sd_kf_predict_cov(int n, sd_real *P, const sd_real th[3], sd_real c, const sd_real *qd)
+void sd_kf_predict_cov(int n, sd_real *P, const sd_real d[4], sd_real c, const sd_real *qd)
 {
     if (n == 4)
-        predict_cov(4, P, th, c, qd);
+        predict_cov(4, P, d, c, qd);
     else if (n == 7)
-        predict_cov(7, P, th, c, qd);
+        predict_cov(7, P, d, c, qd);
 }
 
 SD_HOT_INLINE void floor_var(sd_real *v)
@@ -247,9 +247,9 @@ void sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const 
         th[i] = (n == 7 ? gyr[i] - x[4 + i] : gyr[i]) * dt;
     for (i = 0; i < n - 1; i++)
         qd[i] = qd_rate[i] * dt;
-    /* the bias error turns the attitude by -dt/2 (the paper's -Xi(q)/2) */
-    sd_kf_predict_cov(n, P, th, SD_C(0.5) * dt, qd);
     sd_kin_delta(th, d);
+    /* the bias error turns the attitude by -dt/2 (the paper's -Xi(q)/2) */
+    sd_kf_predict_cov(n, P, d, SD_C(0.5) * dt, qd);
     sd_quat_mul(x, d, x);
     if (alone) { /* no update follows: renormalise here, and bound P */
         sd_quat_normalize(x);

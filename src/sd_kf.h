@@ -22,12 +22,13 @@ extern "C" {
 #define SD_KF_MAX_N 7
 
 /* Covariance prediction over one step, n = 4 (quaternion) or 7 (+ bias), P
- * n x n row-major: P <- F P F^T + diag(0, qd), F = [1 0 0; 0 A -c I; 0 0 I]
- * with A = I - [th x] (the estimate's frame turned by th = (w - b) dt, to
- * first order, applied as a congruence so P stays positive) and c = dt / 2
- * (a bias error turns the attitude; ignored when n = 4). qd: n - 1 variance
- * increments (vector part, then bias). Other n are ignored. */
-void sd_kf_predict_cov(int n, sd_real *P, const sd_real th[3], sd_real c, const sd_real *qd);
+ * n x n row-major: P <- F P F^T + diag(0, qd), F = [1 0 0; 0 C -c I; 0 0 I]
+ * with C = R(d)^T, d the step's rotation quaternion (sd_kin_delta): the
+ * estimate's frame turns exactly, C orthogonal, so P keeps its eigenvalues
+ * (no inflation with the rate) and stays positive; c = dt / 2 (a bias error
+ * turns the attitude; ignored when n = 4). qd: n - 1 variance increments
+ * (vector part, then bias). Other n are ignored. */
+void sd_kf_predict_cov(int n, sd_real *P, const sd_real d[4], sd_real c, const sd_real *qd);
 
 /* Measurement update with a measured attitude quaternion z (TRIAD): z is put
  * on q's hemisphere, the innovation is the error quaternion q^* (x) z minus

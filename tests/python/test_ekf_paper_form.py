@@ -65,28 +65,51 @@ def angle_deg(a, b):
     return np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(a * b, axis=1)), 0, 1)))
 
 
+def fast_spin(rate=40.0, duration=30.0, spin=12.0, seed=5):
+    """A drone-like yaw spin (rad/s) with some wobble: 0.3 rad turned per
+    step at 40 Hz, where a first-order covariance turn is visibly off."""
+    from scipy.spatial.transform import Rotation as Rot
+    rng = np.random.default_rng(seed)
+    n = int(rate * duration)
+    t = np.arange(n) / rate
+    w = np.column_stack([0.5 * np.sin(0.3 * t), 0.4 * np.cos(0.2 * t), np.full(n, spin)])
+    R = [Rot.identity()]
+    for k in range(1, n):
+        R.append(R[-1] * Rot.from_rotvec(w[k] / rate))
+    R = Rot.concatenate(R)
+    mag_ref = np.array([20.0, 0.0, 45.0])
+    acc = R.inv().apply([0.0, 0.0, -9.81]) + 0.05 * rng.standard_normal((n, 3))
+    mag = R.inv().apply(mag_ref) + 0.5 * rng.standard_normal((n, 3))
+    gyr = w + 0.003 * rng.standard_normal((n, 3))
+    return t, gyr, acc, mag, mag_ref
+
+
 CASES = [("paper", "ekf", None, None), ("paper", "ekf_rw", None, None),
          ("paper", "ekf_rw", [0.02, -0.03, 0.01], None),
          # far from isotropic gyro noise: the turning of P matters (with the
-         # turn's sign flipped the difference is 0.09-0.13 deg)
-         ("random", "ekf", None, [1e-4, 3e-2, 3e-3]), ("random", "ekf_rw", None, [1e-4, 3e-2, 3e-3])]
+         # turn's sign flipped the difference is 0.10-0.13 deg)
+         ("random", "ekf", None, [1e-4, 3e-2, 3e-3]), ("random", "ekf_rw", None, [1e-4, 3e-2, 3e-3]),
+         # 12 rad/s: a first-order turn (A = I - [th x]) was 0.4 deg off here
+         ("spin", "ekf", None, None), ("spin", "ekf_rw", None, None)]
 
 
 @pytest.mark.parametrize("profile,name,bias,gyr_noise", CASES)
 def test_same_attitude_as_the_textbook_filter(profile, name, bias, gyr_noise):
-    rec = simulate(profile, rate=40.0, seed=3, gyr_bias=bias, duration=60)
-    t, gyr = rec.t, rec.gyr
-    mag_ref = rec.meta["mag_ref_ned"]
-    z = strapdown.estimate(gyr, rec.acc, rec.mag, t=t, filter="triad", mag_ref=mag_ref)
+    if profile == "spin":
+        t, gyr, acc, mag, mag_ref = fast_spin()
+    else:
+        rec = simulate(profile, rate=40.0, seed=3, gyr_bias=bias, duration=60)
+        t, gyr, acc, mag, mag_ref = rec.t, rec.gyr, rec.acc, rec.mag, rec.meta["mag_ref_ned"]
+    z = strapdown.estimate(gyr, acc, mag, t=t, filter="triad", mag_ref=mag_ref)
     c = _core.core("float64")
     par = dict(c.ekf_rw_default_params() if name == "ekf_rw" else c.ekf_default_params())
     if gyr_noise:
         par["gyr_noise"] = gyr_noise
-    q = strapdown.estimate(gyr, rec.acc, rec.mag, t=t, filter=name, mag_ref=mag_ref,
+    q = strapdown.estimate(gyr, acc, mag, t=t, filter=name, mag_ref=mag_ref,
                            gyr_noise=par["gyr_noise"])
     ref = paper_ekf(t, gyr, z, par, name == "ekf_rw")
-    # measured 0.004-0.015 deg; the filters are 0.1-2 deg from the truth
-    assert angle_deg(q, ref).max() < 0.03
+    # measured 0.00001-0.011 deg; the filters are 0.1-2 deg from the truth
+    assert angle_deg(q, ref).max() < 0.02
 
 
 def test_paper_covariance_is_recovered():

@@ -36,6 +36,25 @@ inline nb::ndarray<nb::numpy, T> new_array(size_t rows, size_t cols, T **data)
     return nb::ndarray<nb::numpy, T>(p, 2, shape, owner);
 }
 
+// The outputs of one batch filter run: q (N,4), flags (N,) and, for the
+// filters with a gyro-bias state, bias (N,3); o / b / fl are what C fills.
+struct FilterOut {
+    sd_real *o = nullptr, *b = nullptr; // declared first: the arrays below set them
+    unsigned char *fl = nullptr;
+    Out q, bias;
+    OutU8 flags;
+    FilterOut(size_t n, bool with_bias)
+        : q(new_array<sd_real>(n, 4, &o)), flags(new_array<unsigned char>(n, 0, &fl))
+    {
+        if (with_bias)
+            bias = new_array<sd_real>(n, 3, &b);
+    }
+    nb::tuple tuple() const
+    {
+        return b ? nb::make_tuple(q, bias, flags) : nb::make_tuple(q, flags);
+    }
+};
+
 inline void check_rows(const In2<sd_real> &a, size_t n, size_t cols, const char *name)
 {
     if (a.shape(0) != n || a.shape(1) != cols)
@@ -47,4 +66,17 @@ inline void check_len(const In1<sd_real> &a, size_t n, const char *name)
 {
     if (a.shape(0) != n)
         throw std::invalid_argument(std::string(name) + ": expected length " + std::to_string(n));
+}
+
+// Row by row: an (N, IN) array into a new (N, OUT) one through f(in, out).
+template <size_t IN, size_t OUT, class F>
+inline Out map_rows(const In2<sd_real> &a, const char *name, F f)
+{
+    size_t n = a.shape(0);
+    check_rows(a, n, IN, name);
+    sd_real *o;
+    auto out = new_array<sd_real>(n, OUT, &o);
+    for (size_t k = 0; k < n; k++)
+        f(a.data() + IN * k, o + OUT * k);
+    return out;
 }

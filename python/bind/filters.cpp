@@ -39,43 +39,23 @@ void bind_filters(nb::module_ &m)
     m.attr("real_bytes") = (int)sizeof(sd_real);
 
     m.def("quat_to_euler", [](const M &q) {
-        size_t n = q.shape(0);
-        check_rows(q, n, 4, "q");
-        sd_real *o;
-        auto out = new_array<sd_real>(n, 3, &o);
-        for (size_t k = 0; k < n; k++)
-            sd_quat_to_euler(q.data() + 4 * k, o + 3 * k, o + 3 * k + 1, o + 3 * k + 2);
-        return out;
+        return map_rows<4, 3>(q, "q", [](const sd_real *i, sd_real *o) {
+            sd_quat_to_euler(i, o, o + 1, o + 2);
+        });
     }, "(N,4) quaternions -> (N,3) ZYX Euler angles [roll, pitch, yaw] in rad");
 
     m.def("euler_to_quat", [](const M &e) {
-        size_t n = e.shape(0);
-        check_rows(e, n, 3, "euler");
-        sd_real *o;
-        auto out = new_array<sd_real>(n, 4, &o);
-        for (size_t k = 0; k < n; k++)
-            sd_euler_to_quat(e.data()[3 * k], e.data()[3 * k + 1], e.data()[3 * k + 2], o + 4 * k);
-        return out;
+        return map_rows<3, 4>(e, "euler", [](const sd_real *i, sd_real *o) {
+            sd_euler_to_quat(i[0], i[1], i[2], o);
+        });
     });
 
     m.def("dcm_to_quat", [](const M &R) {
-        size_t n = R.shape(0);
-        check_rows(R, n, 9, "dcm");
-        sd_real *o;
-        auto out = new_array<sd_real>(n, 4, &o);
-        for (size_t k = 0; k < n; k++)
-            sd_dcm_to_quat(R.data() + 9 * k, o + 4 * k);
-        return out;
+        return map_rows<9, 4>(R, "dcm", [](const sd_real *i, sd_real *o) { sd_dcm_to_quat(i, o); });
     }, "(N,9) row-major body->nav matrices -> (N,4) quaternions, w >= 0");
 
     m.def("quat_to_dcm", [](const M &q) {
-        size_t n = q.shape(0);
-        check_rows(q, n, 4, "q");
-        sd_real *o;
-        auto out = new_array<sd_real>(n, 9, &o);
-        for (size_t k = 0; k < n; k++)
-            sd_quat_to_dcm(q.data() + 4 * k, o + 9 * k);
-        return out;
+        return map_rows<4, 9>(q, "q", [](const sd_real *i, sd_real *o) { sd_quat_to_dcm(i, o); });
     });
 
     m.def("quat_mul", [](const M &a, const M &b) {
@@ -120,15 +100,12 @@ void bind_filters(nb::module_ &m)
         check_rows(acc, n, 3, "acc");
         check_rows(mag, n, 3, "mag");
         sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
-        sd_real *o;
-        unsigned char *fl;
-        auto q = new_array<sd_real>(n, 4, &o);
-        auto flags = new_array<unsigned char>(n, 0, &fl);
+        FilterOut out(n, false);
         {
             nb::gil_scoped_release nogil;
-            sd_batch_triad(&ref, n, acc.data(), mag.data(), o, fl);
+            sd_batch_triad(&ref, n, acc.data(), mag.data(), out.o, out.fl);
         }
-        return nb::make_tuple(q, flags);
+        return out.tuple();
     });
 
     m.def("gyro", [](const V &t, const M &gyr, const M &acc, const M &mag, const V &acc_ref,
@@ -137,16 +114,13 @@ void bind_filters(nb::module_ &m)
         sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
         if (q0)
             check_len(*q0, 4, "q0");
-        sd_real *o;
-        unsigned char *fl;
-        auto q = new_array<sd_real>(n, 4, &o);
-        auto flags = new_array<unsigned char>(n, 0, &fl);
+        FilterOut out(n, false);
         const sd_real *q0p = q0 ? q0->data() : nullptr;
         {
             nb::gil_scoped_release nogil;
-            sd_batch_gyro(&ref, q0p, n, t.data(), gyr.data(), acc.data(), mag.data(), o, fl);
+            sd_batch_gyro(&ref, q0p, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.fl);
         }
-        return nb::make_tuple(q, flags);
+        return out.tuple();
     }, nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag"), nb::arg("acc_ref"),
        nb::arg("mag_ref"), nb::arg("method"), nb::arg("q0").none());
 
@@ -164,15 +138,12 @@ void bind_filters(nb::module_ &m)
         par.p0 = p0;
         sd_ekf f;
         sd_ekf_init(&f, &par);
-        sd_real *o;
-        unsigned char *fl;
-        auto q = new_array<sd_real>(n, 4, &o);
-        auto flags = new_array<unsigned char>(n, 0, &fl);
+        FilterOut out(n, false);
         {
             nb::gil_scoped_release nogil;
-            sd_batch_ekf(&f, &ref, n, t.data(), gyr.data(), acc.data(), mag.data(), o, fl);
+            sd_batch_ekf(&f, &ref, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.fl);
         }
-        return nb::make_tuple(q, flags);
+        return out.tuple();
     });
 
     m.def("ekf_rw", [](const V &t, const M &gyr, const M &acc, const M &mag, const V &acc_ref,
@@ -194,16 +165,13 @@ void bind_filters(nb::module_ &m)
         par.p0_bias = p0_bias;
         sd_ekf_rw f;
         sd_ekf_rw_init(&f, &par);
-        sd_real *o, *b;
-        unsigned char *fl;
-        auto q = new_array<sd_real>(n, 4, &o);
-        auto bias = new_array<sd_real>(n, 3, &b);
-        auto flags = new_array<unsigned char>(n, 0, &fl);
+        FilterOut out(n, true);
         {
             nb::gil_scoped_release nogil;
-            sd_batch_ekf_rw(&f, &ref, n, t.data(), gyr.data(), acc.data(), mag.data(), o, b, fl);
+            sd_batch_ekf_rw(&f, &ref, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.b,
+                            out.fl);
         }
-        return nb::make_tuple(q, bias, flags);
+        return out.tuple();
     });
 
     // the augmented filter's final state and covariance after a run with the

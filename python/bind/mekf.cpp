@@ -69,16 +69,12 @@ void bind_mekf(nb::module_ &m)
         if (sd_mekf_init(&f, &par, mag_ref.data(), up) != SD_OK)
             throw std::invalid_argument(
                 "mekf: the reference field needs a horizontal part (and up must be +1 or -1)");
-        sd_real *o, *b;
-        unsigned char *fl;
-        auto q = new_array<sd_real>(n, 4, &o);
-        auto bias = new_array<sd_real>(n, 3, &b);
-        auto flags = new_array<unsigned char>(n, 0, &fl);
+        FilterOut out(n, true);
         {
             nb::gil_scoped_release nogil;
-            sd_batch_mekf(&f, n, t.data(), gyr.data(), acc.data(), mag.data(), o, b, fl);
+            sd_batch_mekf(&f, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.b, out.fl);
         }
-        return nb::make_tuple(q, bias, flags);
+        return out.tuple();
     }, nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag"), nb::arg("mag_ref"),
        nb::arg("up"), nb::arg("params") = nb::dict(),
        "Multiplicative EKF over N samples: returns (q (N,4), bias (N,3), flags (N,))");

@@ -45,7 +45,7 @@ void sd_ekf_reset(sd_ekf *f, const sd_real q0[4])
  * (G = Xi(q)/2 maps the rates onto the body axes); sd_kf_predict */
 void sd_ekf_predict(sd_ekf *f, const sd_real gyr[3], sd_real dt)
 {
-    sd_kf_predict(4, f->q, f->P, f->qw, gyr, dt, 1);
+    (void)sd_kf_predict(4, f->q, f->P, f->qw, gyr, dt, 1);
 }
 
 int sd_ekf_update(sd_ekf *f, const sd_real z[4])

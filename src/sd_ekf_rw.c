@@ -61,7 +61,7 @@ void sd_ekf_rw_reset(sd_ekf_rw *f, const sd_real q0[4])
  * the 6x6 process noise is diagonal; sd_kf_predict */
 void sd_ekf_rw_predict(sd_ekf_rw *f, const sd_real gyr[3], sd_real dt)
 {
-    sd_kf_predict(N7, f->x, f->P, f->qd, gyr, dt, 1);
+    (void)sd_kf_predict(N7, f->x, f->P, f->qd, gyr, dt, 1);
 }
 
 int sd_ekf_rw_update(sd_ekf_rw *f, const sd_real z[4])

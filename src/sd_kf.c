@@ -6,9 +6,9 @@
 /* Variance floor: keeps P positive when float32 round-off eats a diagonal. */
 #define SD_KF_VAR_FLOOR SD_C(1e-12)
 /* Variance ceiling of the error quaternion's vector part: |e_v| <= 1, so 1
- * means "attitude unknown". Only reachable without measurements: the
- * first-order turn inflates P by 1 + |th|^2 across the turn axis each step,
- * which under a long spin would overflow float32 (then NaN). */
+ * means "attitude unknown". Only reachable without measurements, when the
+ * process noise and, in ekf_rw, the bias uncertainty (T^2/4 P_bb over a gap
+ * of T seconds) would grow P past anything meaningful. */
 #define SD_KF_VAR_MAX SD_C(1.0)
 
 /* On hosts the bodies are inlined with n fixed (4, 7) so loops unroll; on
@@ -212,10 +212,12 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt)
 
 /* Attitude unknown about an axis (its variance past the ceiling): that row
  * and column are scaled so the variance sits at the ceiling (a congruence
- * with a diagonal matrix: symmetric, positive, correlations kept), and the
- * attitude's correlation with the bias is dropped (a block-diagonal part of
- * a positive matrix is positive), so the first measurement back resets the
- * attitude without kicking the bias. */
+ * with a diagonal matrix: symmetric, positive, correlations kept), or, for a
+ * variance that is not finite (dt ~ 1e30), replaced by the ceiling alone. The
+ * attitude's correlation with the bias is then dropped (a block-diagonal part
+ * of a positive matrix is positive), so the measurements after an outage pull
+ * the attitude back without kicking the bias (a large error over about a
+ * second: one correction q (x) [1, D] turns at most 90 degrees). */
 static void cap_cov(int n, sd_real *P)
 {
     sd_real s[3];
@@ -223,8 +225,8 @@ static void cap_cov(int n, sd_real *P)
     for (i = 0; i < 3; i++) {
         const sd_real v = P[(1 + i) * n + 1 + i];
         s[i] = SD_C(1.0);
-        if (v > SD_KF_VAR_MAX) {
-            s[i] = SD_SQRT(SD_KF_VAR_MAX / v);
+        if (!(v <= SD_KF_VAR_MAX)) {
+            s[i] = SD_FINITE(v) ? SD_SQRT(SD_KF_VAR_MAX / v) : SD_C(0.0);
             capped = 1;
         }
     }
@@ -233,13 +235,15 @@ static void cap_cov(int n, sd_real *P)
     for (i = 1; i < 4; i++) {
         for (j = 1; j < 4; j++)
             P[i * n + j] *= s[i - 1] * s[j - 1];
+        if (s[i - 1] == SD_C(0.0)) /* its row is now 0 (inf * 0 on the diagonal) */
+            P[i * n + i] = SD_KF_VAR_MAX;
         for (j = 4; j < n; j++)
             P[i * n + j] = P[j * n + i] = SD_C(0.0);
     }
 }
 
-void sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
-                   sd_real dt, int alone)
+int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
+                  sd_real dt, int alone)
 {
     sd_real th[3], qd[SD_KF_MAX_N - 1], d[4];
     int i;
@@ -248,6 +252,8 @@ void sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const 
     for (i = 0; i < n - 1; i++)
         qd[i] = qd_rate[i] * dt;
     sd_kin_delta(th, d);
+    if (!SD_FINITE(d[0])) /* |w dt| overflowed: finite but absurd input */
+        return SD_FLAG_BAD_GYRO;
     /* the bias error turns the attitude by -dt/2 (the paper's -Xi(q)/2) */
     sd_kf_predict_cov(n, P, d, SD_C(0.5) * dt, qd);
     sd_quat_mul(x, d, x);
@@ -255,6 +261,7 @@ void sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const 
         sd_quat_normalize(x);
         cap_cov(n, P);
     }
+    return 0;
 }
 
 int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real *r,
@@ -262,7 +269,7 @@ int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_r
 {
     int flags = sd_kf_input_flags(gyr, dt);
     if (!flags)
-        sd_kf_predict(n, x, P, qd_rate, gyr, dt, !z || !r);
+        flags = sd_kf_predict(n, x, P, qd_rate, gyr, dt, !z || !r);
     if (!z) {
         flags |= SD_FLAG_NO_MEAS;
     } else if (!r) {

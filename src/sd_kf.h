@@ -56,9 +56,10 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt);
  * eq. 8 in the estimate's frame (sd_kf_predict_cov), the process noise being
  * qd_rate (n - 1 variances per second) times dt. alone: no update follows,
  * so q is renormalised here and the attitude variances are capped at 1 (|e_v|
- * <= 1: a long spin without measurements must not overflow P). */
-void sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
-                   sd_real dt, int alone);
+ * <= 1: a long outage must not grow P past meaning or overflow it). Returns
+ * 0, or SD_FLAG_BAD_GYRO (nothing changed) when |w dt| overflows. */
+int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
+                  sd_real dt, int alone);
 
 /* The part of a sample both EKFs share once initialised: predict (unless
  * the gyro sample or dt is unusable), then update with z (NULL: no

@@ -1,19 +1,21 @@
 #include "sd_kinematics.h"
 #include "sd_quat.h"
 
-/* cos(a) and sin(a)/|th| for a = |th| / 2, th = w dt the rotation vector of
+/* cos(a) and sin(a)/(2a) for a = |th| / 2, th = w dt the rotation vector of
  * the step. Below a = 0.05 (every sample of a normal IMU) the Taylor series
- * is exact to round-off (to a^6 in double, a^4 in float: the next term is
- * below 1e-10) and needs no libm call or division; it also avoids dividing
- * by |th| ~ 0. */
+ * is exact to round-off (to a^8 in double, a^4 in float: the next terms are
+ * below 1e-19 and 1e-10) and needs no libm call or division; it also avoids
+ * dividing by |th| ~ 0. */
 static void half_angle(const sd_real th[3], sd_real *c, sd_real *k)
 {
     /* the series needs only t2 = |th|^2 = 4 a^2: no square root on the hot path */
     sd_real t2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2];
     if (t2 < SD_C(0.01)) { /* a < 0.05 */
 #ifdef SD_DOUBLE
-        *c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0)));
-        *k = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0)));
+        *c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0 -
+                                                                t2 * (1.0 / 10321920.0))));
+        *k = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0 -
+                                                                 t2 * (1.0 / 185794560.0))));
 #else
         *c = 1.0f - t2 * (1.0f / 8.0f - t2 * (1.0f / 384.0f));
         *k = 0.5f - t2 * (1.0f / 48.0f - t2 * (1.0f / 3840.0f));

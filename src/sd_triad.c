@@ -15,7 +15,7 @@ SD_AVR_NOINLINE void cross(const sd_real a[3], const sd_real b[3], sd_real o[3])
  * Gravity-first: t1 = u1, t2 = u1 x u2 / |.|, t3 = t1 x t2
  * Degenerate when sin(u1, u2) < min_sin. The balanced triad is built from
  * |v2| v1 +- |v1| v2 (the same directions, two divisions fewer), whose
- * squared lengths multiply to 4 |v1|^4 |v2|^4 sin^2: no cross product. */
+ * lengths multiply to 2 |v1|^2 |v2|^2 sin: no cross product. */
 static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method m, sd_real min_sin,
                       sd_real T[9])
 {
@@ -39,12 +39,14 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
             t1[i] = y + x;
             t2[i] = y - x;
         }
-        a = t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2];
-        b = t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2];
-        if (!(a * b > p * p))
+        a = SD_SQRT(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2]);
+        b = SD_SQRT(t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2]);
+        /* lengths, not squares: the test scales as (|v1| |v2|)^2 and holds in
+         * float up to |v1| |v2| ~ 1e19 (squared it overflowed near 1e11) */
+        if (!(a * b > p))
             return SD_ERR_PARALLEL;
-        a = SD_C(1.0) / SD_SQRT(a);
-        b = SD_C(1.0) / SD_SQRT(b);
+        a = SD_C(1.0) / a;
+        b = SD_C(1.0) / b;
         for (i = 0; i < 3; i++) {
             t1[i] *= a;
             t2[i] *= b;

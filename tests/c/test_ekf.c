@@ -371,9 +371,11 @@ static void test_bias_convergence(void)
 }
 
 /* A drone spinning at 6 rad/s with its magnetometer gone for 5 min at 40 Hz:
- * without measurements the covariance turn inflates P each step (1 + |th|^2
- * across the axis), which used to overflow float32 into NaN. P must stay
- * finite and positive, and the attitude come back once the field does. */
+ * without measurements the bias uncertainty grows the attitude variance far
+ * past meaning (T^2/4 P_bb), and a first-order covariance turn once overflowed
+ * float32 into NaN here. P must stay finite and positive, and the attitude
+ * come back once the field does. Then an absurd dt and an absurd rate: the
+ * sample is flagged, nothing turns NaN. */
 static void spin_rate(double t, double w[3])
 {
     (void)t;
@@ -428,6 +430,29 @@ static void test_long_spin_without_mag(int augmented)
         if (!(e < 0.05))
             fprintf(stderr, "  %s after the gap: error %.3g rad\n", augmented ? "ekf_rw" : "ekf", e);
         CHECK(e < 0.05);
+    }
+    {
+        /* |w dt| overflows (float 1e60, double 1e400): flagged, nothing moves */
+        const sd_real big = TOL(1e200, 1e30);
+        const sd_real gyr_big[3] = {big, SD_C(0.0), SD_C(0.0)}, w0[3] = {0, 0, 0};
+        sd_real acc[3], mag[3];
+        const sd_real *P = augmented ? g.P : f.P, *x = augmented ? g.x : f.q;
+        const int n = augmented ? 7 : 4;
+        int fl, i, fin = 1;
+        sensors(&s, ZERO3, ZERO3, acc, acc, mag);
+        mag[0] = mag[1] = mag[2] = zero / zero; /* predict only */
+        fl = augmented ? sd_ekf_rw_step(&g, &ref, w0, acc, mag, SD_C(3e21))
+                       : sd_ekf_step(&f, &ref, w0, acc, mag, SD_C(3e21));
+        CHECK(fl & SD_FLAG_NO_MEAS);
+        fl = augmented ? sd_ekf_rw_step(&g, &ref, gyr_big, acc, mag, big)
+                       : sd_ekf_step(&f, &ref, gyr_big, acc, mag, big);
+        CHECK(fl & SD_FLAG_BAD_GYRO);
+        for (i = 0; i < n * n; i++)
+            fin &= isfinite((double)P[i]);
+        for (i = 0; i < n; i++)
+            fin &= isfinite((double)x[i]);
+        CHECK(fin);
+        CHECK(cholesky_ok(P, n));
     }
 }
 

@@ -236,6 +236,39 @@ static void test_batch(void)
     CHECK_EQ_INT(fl[4], 0);
 }
 
+/* Units change only the lengths: acc in um/s^2 or g, mag in nT, gauss or
+ * raw counts. The balanced triad's degeneracy test once squared the length
+ * product and overflowed float32 near |acc| |mag| ~ 1e11. */
+static void test_scales(sd_triad_method m)
+{
+    /* |acc|: g, m/s^2, mm/s^2, um/s^2; |mag|: T, gauss, uT, nT, raw-count-like */
+    const double acc_len[4] = {1.0, 9.80665, 9.80665e3, 9.80665e6};
+    const double mag_len[5] = {5e-5, 0.5, 50.0, 5e4, 1e6};
+    sd_real acc_ref[3], mag_ref[3] = {SD_C(19.5), SD_C(-1.2), SD_C(45.0)};
+    double ar[3], mr[3] = {19.5, -1.2, 45.0};
+    sd_triad_ref ref;
+    int a, b, k, i;
+    sd_frame_acc_ref(SD_FRAME_NED, acc_ref);
+    for (i = 0; i < 3; i++)
+        ar[i] = acc_ref[i];
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, acc_ref, mag_ref, m), SD_OK);
+    for (a = 0; a < 4; a++)
+        for (b = 0; b < 5; b++)
+            for (k = 0; k < 50; k++) {
+                sd_real q[4], acc[3], mag[3], est[4];
+                double e;
+                rand_quat(q);
+                to_body(q, ar, acc_len[a], acc);
+                to_body(q, mr, mag_len[b] / 49.0, mag);
+                CHECK_EQ_INT(sd_triad(&ref, acc, mag, est), SD_OK);
+                e = check_quat_angle(q, est);
+                if (!(e <= TOL(1e-9, 1e-5)))
+                    fprintf(stderr, "  triad method %d, lengths %g %g: error %.3g rad\n", (int)m,
+                            acc_len[a], mag_len[b], e);
+                CHECK(e <= TOL(1e-9, 1e-5));
+            }
+}
+
 int main(void)
 {
     test_exact(SD_TRIAD_BALANCED, SD_FRAME_NED);
@@ -247,5 +280,7 @@ int main(void)
     test_degenerate(SD_TRIAD_GRAVITY_FIRST);
     test_ref_init();
     test_batch();
+    test_scales(SD_TRIAD_BALANCED);
+    test_scales(SD_TRIAD_GRAVITY_FIRST);
     return check_done("test_triad");
 }

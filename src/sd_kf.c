@@ -215,9 +215,10 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt)
  * with a diagonal matrix: symmetric, positive, correlations kept), or, for a
  * variance that is not finite (dt ~ 1e30), replaced by the ceiling alone. The
  * attitude's correlation with the bias is then dropped (a block-diagonal part
- * of a positive matrix is positive), so the measurements after an outage pull
- * the attitude back without kicking the bias (a large error over about a
- * second: one correction q (x) [1, D] turns at most 90 degrees). */
+ * of a positive matrix is positive), so the measurements after an outage
+ * bring the attitude back without kicking the bias; with every axis at the
+ * ceiling, sd_kf_step restarts the attitude from the measurement (one
+ * correction q (x) [1, D] turns at most 90 degrees). */
 static void cap_cov(int n, sd_real *P)
 {
     sd_real s[3];
@@ -275,6 +276,14 @@ int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_r
     } else if (!r) {
         flags |= SD_FLAG_REJECTED;
     } else {
+        /* attitude unknown about every axis (after a long outage, see
+         * cap_cov): start again from the measurement, bias and P kept */
+        if (P[n + 1] >= SD_KF_VAR_MAX && P[2 * n + 2] >= SD_KF_VAR_MAX &&
+            P[3 * n + 3] >= SD_KF_VAR_MAX) {
+            int i;
+            for (i = 0; i < 4; i++)
+                x[i] = z[i];
+        }
         sd_kf_quat_update(n, x, P, z, r);
     }
     return flags;

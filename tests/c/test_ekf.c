@@ -422,6 +422,9 @@ static void test_long_spin_without_mag(int augmented)
                 break;
         if (i < n * n || !cholesky_ok(P, n))
             bad++;
+        /* the first sample with the field back starts again from TRIAD */
+        if (k == gap1 + 1 && augmented)
+            CHECK(err_to_truth(g.x, &s) < 0.05);
     }
     CHECK_EQ_INT(bad, 0);
     /* 20 s after the field is back: on the truth again (TRIAD alone ~0.03) */

@@ -277,9 +277,10 @@ int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_r
         flags |= SD_FLAG_REJECTED;
     } else {
         /* attitude unknown about every axis (after a long outage, see
-         * cap_cov): start again from the measurement, bias and P kept */
-        if (P[n + 1] >= SD_KF_VAR_MAX && P[2 * n + 2] >= SD_KF_VAR_MAX &&
-            P[3 * n + 3] >= SD_KF_VAR_MAX) {
+         * cap_cov; half the ceiling, clear of its round-off): start again
+         * from the measurement, bias and P kept */
+        const sd_real unknown = SD_C(0.5) * SD_KF_VAR_MAX;
+        if (P[n + 1] >= unknown && P[2 * n + 2] >= unknown && P[3 * n + 3] >= unknown) {
             int i;
             for (i = 0; i < 4; i++)
                 x[i] = z[i];

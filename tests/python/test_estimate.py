@@ -138,3 +138,30 @@ def test_bad_shapes_raise_input_error():
         strapdown.estimate(np.zeros((5, 3)), np.zeros((4, 3)), np.zeros((5, 3)), 10)
     with pytest.raises(InputError):
         strapdown.estimate(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), 10)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("name", ["ekf", "ekf_rw"])
+def test_spin_through_a_magnetometer_outage(name, precision):
+    """A 6 rad/s yaw spin with the magnetometer gone for 4 min, through the
+    public API in both precisions: every output finite, and on the truth
+    again right after the field is back (the C test does the same on the
+    core; this is the binding and the batch loop)."""
+    from scipy.spatial.transform import Rotation
+    rate = 40.0
+    n = int(rate * 260)
+    t = np.arange(n) / rate
+    rng = np.random.default_rng(2)
+    yaw = 6.0 * t
+    gyr = np.tile([0.0, 0.0, 6.0], (n, 1)) + 0.003 * rng.standard_normal((n, 3))
+    acc = np.tile([0.0, 0.0, -9.81], (n, 1)) + 0.05 * rng.standard_normal((n, 3))
+    m_nav = np.array([20.0, 0.0, 45.0])
+    mag = np.column_stack([m_nav[0] * np.cos(yaw), -m_nav[0] * np.sin(yaw), np.full(n, m_nav[2])])
+    mag += 0.5 * rng.standard_normal((n, 3))
+    gap = slice(int(rate * 2), int(rate * 242))
+    mag[gap] = np.nan
+    q = strapdown.estimate(gyr, acc, mag, rate, filter=name, mag_ref=m_nav, precision=precision)
+    assert np.all(np.isfinite(q))
+    truth = Rotation.from_euler("z", yaw[:, None]).as_quat()[:, [3, 0, 1, 2]]
+    err = np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(q * truth, axis=1)), 0, 1)))
+    assert err[gap.stop + 40:].max() < 3.0  # one second after the gap on

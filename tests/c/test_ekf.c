@@ -19,23 +19,9 @@ static void truth_rate(double t, double w[3])
     w[2] = 0.7 * sin(0.17 * t + 0.5) + 0.3 * sin(1.1 * t + 3.0);
 }
 
-
 static const double ZERO3[3] = {0, 0, 0};
 static const double G_NED[3] = {0, 0, -9.81};    /* specific force at rest, NED */
 static const double M_NED[3] = {19.5, -1.2, 45.0}; /* µT */
-
-static void body_vec(const double q[4], const double v[3], double sigma, sd_real out[3])
-{
-    /* R(q)^T v */
-    double w = q[0], x = q[1], y = q[2], z = q[3];
-    double R[9];
-    int i;
-    R[0] = 1 - 2 * (y * y + z * z), R[1] = 2 * (x * y - w * z), R[2] = 2 * (x * z + w * y);
-    R[3] = 2 * (x * y + w * z), R[4] = 1 - 2 * (x * x + z * z), R[5] = 2 * (y * z - w * x);
-    R[6] = 2 * (x * z - w * y), R[7] = 2 * (y * z + w * x), R[8] = 1 - 2 * (x * x + y * y);
-    for (i = 0; i < 3; i++)
-        out[i] = (sd_real)(R[i] * v[0] + R[3 + i] * v[1] + R[6 + i] * v[2] + sigma * check_normal());
-}
 
 static void sensors(const truth *s, const double w[3], const double bias[3], sd_real gyr[3],
                     sd_real acc[3], sd_real mag[3])
@@ -43,8 +29,8 @@ static void sensors(const truth *s, const double w[3], const double bias[3], sd_
     int i;
     for (i = 0; i < 3; i++)
         gyr[i] = (sd_real)(w[i] + bias[i] + 0.003 * check_normal());
-    body_vec(s->q, G_NED, 0.05, acc);
-    body_vec(s->q, M_NED, 0.5, mag);
+    truth_body_vec(s->q, G_NED, 0.05, acc);
+    truth_body_vec(s->q, M_NED, 0.5, mag);
 }
 
 static double err_to_truth(const sd_real q[4], const truth *s)

@@ -19,18 +19,6 @@ static void truth_rate(double t, double w[3])
     w[2] = g * (0.7 * sin(0.17 * t + 0.5) + 0.3 * sin(1.1 * t + 3.0));
 }
 
-
-static void body_vec(const double q[4], const double v[3], double sigma, sd_real out[3])
-{
-    double w = q[0], x = q[1], y = q[2], z = q[3], R[9];
-    int i;
-    R[0] = 1 - 2 * (y * y + z * z), R[1] = 2 * (x * y - w * z), R[2] = 2 * (x * z + w * y);
-    R[3] = 2 * (x * y + w * z), R[4] = 1 - 2 * (x * x + z * z), R[5] = 2 * (y * z - w * x);
-    R[6] = 2 * (x * z - w * y), R[7] = 2 * (y * z + w * x), R[8] = 1 - 2 * (x * x + y * y);
-    for (i = 0; i < 3; i++)
-        out[i] = (sd_real)(R[i] * v[0] + R[3 + i] * v[1] + R[6 + i] * v[2] + sigma * check_normal());
-}
-
 /* tilt angle between the true and estimated "up" directions, rad */
 static double tilt_err(const double qt[4], const sd_real qe[4])
 {
@@ -118,13 +106,13 @@ static outcome run(const scenario *sc)
         truth_step(&tr, dt, w, truth_rate);
         for (i = 0; i < 3; i++)
             g[i] = (sd_real)(w[i] + bias[i] + 0.002 * check_normal());
-        body_vec(tr.q, f_nav, 0.02, a);
-        body_vec(tr.q, m_nav, 0.3, m);
+        truth_body_vec(tr.q, f_nav, 0.02, a);
+        truth_body_vec(tr.q, m_nav, 0.3, m);
         if (tr.t > sc->dist_from && tr.t < sc->dist_to) { /* a magnet near the sensor */
             double qd[4] = {tr.q[0], tr.q[1], tr.q[2], tr.q[3]};
             sd_real off[3];
             double offn[3] = {40.0, -25.0, 10.0};
-            body_vec(qd, offn, 0.0, off);
+            truth_body_vec(qd, offn, 0.0, off);
             for (i = 0; i < 3; i++)
                 m[i] += off[i];
         }

@@ -1,9 +1,12 @@
 /* Reference attitude for the filter tests, in double whatever sd_real is:
- * exact integration of a smooth body rate given by the test. */
+ * exact integration of a smooth body rate given by the test, and the
+ * body-frame view of a navigation-frame vector with white noise. */
 #ifndef TRUTH_H
 #define TRUTH_H
 
 #include <math.h>
+
+#include "check.h"
 
 typedef struct {
     double q[4]; /* body -> navigation */
@@ -35,6 +38,18 @@ static inline void truth_step(truth *s, double dt, double w[3], truth_rate_fn ra
     n = sqrt(s->q[0] * s->q[0] + s->q[1] * s->q[1] + s->q[2] * s->q[2] + s->q[3] * s->q[3]);
     s->q[0] /= n, s->q[1] /= n, s->q[2] /= n, s->q[3] /= n;
     s->t += dt;
+}
+
+/* out = R(q)^T v + sigma * N(0, 1) per axis: what a sensor at attitude q reads */
+static inline void truth_body_vec(const double q[4], const double v[3], double sigma, sd_real out[3])
+{
+    double w = q[0], x = q[1], y = q[2], z = q[3], R[9];
+    int i;
+    R[0] = 1 - 2 * (y * y + z * z), R[1] = 2 * (x * y - w * z), R[2] = 2 * (x * z + w * y);
+    R[3] = 2 * (x * y + w * z), R[4] = 1 - 2 * (x * x + z * z), R[5] = 2 * (y * z - w * x);
+    R[6] = 2 * (x * z - w * y), R[7] = 2 * (y * z + w * x), R[8] = 1 - 2 * (x * x + y * y);
+    for (i = 0; i < 3; i++)
+        out[i] = (sd_real)(R[i] * v[0] + R[3 + i] * v[1] + R[6 + i] * v[2] + sigma * check_normal());
 }
 
 #endif

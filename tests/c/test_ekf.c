@@ -85,6 +85,48 @@ static void make_ref(sd_triad_ref *ref)
     CHECK_EQ_INT(sd_triad_ref_init(ref, a, m, SD_TRIAD_BALANCED), SD_OK);
 }
 
+/* Both filters with the paper's defaults on the reference above; the tests
+ * that run "one of them" pick it with `augmented` (1: the 7-state ekf_rw). */
+typedef struct {
+    sd_triad_ref ref;
+    sd_ekf f;
+    sd_ekf_rw g;
+} filters;
+
+static void filters_init(filters *b)
+{
+    sd_ekf_params pe;
+    sd_ekf_rw_params pr;
+    make_ref(&b->ref);
+    sd_ekf_default_params(&pe);
+    sd_ekf_init(&b->f, &pe);
+    sd_ekf_rw_default_params(&pr);
+    sd_ekf_rw_init(&b->g, &pr);
+}
+
+static int filters_step(filters *b, int augmented, const sd_real gyr[3], const sd_real acc[3],
+                        const sd_real mag[3], sd_real dt)
+{
+    return augmented ? sd_ekf_rw_step(&b->g, &b->ref, gyr, acc, mag, dt)
+                     : sd_ekf_step(&b->f, &b->ref, gyr, acc, mag, dt);
+}
+
+/* state (quaternion first), covariance and state size of the one picked */
+static const sd_real *filters_x(const filters *b, int augmented)
+{
+    return augmented ? b->g.x : b->f.q;
+}
+
+static const sd_real *filters_P(const filters *b, int augmented)
+{
+    return augmented ? b->g.P : b->f.P;
+}
+
+static int filters_n(int augmented)
+{
+    return augmented ? 7 : 4;
+}
+
 /* 100k noisy steps at 100 Hz with the occasional unusable sample. */
 static void test_covariance_long(int augmented)
 {
@@ -94,25 +136,19 @@ static void test_covariance_long(int augmented)
     const double bias_rw[3] = {0.01, -0.02, 0.005};
     const double *bias = augmented ? bias_rw : ZERO3;
     const sd_real dt = SD_C(0.01);
-    sd_triad_ref ref;
-    sd_ekf f;
-    sd_ekf_rw g;
-    sd_ekf_params pe;
-    sd_ekf_rw_params pr;
+    const sd_real *P, *x;
+    const int n = filters_n(augmented);
+    filters b;
     truth s = {{1, 0, 0, 0}, 0};
     long k, bad_sym = 0, bad_pd = 0, bad_state = 0, rejected = 0;
     volatile sd_real zero = 0;
     double max_err = 0;
-    make_ref(&ref);
-    sd_ekf_default_params(&pe);
-    sd_ekf_init(&f, &pe);
-    sd_ekf_rw_default_params(&pr);
-    sd_ekf_rw_init(&g, &pr);
+    filters_init(&b);
+    P = filters_P(&b, augmented), x = filters_x(&b, augmented);
     for (k = 0; k < N; k++) {
         double w[3];
         sd_real gyr[3], acc[3], mag[3];
-        const sd_real *P, *x;
-        int n, fl;
+        int fl;
         truth_step(&s, (double)dt, w, truth_rate);
         sensors(&s, w, bias, gyr, acc, mag);
         if (k % 997 == 500)
@@ -123,13 +159,7 @@ static void test_covariance_long(int augmented)
          * paper's tuning takes ~140 s (time constant) to shed the error */
         if (k == 1000 || k == 20000)
             gyr[0] = SD_C(35.0);
-        if (augmented) {
-            fl = sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
-            P = g.P, x = g.x, n = 7;
-        } else {
-            fl = sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
-            P = f.P, x = f.q, n = 4;
-        }
+        fl = filters_step(&b, augmented, gyr, acc, mag, dt);
         if (fl & SD_FLAG_REJECTED)
             rejected++;
         if (!exactly_symmetric(P, n))
@@ -166,32 +196,24 @@ static void test_beats_triad(void)
 {
     const double nobias[3] = {0, 0, 0};
     const sd_real dt = SD_C(0.01);
-    sd_triad_ref ref;
-    sd_ekf f;
-    sd_ekf_rw g;
-    sd_ekf_params pe;
-    sd_ekf_rw_params pr;
+    filters b;
     truth s = {{1, 0, 0, 0}, 0};
     double se_t = 0, se_e = 0, se_r = 0;
     long k, n = 0;
-    make_ref(&ref);
-    sd_ekf_default_params(&pe);
-    sd_ekf_init(&f, &pe);
-    sd_ekf_rw_default_params(&pr);
-    sd_ekf_rw_init(&g, &pr);
+    filters_init(&b);
     for (k = 0; k < 6000; k++) {
         double w[3];
         sd_real gyr[3], acc[3], mag[3], z[4];
         truth_step(&s, (double)dt, w, truth_rate);
         sensors(&s, w, nobias, gyr, acc, mag);
-        CHECK_EQ_INT(sd_triad(&ref, acc, mag, z), SD_OK);
-        sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
-        sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+        CHECK_EQ_INT(sd_triad(&b.ref, acc, mag, z), SD_OK);
+        filters_step(&b, 0, gyr, acc, mag, dt);
+        filters_step(&b, 1, gyr, acc, mag, dt);
         if (k >= 1000) {
             double e;
             e = err_to_truth(z, &s), se_t += e * e;
-            e = err_to_truth(f.q, &s), se_e += e * e;
-            e = err_to_truth(g.x, &s), se_r += e * e;
+            e = err_to_truth(b.f.q, &s), se_e += e * e;
+            e = err_to_truth(b.g.x, &s), se_r += e * e;
             n++;
         }
     }
@@ -208,88 +230,74 @@ static void test_nan_acc(void)
     volatile sd_real zero = 0;
     const sd_real dt = SD_C(0.01);
     sd_real gyr[3] = {SD_C(0.1), SD_C(-0.2), SD_C(0.3)}, acc[3], mag[3];
-    sd_triad_ref ref;
-    sd_ekf f, fp;
-    sd_ekf_rw g, gp;
-    sd_ekf_params pe;
-    sd_ekf_rw_params pr;
+    filters b;
+    sd_ekf fp;
+    sd_ekf_rw gp;
     truth s = {{0.9, 0.1, -0.3, 0.3}, 0};
     double nn = sqrt(0.81 + 0.01 + 0.09 + 0.09);
     int i, fl;
     for (i = 0; i < 4; i++)
         s.q[i] /= nn;
-    make_ref(&ref);
-    sd_ekf_default_params(&pe);
-    sd_ekf_init(&f, &pe);
-    sd_ekf_rw_default_params(&pr);
-    sd_ekf_rw_init(&g, &pr);
+    filters_init(&b);
     /* uninitialised + unusable: stays uninitialised */
     sensors(&s, ZERO3, ZERO3, gyr, acc, mag);
     acc[0] = zero / zero;
-    CHECK_EQ_INT(sd_ekf_step(&f, &ref, gyr, acc, mag, dt), SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS);
-    CHECK_EQ_INT(f.initialized, 0);
-    CHECK_EQ_INT(sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt), SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS);
-    CHECK_EQ_INT(g.initialized, 0);
+    CHECK_EQ_INT(sd_ekf_step(&b.f, &b.ref, gyr, acc, mag, dt), SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS);
+    CHECK_EQ_INT(b.f.initialized, 0);
+    CHECK_EQ_INT(sd_ekf_rw_step(&b.g, &b.ref, gyr, acc, mag, dt), SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS);
+    CHECK_EQ_INT(b.g.initialized, 0);
     /* initialise and run a little */
     for (i = 0; i < 100; i++) {
         double ww[3];
         truth_step(&s, (double)dt, ww, truth_rate);
         sensors(&s, ww, ZERO3, gyr, acc, mag);
-        sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
-        sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+        sd_ekf_step(&b.f, &b.ref, gyr, acc, mag, dt);
+        sd_ekf_rw_step(&b.g, &b.ref, gyr, acc, mag, dt);
     }
-    CHECK(f.initialized && g.initialized);
-    fp = f, gp = g;
+    CHECK(b.f.initialized && b.g.initialized);
+    fp = b.f, gp = b.g;
     acc[2] = zero / zero;
-    fl = sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
+    fl = sd_ekf_step(&b.f, &b.ref, gyr, acc, mag, dt);
     CHECK_EQ_INT(fl, SD_FLAG_NO_MEAS);
     sd_ekf_predict(&fp, gyr, dt);
     for (i = 0; i < 4; i++)
-        CHECK(f.q[i] == fp.q[i] && isfinite((double)f.q[i]));
+        CHECK(b.f.q[i] == fp.q[i] && isfinite((double)b.f.q[i]));
     for (i = 0; i < 16; i++)
-        CHECK(f.P[i] == fp.P[i] && isfinite((double)f.P[i]));
-    fl = sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+        CHECK(b.f.P[i] == fp.P[i] && isfinite((double)b.f.P[i]));
+    fl = sd_ekf_rw_step(&b.g, &b.ref, gyr, acc, mag, dt);
     CHECK_EQ_INT(fl, SD_FLAG_NO_MEAS);
     sd_ekf_rw_predict(&gp, gyr, dt);
     for (i = 0; i < 7; i++)
-        CHECK(g.x[i] == gp.x[i] && isfinite((double)g.x[i]));
+        CHECK(b.g.x[i] == gp.x[i] && isfinite((double)b.g.x[i]));
     for (i = 0; i < 49; i++)
-        CHECK(g.P[i] == gp.P[i] && isfinite((double)g.P[i]));
+        CHECK(b.g.P[i] == gp.P[i] && isfinite((double)b.g.P[i]));
     /* a NaN gyro: attitude held, measurement still used, nothing NaN */
     acc[2] = SD_C(-9.81);
     gyr[1] = zero / zero;
-    fl = sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
+    fl = sd_ekf_step(&b.f, &b.ref, gyr, acc, mag, dt);
     CHECK(fl & SD_FLAG_BAD_GYRO);
     CHECK(!(fl & SD_FLAG_NO_MEAS));
-    CHECK(check_quat_finite(f.q));
-    fl = sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+    CHECK(check_quat_finite(b.f.q));
+    fl = sd_ekf_rw_step(&b.g, &b.ref, gyr, acc, mag, dt);
     CHECK(fl & SD_FLAG_BAD_GYRO);
-    CHECK(check_quat_finite(g.x));
+    CHECK(check_quat_finite(b.g.x));
     for (i = 0; i < 3; i++)
-        CHECK(isfinite((double)g.x[4 + i]));
+        CHECK(isfinite((double)b.g.x[4 + i]));
     /* time going backwards: no prediction, flagged */
     gyr[1] = SD_C(0.1);
-    fl = sd_ekf_step(&f, &ref, gyr, acc, mag, -dt);
+    fl = sd_ekf_step(&b.f, &b.ref, gyr, acc, mag, -dt);
     CHECK(fl & SD_FLAG_BAD_DT);
-    CHECK(check_quat_finite(f.q));
+    CHECK(check_quat_finite(b.f.q));
 }
 
 /* q and -q are one attitude: the update must not care which TRIAD returns. */
 static void test_sign_alignment(void)
 {
     const sd_real dt = SD_C(0.01);
-    sd_triad_ref ref;
-    sd_ekf f;
-    sd_ekf_rw g;
-    sd_ekf_params pe;
-    sd_ekf_rw_params pr;
+    filters b;
     truth s = {{1, 0, 0, 0}, 0};
     int k, i;
-    make_ref(&ref);
-    sd_ekf_default_params(&pe);
-    sd_ekf_init(&f, &pe);
-    sd_ekf_rw_default_params(&pr);
-    sd_ekf_rw_init(&g, &pr);
+    filters_init(&b);
     for (k = 0; k < 3000; k++) {
         double w[3];
         sd_real gyr[3], acc[3], mag[3], z[4], zn[4];
@@ -297,34 +305,34 @@ static void test_sign_alignment(void)
         sd_ekf_rw g2;
         truth_step(&s, (double)dt, w, truth_rate);
         sensors(&s, w, ZERO3, gyr, acc, mag);
-        if (!f.initialized) {
-            sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
-            sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+        if (!b.f.initialized) {
+            sd_ekf_step(&b.f, &b.ref, gyr, acc, mag, dt);
+            sd_ekf_rw_step(&b.g, &b.ref, gyr, acc, mag, dt);
             continue;
         }
-        CHECK_EQ_INT(sd_triad(&ref, acc, mag, z), SD_OK);
+        CHECK_EQ_INT(sd_triad(&b.ref, acc, mag, z), SD_OK);
         for (i = 0; i < 4; i++)
             zn[i] = -z[i];
-        sd_ekf_predict(&f, gyr, dt);
-        sd_ekf_rw_predict(&g, gyr, dt);
-        f2 = f, g2 = g;
-        CHECK_EQ_INT(sd_ekf_update(&f, z), 0);
+        sd_ekf_predict(&b.f, gyr, dt);
+        sd_ekf_rw_predict(&b.g, gyr, dt);
+        f2 = b.f, g2 = b.g;
+        CHECK_EQ_INT(sd_ekf_update(&b.f, z), 0);
         CHECK_EQ_INT(sd_ekf_update(&f2, zn), 0);
-        CHECK_EQ_INT(sd_ekf_rw_update(&g, z), 0);
+        CHECK_EQ_INT(sd_ekf_rw_update(&b.g, z), 0);
         CHECK_EQ_INT(sd_ekf_rw_update(&g2, zn), 0);
         for (i = 0; i < 4; i++)
-            CHECK(f.q[i] == f2.q[i]);
+            CHECK(b.f.q[i] == f2.q[i]);
         for (i = 0; i < 16; i++)
-            CHECK(f.P[i] == f2.P[i]);
+            CHECK(b.f.P[i] == f2.P[i]);
         for (i = 0; i < 7; i++)
-            CHECK(g.x[i] == g2.x[i]);
+            CHECK(b.g.x[i] == g2.x[i]);
         for (i = 0; i < 49; i++)
-            CHECK(g.P[i] == g2.P[i]);
+            CHECK(b.g.P[i] == g2.P[i]);
     }
     /* the motion crosses w = 0 (TRIAD returns w >= 0, the state does not
      * flip): the estimate stays on the truth */
-    CHECK(err_to_truth(f.q, &s) < 0.05);
-    CHECK(err_to_truth(g.x, &s) < 0.05);
+    CHECK(err_to_truth(b.f.q, &s) < 0.05);
+    CHECK(err_to_truth(b.g.x, &s) < 0.05);
 }
 
 /* A constant gyro bias is estimated by the augmented filter. */
@@ -374,35 +382,23 @@ static void test_long_spin_without_mag(int augmented)
 {
     const sd_real dt = SD_C(0.025);
     const long N = 40L * 320, gap0 = 80, gap1 = 40L * 300;
-    sd_triad_ref ref;
-    sd_ekf f;
-    sd_ekf_rw g;
-    sd_ekf_params pe;
-    sd_ekf_rw_params pr;
+    const sd_real *P, *x;
+    const int n = filters_n(augmented);
+    filters b;
     truth s = {{1, 0, 0, 0}, 0};
     volatile sd_real zero = 0;
     long k, bad = 0;
-    make_ref(&ref);
-    sd_ekf_default_params(&pe);
-    sd_ekf_init(&f, &pe);
-    sd_ekf_rw_default_params(&pr);
-    sd_ekf_rw_init(&g, &pr);
+    filters_init(&b);
+    P = filters_P(&b, augmented), x = filters_x(&b, augmented);
     for (k = 0; k < N; k++) {
         double w[3];
         sd_real gyr[3], acc[3], mag[3];
-        const sd_real *P;
-        int n, i;
+        int i;
         truth_step(&s, (double)dt, w, spin_rate);
         sensors(&s, w, ZERO3, gyr, acc, mag);
         if (k >= gap0 && k < gap1)
             mag[0] = mag[1] = mag[2] = zero / zero;
-        if (augmented) {
-            sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
-            P = g.P, n = 7;
-        } else {
-            sd_ekf_step(&f, &ref, gyr, acc, mag, dt);
-            P = f.P, n = 4;
-        }
+        filters_step(&b, augmented, gyr, acc, mag, dt);
         for (i = 0; i < n * n; i++)
             if (!isfinite((double)P[i]))
                 break;
@@ -410,12 +406,12 @@ static void test_long_spin_without_mag(int augmented)
             bad++;
         /* the first sample with the field back starts again from TRIAD */
         if (k == gap1 + 1 && augmented)
-            CHECK(err_to_truth(g.x, &s) < 0.05);
+            CHECK(err_to_truth(x, &s) < 0.05);
     }
     CHECK_EQ_INT(bad, 0);
     /* 20 s after the field is back: on the truth again (TRIAD alone ~0.03) */
     {
-        double e = err_to_truth(augmented ? g.x : f.q, &s);
+        double e = err_to_truth(x, &s);
         if (!(e < 0.05))
             fprintf(stderr, "  %s after the gap: error %.3g rad\n", augmented ? "ekf_rw" : "ekf", e);
         CHECK(e < 0.05);
@@ -425,16 +421,12 @@ static void test_long_spin_without_mag(int augmented)
         const sd_real big = TOL(1e200, 1e30);
         const sd_real gyr_big[3] = {big, SD_C(0.0), SD_C(0.0)}, w0[3] = {0, 0, 0};
         sd_real acc[3], mag[3];
-        const sd_real *P = augmented ? g.P : f.P, *x = augmented ? g.x : f.q;
-        const int n = augmented ? 7 : 4;
         int fl, i, fin = 1;
         sensors(&s, ZERO3, ZERO3, acc, acc, mag);
         mag[0] = mag[1] = mag[2] = zero / zero; /* predict only */
-        fl = augmented ? sd_ekf_rw_step(&g, &ref, w0, acc, mag, SD_C(3e21))
-                       : sd_ekf_step(&f, &ref, w0, acc, mag, SD_C(3e21));
+        fl = filters_step(&b, augmented, w0, acc, mag, SD_C(3e21));
         CHECK(fl & SD_FLAG_NO_MEAS);
-        fl = augmented ? sd_ekf_rw_step(&g, &ref, gyr_big, acc, mag, big)
-                       : sd_ekf_step(&f, &ref, gyr_big, acc, mag, big);
+        fl = filters_step(&b, augmented, gyr_big, acc, mag, big);
         CHECK(fl & SD_FLAG_BAD_GYRO);
         for (i = 0; i < n * n; i++)
             fin &= isfinite((double)P[i]);

@@ -170,18 +170,19 @@ int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const s
 
 void sd_kf_paper_cov(int n, const sd_real *x, const sd_real *P, sd_real *Pp)
 {
-    /* T = blockdiag(L(q), I): L(q) v = q (x) v */
-    sd_real T[SD_KF_MAX_N * SD_KF_MAX_N], TP[SD_KF_MAX_N * SD_KF_MAX_N];
-    const sd_real w = x[0], a = x[1], b = x[2], g = x[3];
-    const sd_real L[16] = {w, -a, -b, -g, a, w, -g, b, b, g, w, -a, g, -b, a, w};
+    /* T = blockdiag(L(q), I): L(q) v = q (x) v, L(q) = [q, Xi(q)] */
+    sd_real T[SD_KF_MAX_N * SD_KF_MAX_N], TP[SD_KF_MAX_N * SD_KF_MAX_N], Xi[12];
     int i, j, m;
     if (n != 4 && n != 7)
         return;
     for (i = 0; i < n * n; i++)
         T[i] = SD_C(0.0);
-    for (i = 0; i < 4; i++)
-        for (j = 0; j < 4; j++)
-            T[i * n + j] = L[i * 4 + j];
+    sd_kin_xi(x, Xi);
+    for (i = 0; i < 4; i++) {
+        T[i * n] = x[i];
+        for (j = 1; j < 4; j++)
+            T[i * n + j] = Xi[i * 3 + j - 1];
+    }
     for (i = 4; i < n; i++)
         T[i * n + i] = SD_C(1.0);
     for (i = 0; i < n; i++)

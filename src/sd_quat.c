@@ -18,6 +18,16 @@ void sd_quat_mul(const sd_real a[4], const sd_real b[4], sd_real out[4])
     out[3] = z;
 }
 
+void sd_quat_positive(sd_real q[4])
+{
+    if (q[0] < SD_C(0.0)) {
+        q[0] = -q[0];
+        q[1] = -q[1];
+        q[2] = -q[2];
+        q[3] = -q[3];
+    }
+}
+
 void sd_quat_conj(const sd_real q[4], sd_real out[4])
 {
     out[0] = q[0];
@@ -115,12 +125,7 @@ void sd_dcm_to_quat_raw(const sd_real R[9], sd_real q[4])
         q[2] = (R[5] + R[7]) * k;
         q[3] = SD_C(0.25) * s;
     }
-    if (q[0] < SD_C(0.0)) {
-        q[0] = -q[0];
-        q[1] = -q[1];
-        q[2] = -q[2];
-        q[3] = -q[3];
-    }
+    sd_quat_positive(q);
 }
 
 void sd_dcm_to_quat(const sd_real R[9], sd_real q[4])

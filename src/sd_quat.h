@@ -14,6 +14,8 @@ void sd_quat_identity(sd_real q[4]);
 /* out = a (x) b; out may alias a or b */
 void sd_quat_mul(const sd_real a[4], const sd_real b[4], sd_real out[4]);
 void sd_quat_conj(const sd_real q[4], sd_real out[4]);
+/* q or -q, whichever has w >= 0 (the same attitude), in place */
+void sd_quat_positive(sd_real q[4]);
 /* Normalises in place; returns 0, or -1 (q set to identity) when |q| is 0/NaN */
 int sd_quat_normalize(sd_real q[4]);
 /* v_nav = R(q) v_body */

@@ -120,15 +120,8 @@ int sd_triad(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3]
     if (st != SD_OK)
         return st;
     sd_dcm_to_quat_raw(B, qB);
-    qB[1] = -qB[1];
-    qB[2] = -qB[2];
-    qB[3] = -qB[3];
+    sd_quat_conj(qB, qB);
     sd_quat_mul(ref->qM, qB, q);
-    if (q[0] < SD_C(0.0)) { /* w >= 0, as sd_dcm_to_quat */
-        q[0] = -q[0];
-        q[1] = -q[1];
-        q[2] = -q[2];
-        q[3] = -q[3];
-    }
+    sd_quat_positive(q); /* w >= 0, as sd_dcm_to_quat */
     return SD_OK;
 }

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import strapdown
+from strapdown.analysis.evaluate import error_angles
 from strapdown.attitude import core as _core
 from strapdown.sensors import simulate
 
@@ -62,7 +63,7 @@ def paper_ekf(t, gyr, z, par, augmented):
 
 
 def angle_deg(a, b):
-    return np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(a * b, axis=1)), 0, 1)))
+    return np.degrees(error_angles(a, b)["total"])  # the project's metric
 
 
 def fast_spin(rate=40.0, duration=30.0, spin=12.0, seed=5):

@@ -163,5 +163,4 @@ def test_spin_through_a_magnetometer_outage(name, precision):
     q = strapdown.estimate(gyr, acc, mag, rate, filter=name, mag_ref=m_nav, precision=precision)
     assert np.all(np.isfinite(q))
     truth = Rotation.from_euler("z", yaw[:, None]).as_quat()[:, [3, 0, 1, 2]]
-    err = np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(q * truth, axis=1)), 0, 1)))
-    assert err[gap.stop + 40:].max() < 3.0  # one second after the gap on
+    assert angle_deg(q, truth)[gap.stop + 40:].max() < 3.0  # one second after the gap on

@@ -16,80 +16,89 @@
  * the others (prediction and noise leave it alone; with diagonal R its update
  * is separate), so its row and column stay zero off the diagonal. */
 
-/* o = C v, entries from..2: one vector turned by the 3x3 C (row-major). Out
- * of line on the AVR: one copy for the six uses, and less flash. */
-SD_AVR_NOINLINE void turn3(const sd_real *SD_RESTRICT C, const sd_real *SD_RESTRICT v,
-                           sd_real *SD_RESTRICT o, int from)
+/* a[0] b[0] + a[1] b[sb] + a[2] b[2 sb]. Out of line on the AVR: one copy
+ * for the nine uses, and less flash. */
+SD_AVR_NOINLINE sd_real dot3(const sd_real *SD_RESTRICT a, const sd_real *SD_RESTRICT b, int sb)
 {
-    int s;
-    for (s = from; s < 3; s++)
-        o[s] = C[3 * s] * v[0] + C[3 * s + 1] * v[1] + C[3 * s + 2] * v[2];
+    return a[0] * b[0] + a[1] * b[sb] + a[2] * b[2 * sb];
 }
 
-SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_real d[4],
+/* P[i][j] = P[j][i] for j > i, i, j >= 1: the lower triangle from the upper */
+static void mirror(const int n, sd_real *P)
+{
+    int i, j;
+    for (i = 1; i < n; i++)
+        for (j = i + 1; j < n; j++)
+            P[j * n + i] = P[i * n + j];
+}
+
+/* The covariance prediction on the upper triangle (the lower one is left
+ * stale: the update and sd_kf_predict_cov mirror it). */
+SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_real q[4],
                                const sd_real c, const sd_real *SD_RESTRICT qd)
 {
-    /* C = R(d)^T, the exact turn of the estimate's frame over the step:
-     * (w^2 - |v|^2) I + 2 v v^T - 2 w [v x] for d = [w, v] (unit) */
-    const sd_real w = d[0], u0 = SD_C(2.0) * d[1], u1 = SD_C(2.0) * d[2], u2 = SD_C(2.0) * d[3];
-    const sd_real xx = u0 * d[1], yy = u1 * d[2], zz = u2 * d[3];
-    const sd_real xy = u0 * d[2], xz = u0 * d[3], yz = u1 * d[3];
-    const sd_real wx = w * u0, wy = w * u1, wz = w * u2, a = SD_C(1.0) - (xx + yy + zz);
-    const sd_real C[9] = {a + xx, xy + wz, xz - wy, xy - wz, a + yy, yz + wx, xz + wy, yz - wx, a + zz};
-    sd_real G[3][3], v[3], g[3];
-    int r, s, j;
-    /* G = C P on the vector rows: each column turned. The vector-bias block
-     * is final here (C acts on the attitude rows only). */
-    for (j = 1; j < n; j++) {
-        v[0] = P[n + j];
-        v[1] = P[2 * n + j];
-        v[2] = P[3 * n + j];
-        turn3(C, v, g, 0);
-        for (r = 0; r < 3; r++) {
-            if (j < 4) {
-                G[r][j - 1] = g[r];
-            } else {
-                P[(1 + r) * n + j] = g[r];
-                P[j * n + 1 + r] = g[r];
-            }
-        }
-    }
-    /* vector block: G C^T (rows of G turned), upper triangle mirrored */
-    for (r = 0; r < 3; r++) {
-        turn3(C, G[r], g, r);
-        for (s = r; s < 3; s++) {
-            P[(1 + r) * n + 1 + s] = g[s];
-            P[(1 + s) * n + 1 + r] = g[s];
-        }
-    }
+    /* R = R(q) of the new estimate (row-major, v_nav = R v_body): the body
+     * axes in the navigation frame, where the attitude error lives */
+    const sd_real w = q[0], x2 = SD_C(2.0) * q[1], y2 = SD_C(2.0) * q[2], z2 = SD_C(2.0) * q[3];
+    const sd_real xx = x2 * q[1], yy = y2 * q[2], zz = z2 * q[3];
+    const sd_real xy = x2 * q[2], xz = x2 * q[3], yz = y2 * q[3];
+    const sd_real wx = w * x2, wy = w * y2, wz = w * z2;
+    const sd_real R[9] = {SD_C(1.0) - yy - zz, xy - wz, xz + wy,
+                          xy + wz, SD_C(1.0) - xx - zz, yz - wx,
+                          xz - wy, yz + wx, SD_C(1.0) - xx - yy};
+    /* the body-frame gyro noise diag(qd) seen in the navigation frame,
+     * R diag(qd) R^T = qd_z I + sum over k = x, y of (qd_k - qd_z) r_k r_k^T
+     * (r_k the columns of R): one third fewer products than the full sum */
+    const sd_real d0 = qd[0] - qd[2], d1 = qd[1] - qd[2];
+    int r, s;
     if (n == 7) {
-        /* then [I -cI; 0 I] on (vector, bias): Pvb' = Pvb - c Pbb,
-         * Pvv -= c (Pvb' + Pvb'^T) + c^2 Pbb */
+        /* a bias error (body frame) turns the attitude by -dt/2 R b:
+         * F = [I -c R; 0 I] on (vector, bias). With Pvb' = Pvb - c R Pbb,
+         * Pvv' = Pvv - c (R Pvb^T + Pvb' R^T). c multiplies last: with an
+         * absurd dt the products overflow to inf of one sign, not inf - inf.
+         * Pbb is symmetric in full (only its diagonal changes here). */
+        sd_real X[9];
         for (r = 0; r < 3; r++)
             for (s = 0; s < 3; s++) {
-                sd_real v = P[(1 + r) * n + 4 + s] - c * P[(4 + r) * n + 4 + s];
-                P[(1 + r) * n + 4 + s] = v;
-                P[(4 + s) * n + 1 + r] = v;
+                sd_real *pvb = P + (1 + r) * n + 4 + s;
+                X[3 * r + s] = *pvb; /* Pvb, before */
+                *pvb -= c * dot3(R + 3 * r, P + 4 * n + 4 + s, n);
             }
         for (r = 0; r < 3; r++)
-            for (s = r; s < 3; s++) {
-                sd_real v = P[(1 + r) * n + 1 + s] -
-                            c * (P[(1 + r) * n + 4 + s] + P[(1 + s) * n + 4 + r] +
-                                 c * P[(4 + r) * n + 4 + s]);
-                P[(1 + r) * n + 1 + s] = v;
-                P[(1 + s) * n + 1 + r] = v;
-            }
+            for (s = r; s < 3; s++)
+                P[(1 + r) * n + 1 + s] -=
+                    c * (dot3(R + 3 * r, X + 3 * s, 1) + dot3(P + (1 + r) * n + 4, R + 3 * s, 1));
+        for (r = 4; r < 7; r++)
+            P[r * n + r] += qd[r - 1];
     }
-    for (j = 1; j < n; j++)
-        P[j * n + j] += qd[j - 1];
+    for (r = 0; r < 3; r++) {
+        /* row r from the diagonal on, walking pointers: few live values
+         * across the float calls on the AVR */
+        sd_real *SD_RESTRICT p = P + (1 + r) * n + 1 + r;
+        const sd_real *rs = R + 3 * r, a0 = d0 * rs[0], a1 = d1 * rs[1];
+        unsigned char m = (unsigned char)(3 - r);
+        *p += qd[2];
+        do {
+            *p++ += a0 * rs[0] + a1 * rs[1];
+            rs += 3;
+        } while (--m);
+    }
 }
 
-void sd_kf_predict_cov(int n, sd_real *P, const sd_real d[4], sd_real c, const sd_real *qd)
+static void predict_cov_n(int n, sd_real *P, const sd_real q[4], sd_real c, const sd_real *qd)
 {
     if (n == 4)
-        predict_cov(4, P, d, c, qd);
-    else if (n == 7)
-        predict_cov(7, P, d, c, qd);
+        predict_cov(4, P, q, c, qd);
+    else
+        predict_cov(7, P, q, c, qd);
+}
+
+void sd_kf_predict_cov(int n, sd_real *P, const sd_real q[4], sd_real c, const sd_real *qd)
+{
+    if (n != 4 && n != 7)
+        return;
+    predict_cov_n(n, P, q, c, qd);
+    mirror(n, P);
 }
 
 SD_HOT_INLINE void floor_var(sd_real *v)
@@ -119,9 +128,9 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
     for (j = 1; j < n; j++)
         D[j] = SD_C(0.0);
     for (c = 1; c < 4; c++) {
-        /* y_c: component c of the measured error quaternion q^* (x) z */
+        /* y_c: component c of the measured error quaternion z (x) q^* */
         const int a = c == 3 ? 1 : c + 1, b = a == 3 ? 1 : a + 1;
-        sd_real v = x[0] * z[c] - z[0] * x[c] - (x[a] * z[b] - x[b] * z[a]);
+        sd_real v = x[0] * z[c] - z[0] * x[c] + (x[a] * z[b] - x[b] * z[a]);
         const sd_real inv = SD_C(1.0) / (P[c * n + c] + r[c]);
         v = (neg ? -v : v) - D[c];
         for (j = 1; j < n; j++)
@@ -140,13 +149,11 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
             } while (--m);
         }
     }
-    for (i = 1; i < n; i++) {
+    for (i = 1; i < n; i++)
         floor_var(&P[i * n + i]);
-        for (j = i + 1; j < n; j++)
-            P[j * n + i] = P[i * n + j];
-    }
-    /* q <- q (x) [1, D], renormalised; the bias additively */
-    sd_quat_mul(x, D, x);
+    mirror(n, P);
+    /* q <- [1, D] (x) q, renormalised; the bias additively */
+    sd_quat_mul(D, x, x);
     sd_quat_normalize(x);
     for (j = 4; j < n; j++)
         x[j] += D[j];
@@ -170,18 +177,19 @@ int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const s
 
 void sd_kf_paper_cov(int n, const sd_real *x, const sd_real *P, sd_real *Pp)
 {
-    /* T = blockdiag(L(q), I): L(q) v = q (x) v, L(q) = [q, Xi(q)] */
-    sd_real T[SD_KF_MAX_N * SD_KF_MAX_N], TP[SD_KF_MAX_N * SD_KF_MAX_N], Xi[12];
+    /* T = blockdiag(Q(q), I): Q(q) e = e (x) q, column j = e_j (x) q */
+    sd_real T[SD_KF_MAX_N * SD_KF_MAX_N], TP[SD_KF_MAX_N * SD_KF_MAX_N], e[4], col[4];
     int i, j, m;
     if (n != 4 && n != 7)
         return;
     for (i = 0; i < n * n; i++)
         T[i] = SD_C(0.0);
-    sd_kin_xi(x, Xi);
-    for (i = 0; i < 4; i++) {
-        T[i * n] = x[i];
-        for (j = 1; j < 4; j++)
-            T[i * n + j] = Xi[i * 3 + j - 1];
+    for (j = 0; j < 4; j++) {
+        for (i = 0; i < 4; i++)
+            e[i] = i == j ? SD_C(1.0) : SD_C(0.0);
+        sd_quat_mul(e, x, col);
+        for (i = 0; i < 4; i++)
+            T[i * n + j] = col[i];
     }
     for (i = 4; i < n; i++)
         T[i * n + i] = SD_C(1.0);
@@ -235,9 +243,11 @@ static void cap_cov(int n, sd_real *P)
     if (!capped)
         return;
     for (i = 1; i < 4; i++) {
-        for (j = 1; j < 4; j++)
-            P[i * n + j] *= s[i - 1] * s[j - 1];
-        if (s[i - 1] == SD_C(0.0)) /* its row is now 0 (inf * 0 on the diagonal) */
+        for (j = 1; j < 4; j++) { /* an unknown axis's row is 0 (not inf * 0) */
+            const sd_real k = s[i - 1] * s[j - 1];
+            P[i * n + j] = k == SD_C(0.0) ? SD_C(0.0) : P[i * n + j] * k;
+        }
+        if (s[i - 1] == SD_C(0.0))
             P[i * n + i] = SD_KF_VAR_MAX;
         for (j = 4; j < n; j++)
             P[i * n + j] = P[j * n + i] = SD_C(0.0);
@@ -257,9 +267,10 @@ int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const s
     if (!SD_FINITE(d[0])) /* |w dt| overflowed: finite but absurd input */
         return SD_FLAG_BAD_GYRO;
     /* the bias error turns the attitude by -dt/2 (the paper's -Xi(q)/2) */
-    sd_kf_predict_cov(n, P, d, SD_C(0.5) * dt, qd);
     sd_quat_mul(x, d, x);
+    predict_cov_n(n, P, x, SD_C(0.5) * dt, qd);
     if (alone) { /* no update follows: renormalise here, and bound P */
+        mirror(n, P);
         sd_quat_normalize(x);
         cap_cov(n, P);
     }

@@ -23,6 +23,17 @@ SD_AVR_NOINLINE sd_real dot3(const sd_real *SD_RESTRICT a, const sd_real *SD_RES
     return a[0] * b[0] + a[1] * b[sb] + a[2] * b[2 * sb];
 }
 
+/* p[j] -= k x[j] for j < m (m >= 1): a row of the update's rank-one
+ * downdate from the diagonal on. Out of line on the AVR: few live values
+ * across the float calls, so the pointers stay in registers. */
+SD_AVR_NOINLINE void row_sub(sd_real *SD_RESTRICT p, const sd_real *SD_RESTRICT x, sd_real k,
+                             unsigned char m)
+{
+    do
+        *p++ -= k * *x++;
+    while (--m);
+}
+
 /* P[i][j] = P[j][i] for j > i, i, j >= 1: the lower triangle from the upper */
 static void mirror(const int n, sd_real *P)
 {
@@ -112,41 +123,35 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
 {
     /* D: the correction, [1, vector, bias] (its head is the quaternion
      * [1, D] the estimate is multiplied by); Pc: row c of P */
-    sd_real D[SD_KF_MAX_N], Pc[SD_KF_MAX_N - 1], k0;
-    int c, i, j, neg;
-    /* the measured quaternion on the prediction's hemisphere */
-    neg = x[0] * z[0] + x[1] * z[1] + x[2] * z[2] + x[3] * z[3] < SD_C(0.0);
+    sd_real D[SD_KF_MAX_N], Pc[SD_KF_MAX_N - 1], e[4], k0;
+    int c, i, j;
+    /* the measured error quaternion z (x) q^*, with z put on the
+     * prediction's hemisphere (its scalar part is z . q) */
+    sd_quat_conj(x, e);
+    sd_quat_mul(z, e, e);
+    if (e[0] < SD_C(0.0))
+        for (j = 1; j < 4; j++)
+            e[j] = -e[j];
     /* radial component: a scalar filter of its own. Its correction only
      * rescales q, which the renormalisation undoes (to third order in the
      * correction, < 1e-8 rad), so only its variance is updated. */
     k0 = P[0] / (P[0] + r[0]);
     P[0] -= k0 * P[0];
     floor_var(&P[0]);
-    /* vector part (and bias): three scalar updates, innovation y_c - D_c,
+    /* vector part (and bias): three scalar updates, innovation e_c - D_c,
      * on the upper triangle only (mirrored once at the end) */
     D[0] = SD_C(1.0);
     for (j = 1; j < n; j++)
         D[j] = SD_C(0.0);
     for (c = 1; c < 4; c++) {
-        /* y_c: component c of the measured error quaternion z (x) q^* */
-        const int a = c == 3 ? 1 : c + 1, b = a == 3 ? 1 : a + 1;
-        sd_real v = x[0] * z[c] - z[0] * x[c] + (x[a] * z[b] - x[b] * z[a]);
         const sd_real inv = SD_C(1.0) / (P[c * n + c] + r[c]);
-        v = (neg ? -v : v) - D[c];
+        const sd_real v = e[c] - D[c];
         for (j = 1; j < n; j++)
             Pc[j - 1] = j < c ? P[j * n + c] : P[c * n + j];
         for (i = 1; i < n; i++) {
-            /* row i from the diagonal on, by walking pointers and a byte
-             * count: few live values across the float calls on the AVR */
-            sd_real *SD_RESTRICT pi = P + i * n + i;
-            const sd_real *SD_RESTRICT pc = Pc + i - 1;
-            const sd_real ki = *pc * inv;
-            unsigned char m = (unsigned char)(n - i);
+            const sd_real ki = Pc[i - 1] * inv;
             D[i] += ki * v;
-            do {
-                *pi -= ki * *pc++;
-                pi++;
-            } while (--m);
+            row_sub(P + i * n + i, Pc + i - 1, ki, (unsigned char)(n - i));
         }
     }
     for (i = 1; i < n; i++)

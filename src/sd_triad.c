@@ -14,35 +14,36 @@ SD_AVR_NOINLINE void cross(const sd_real a[3], const sd_real b[3], sd_real o[3])
  * Balanced:      t1 = (u1+u2)/|.|, t2 = (u2-u1)/|.|, t3 = t1 x t2 (eq. 4)
  * Gravity-first: t1 = u1, t2 = u1 x u2 / |.|, t3 = t1 x t2
  * Degenerate when sin(u1, u2) < min_sin. The balanced triad is built from
- * |v2| v1 +- |v1| v2 (the same directions, two divisions fewer), whose
- * lengths multiply to 2 |v1|^2 |v2|^2 sin: no cross product. */
+ * rho v2 +- v1, rho = |v1| / |v2| (the same directions, from two vectors of
+ * one length: one root and one division for rho instead of two roots for the
+ * lengths, and three multiplications fewer), whose lengths multiply to
+ * 2 |v1|^2 sin: no cross product. */
 static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method m, sd_real min_sin,
                       sd_real T[9])
 {
-    sd_real t1[3], t2[3], t3[3], n1, n2, a, b;
+    sd_real t1[3], t2[3], t3[3], a, b;
     int i;
     for (i = 0; i < 3; i++)
         if (!SD_FINITE(v1[i]) || !SD_FINITE(v2[i]))
             return SD_ERR_NAN;
     a = v1[0] * v1[0] + v1[1] * v1[1] + v1[2] * v1[2];
     b = v2[0] * v2[0] + v2[1] * v2[1] + v2[2] * v2[2];
-    n1 = SD_SQRT(a);
-    n2 = SD_SQRT(b);
-    if (!(n1 > SD_EPS))
+    if (!(a > SD_EPS * SD_EPS)) /* |v1| > SD_EPS */
         return SD_ERR_ZERO_ACC;
-    if (!(n2 > SD_EPS))
+    if (!(b > SD_EPS * SD_EPS))
         return SD_ERR_ZERO_MAG;
     if (m == SD_TRIAD_BALANCED) {
-        const sd_real p = SD_C(2.0) * min_sin * a * b;
+        const sd_real rho = SD_SQRT(a / b), p = SD_C(2.0) * min_sin * a;
         for (i = 0; i < 3; i++) {
-            sd_real x = n2 * v1[i], y = n1 * v2[i];
-            t1[i] = y + x;
-            t2[i] = y - x;
+            sd_real y = rho * v2[i];
+            t1[i] = y + v1[i];
+            t2[i] = y - v1[i];
         }
         a = SD_SQRT(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2]);
         b = SD_SQRT(t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2]);
-        /* lengths, not squares: the test scales as (|v1| |v2|)^2 and holds in
-         * float up to |v1| |v2| ~ 1e19 (squared it overflowed near 1e11) */
+        /* lengths, not squares: the test scales as |v1|^2 and holds in
+         * float up to |v1| ~ 1e19 (the squared length product overflowed
+         * near |v1| |v2| ~ 1e11) */
         if (!(a * b > p))
             return SD_ERR_PARALLEL;
         a = SD_C(1.0) / a;
@@ -52,11 +53,11 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
             t2[i] *= b;
         }
     } else {
-        n1 = SD_C(1.0) / n1;
-        n2 = SD_C(1.0) / n2;
+        a = SD_C(1.0) / SD_SQRT(a);
+        b = SD_C(1.0) / SD_SQRT(b);
         for (i = 0; i < 3; i++) {
-            t1[i] = v1[i] * n1;
-            t3[i] = v2[i] * n2;
+            t1[i] = v1[i] * a;
+            t3[i] = v2[i] * b;
         }
         cross(t1, t3, t2);
         a = t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2]; /* sin^2 */

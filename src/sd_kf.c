@@ -54,9 +54,10 @@ SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_rea
     const sd_real xx = x2 * q[1], yy = y2 * q[2], zz = z2 * q[3];
     const sd_real xy = x2 * q[2], xz = x2 * q[3], yz = y2 * q[3];
     const sd_real wx = w * x2, wy = w * y2, wz = w * z2;
-    const sd_real R[9] = {SD_C(1.0) - yy - zz, xy - wz, xz + wy,
-                          xy + wz, SD_C(1.0) - xx - zz, yz - wx,
-                          xz - wy, yz + wx, SD_C(1.0) - xx - yy};
+    /* its last column only for the bias coupling: the noise below needs two */
+    sd_real R[9] = {SD_C(1.0) - yy - zz, xy - wz, SD_C(0.0),
+                    xy + wz, SD_C(1.0) - xx - zz, SD_C(0.0),
+                    xz - wy, yz + wx, SD_C(0.0)};
     /* the body-frame gyro noise diag(qd) seen in the navigation frame,
      * R diag(qd) R^T = qd_z I + sum over k = x, y of (qd_k - qd_z) r_k r_k^T
      * (r_k the columns of R): one third fewer products than the full sum */
@@ -69,6 +70,9 @@ SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_rea
          * absurd dt the products overflow to inf of one sign, not inf - inf.
          * Pbb is symmetric in full (only its diagonal changes here). */
         sd_real X[9];
+        R[2] = xz + wy;
+        R[5] = yz - wx;
+        R[8] = SD_C(1.0) - xx - yy;
         for (r = 0; r < 3; r++)
             for (s = 0; s < 3; s++) {
                 sd_real *pvb = P + (1 + r) * n + 4 + s;
@@ -148,11 +152,10 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
         const sd_real v = e[c] - D[c];
         for (j = 1; j < n; j++)
             Pc[j - 1] = j < c ? P[j * n + c] : P[c * n + j];
-        for (i = 1; i < n; i++) {
-            const sd_real ki = Pc[i - 1] * inv;
-            D[i] += ki * v;
-            row_sub(P + i * n + i, Pc + i - 1, ki, (unsigned char)(n - i));
-        }
+        /* D += K v, K = Pc / (P_cc + r_c); P -= K Pc^T */
+        row_sub(D + 1, Pc, -(v * inv), (unsigned char)(n - 1));
+        for (i = 1; i < n; i++)
+            row_sub(P + i * n + i, Pc + i - 1, Pc[i - 1] * inv, (unsigned char)(n - i));
     }
     for (i = 1; i < n; i++)
         floor_var(&P[i * n + i]);
@@ -273,7 +276,7 @@ int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const s
         return SD_FLAG_BAD_GYRO;
     /* the bias error turns the attitude by -dt/2 (the paper's -Xi(q)/2) */
     sd_quat_mul(x, d, x);
-    predict_cov_n(n, P, x, SD_C(0.5) * dt, qd);
+    predict_cov_n(n, P, x, n == 7 ? SD_C(0.5) * dt : SD_C(0.0), qd);
     if (alone) { /* no update follows: renormalise here, and bound P */
         mirror(n, P);
         sd_quat_normalize(x);

@@ -95,35 +95,35 @@ void sd_dcm_to_quat_raw(const sd_real R[9], sd_real q[4])
     /* Shepperd: pivot on the largest of w, x, y, z so we never divide by a
      * small number (the paper's eq. 2 divides by q4 and fails near 180 deg). */
     sd_real tr = R[0] + R[4] + R[8];
-    sd_real s, k;
+    sd_real h, k;
     if (tr >= R[0] && tr >= R[4] && tr >= R[8]) {
-        s = SD_SQRT(SD_C(1.0) + tr) * SD_C(2.0); /* 4w */
-        k = SD_C(1.0) / s;
-        q[0] = SD_C(0.25) * s;
+        h = SD_SQRT(SD_C(1.0) + tr); /* 2w */
+        k = SD_C(0.5) / h;
+        q[0] = SD_C(0.5) * h;
         q[1] = (R[7] - R[5]) * k;
         q[2] = (R[2] - R[6]) * k;
         q[3] = (R[3] - R[1]) * k;
     } else if (R[0] >= R[4] && R[0] >= R[8]) {
-        s = SD_SQRT(SD_C(1.0) + R[0] - R[4] - R[8]) * SD_C(2.0); /* 4x */
-        k = SD_C(1.0) / s;
+        h = SD_SQRT(SD_C(1.0) + R[0] - R[4] - R[8]); /* 2x */
+        k = SD_C(0.5) / h;
         q[0] = (R[7] - R[5]) * k;
-        q[1] = SD_C(0.25) * s;
+        q[1] = SD_C(0.5) * h;
         q[2] = (R[1] + R[3]) * k;
         q[3] = (R[2] + R[6]) * k;
     } else if (R[4] >= R[8]) {
-        s = SD_SQRT(SD_C(1.0) + R[4] - R[0] - R[8]) * SD_C(2.0); /* 4y */
-        k = SD_C(1.0) / s;
+        h = SD_SQRT(SD_C(1.0) + R[4] - R[0] - R[8]); /* 2y */
+        k = SD_C(0.5) / h;
         q[0] = (R[2] - R[6]) * k;
         q[1] = (R[1] + R[3]) * k;
-        q[2] = SD_C(0.25) * s;
+        q[2] = SD_C(0.5) * h;
         q[3] = (R[5] + R[7]) * k;
     } else {
-        s = SD_SQRT(SD_C(1.0) + R[8] - R[0] - R[4]) * SD_C(2.0); /* 4z */
-        k = SD_C(1.0) / s;
+        h = SD_SQRT(SD_C(1.0) + R[8] - R[0] - R[4]); /* 2z */
+        k = SD_C(0.5) / h;
         q[0] = (R[3] - R[1]) * k;
         q[1] = (R[2] + R[6]) * k;
         q[2] = (R[5] + R[7]) * k;
-        q[3] = SD_C(0.25) * s;
+        q[3] = SD_C(0.5) * h;
     }
     sd_quat_positive(q);
 }

@@ -21,7 +21,7 @@ SD_AVR_NOINLINE void cross(const sd_real a[3], const sd_real b[3], sd_real o[3])
 static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method m, sd_real min_sin,
                       sd_real T[9])
 {
-    sd_real t1[3], t2[3], t3[3], a, b;
+    sd_real t1[3], t2[3], t3[3], a, b, n;
     int i;
     for (i = 0; i < 3; i++)
         if (!SD_FINITE(v1[i]) || !SD_FINITE(v2[i]))
@@ -44,13 +44,15 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
         /* lengths, not squares: the test scales as |v1|^2 and holds in
          * float up to |v1| ~ 1e19 (the squared length product overflowed
          * near |v1| |v2| ~ 1e11) */
-        if (!(a * b > p))
+        n = a * b;
+        if (!(n > p))
             return SD_ERR_PARALLEL;
-        a = SD_C(1.0) / a;
-        b = SD_C(1.0) / b;
+        n = SD_C(1.0) / n; /* 1 / |t1| = |t2| / (|t1| |t2|): one division for both */
+        a *= n;
+        b *= n;
         for (i = 0; i < 3; i++) {
-            t1[i] *= a;
-            t2[i] *= b;
+            t1[i] *= b;
+            t2[i] *= a;
         }
     } else {
         a = SD_C(1.0) / SD_SQRT(a);

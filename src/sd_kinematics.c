@@ -4,8 +4,9 @@
 /* cos(a) and sin(a)/(2a) for a = |th| / 2, th = w dt the rotation vector of
  * the step. Below a = 0.05 (every sample of a normal IMU) the Taylor series
  * is exact to round-off (to a^8 in double, a^4 in float: the next terms are
- * below 1e-19 and 1e-10) and needs no libm call or division; it also avoids
- * dividing by |th| ~ 0. */
+ * below 1e-19 and 1e-10; in float a^2 suffices below a = 0.016, 1.3 rad/s at
+ * 40 Hz) and needs no libm call or division; it also avoids dividing by
+ * |th| ~ 0. */
 static void half_angle(const sd_real th[3], sd_real *c, sd_real *k)
 {
     /* the series needs only t2 = |th|^2 = 4 a^2: no square root on the hot path */
@@ -17,8 +18,13 @@ static void half_angle(const sd_real th[3], sd_real *c, sd_real *k)
         *k = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0 -
                                                                  t2 * (1.0 / 185794560.0))));
 #else
-        *c = 1.0f - t2 * (1.0f / 8.0f - t2 * (1.0f / 384.0f));
-        *k = 0.5f - t2 * (1.0f / 48.0f - t2 * (1.0f / 3840.0f));
+        if (t2 < 1e-3f) { /* a < 0.016: the a^4 terms are below 3e-9 */
+            *c = 1.0f - t2 * (1.0f / 8.0f);
+            *k = 0.5f - t2 * (1.0f / 48.0f);
+        } else {
+            *c = 1.0f - t2 * (1.0f / 8.0f - t2 * (1.0f / 384.0f));
+            *k = 0.5f - t2 * (1.0f / 48.0f - t2 * (1.0f / 3840.0f));
+        }
 #endif
     } else {
         sd_real a = SD_C(0.5) * SD_SQRT(t2);

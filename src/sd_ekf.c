@@ -40,9 +40,10 @@ void sd_ekf_reset(sd_ekf *f, const sd_real q0[4])
     f->initialized = 1;
 }
 
-/* eq. 7 exactly and eq. 8 in the estimate's frame: that frame turns with q,
- * so P turns by -w dt, and the gyro noise G Q G^T is diagonal there
- * (G = Xi(q)/2 maps the rates onto the body axes); sd_kf_predict */
+/* eq. 7 exactly and eq. 8 in the navigation frame: a rotation of the
+ * estimate leaves P alone, and the gyro noise G Q G^T (G = Xi(q)/2 maps the
+ * rates onto the body axes) is the body-frame diagonal seen through R(q);
+ * sd_kf_predict */
 void sd_ekf_predict(sd_ekf *f, const sd_real gyr[3], sd_real dt)
 {
     (void)sd_kf_predict(4, f->q, f->P, f->qw, gyr, dt, 1);

@@ -14,13 +14,13 @@ extern "C" {
 typedef struct {
     sd_real gyr_noise[3]; /* gyro white-noise density N per axis, rad/s/sqrt(Hz) */
     sd_real meas_var[4];  /* R diagonal: variance of the TRIAD quaternion's components
-                             (scalar, x, y, z of q^* (x) z: body frame, sd_kf.h) */
+                             (scalar, x, y, z of z (x) q^*: navigation frame, sd_kf.h) */
     sd_real p0;           /* initial variance of each quaternion component */
 } sd_ekf_params;
 
 typedef struct {
     sd_real q[4];  /* body -> navigation */
-    sd_real P[16]; /* 4x4 row-major, symmetric, in the estimate's frame (sd_kf.h;
+    sd_real P[16]; /* 4x4 row-major, symmetric, in the navigation frame (sd_kf.h;
                       sd_kf_paper_cov gives the paper's) */
     sd_real qw[3]; /* N^2 / 4: quaternion variance per second from gyro noise */
     sd_ekf_params par;

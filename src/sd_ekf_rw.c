@@ -55,10 +55,10 @@ void sd_ekf_rw_reset(sd_ekf_rw *f, const sd_real q0[4])
 }
 
 /* x = [q, b]: dq/dt = 1/2 q (x) [0, w - b], db/dt = noise. eq. 7 exactly for
- * the rate held over the step; eq. 8 in the estimate's frame, where the
- * paper's F = [[Omega(w - b)/2, -Xi(q)/2], [0, 0]] becomes a turn of the
- * attitude block by -(w - b) dt and a coupling -dt/2 I to the bias error, and
- * the 6x6 process noise is diagonal; sd_kf_predict */
+ * the rate held over the step; eq. 8 in the navigation frame, where the
+ * paper's F = [[Omega(w - b)/2, -Xi(q)/2], [0, 0]] leaves the attitude block
+ * in place and couples the bias error by -dt/2 R(q), and the body-frame gyro
+ * noise is rotated by R(q); sd_kf_predict */
 void sd_ekf_rw_predict(sd_ekf_rw *f, const sd_real gyr[3], sd_real dt)
 {
     (void)sd_kf_predict(N7, f->x, f->P, f->qd, gyr, dt, 1);

@@ -21,7 +21,7 @@ typedef struct {
 
 typedef struct {
     sd_real x[7];  /* q (4, body -> navigation), gyro bias b (3, rad/s) */
-    sd_real P[49]; /* 7x7 row-major, symmetric, in the estimate's frame (sd_kf.h) */
+    sd_real P[49]; /* 7x7 row-major, symmetric, in the navigation frame (sd_kf.h) */
     sd_real qd[6]; /* N^2 / 4 and K^2: variance per second of the error states */
     sd_ekf_rw_params par;
     int meas_ok; /* meas_var usable (checked at init; else updates are rejected) */

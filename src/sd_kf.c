@@ -235,7 +235,7 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt)
  * of a positive matrix is positive), so the measurements after an outage
  * bring the attitude back without kicking the bias; with every axis at the
  * ceiling, sd_kf_step restarts the attitude from the measurement (one
- * correction q (x) [1, D] turns at most 90 degrees). */
+ * correction [1, D] (x) q turns at most 90 degrees). */
 static void cap_cov(int n, sd_real *P)
 {
     sd_real s[3];
@@ -274,7 +274,8 @@ int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const s
     sd_kin_delta(th, d);
     if (!SD_FINITE(d[0])) /* |w dt| overflowed: finite but absurd input */
         return SD_FLAG_BAD_GYRO;
-    /* the bias error turns the attitude by -dt/2 (the paper's -Xi(q)/2) */
+    /* q first: the noise and the bias coupling are rotated by the new R(q);
+     * the bias error turns the attitude by -dt/2 R (the paper's -Xi(q)/2) */
     sd_quat_mul(x, d, x);
     predict_cov_n(n, P, x, n == 7 ? SD_C(0.5) * dt : SD_C(0.0), qd);
     if (alone) { /* no update follows: renormalise here, and bound P */

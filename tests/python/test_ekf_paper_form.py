@@ -1,4 +1,4 @@
-"""The C EKFs keep their covariance in the estimate's own frame (sd_kf.h,
+"""The C EKFs keep their covariance in the navigation frame (sd_kf.h,
 docs/filters.md). This pins that they are the paper's filters: a textbook
 implementation of section 3 in numpy (covariance of the quaternion's own
 components, exact transition matrix, joint 4x4 / 7x7 update with an explicit

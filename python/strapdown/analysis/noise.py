@@ -317,7 +317,7 @@ def filter_params(noise: dict, rate: float, acc_ref=None, mag_ref=None, frame: s
     TRIAD (strapdown._core64.triad) of accelerometer and magnetometer white
     noise at `rate` (per-sample std N sqrt(rate)), averaged over uniformly
     random attitudes (equal on the four components, so the same R in the
-    EKFs' own frame, docs/filters.md). acc_ref (m/s^2) defaults to gravity in `frame`, mag_ref
+    EKFs' navigation-frame error basis, docs/filters.md). acc_ref (m/s^2) defaults to gravity in `frame`, mag_ref
     (uT, navigation frame) to a mid-latitude field [20, 0, 45] NED. A sensor
     (or axis) without an identified N contributes no measurement noise.
     """

@@ -30,6 +30,12 @@ endif()
 file(GLOB SD_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/*.c)
 file(GLOB SD_BIND_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/python/bind/*.cpp)
 
+# The quaternion helpers are called on quaternions the caller has just written
+# one component at a time; vectorised (one 32-byte load per operand) each such
+# load waits for the scalar stores (failed store forwarding, on the EKFs'
+# critical path): scalar they run ~20% faster in the filters.
+set_source_files_properties(${CMAKE_SOURCE_DIR}/src/sd_quat.c PROPERTIES COMPILE_OPTIONS
+  "$<$<C_COMPILER_ID:GNU>:-fno-tree-slp-vectorize>")
 foreach(prec 32 64)
   add_library(sdcore${prec} STATIC ${SD_CORE_SOURCES})
   set_target_properties(sdcore${prec} PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -131,7 +131,10 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
     int c, i, j;
     /* the measured error quaternion z (x) q^*, with z put on the
      * prediction's hemisphere (its scalar part is z . q) */
-    sd_quat_conj(x, e);
+    e[0] = x[0];
+    e[1] = -x[1];
+    e[2] = -x[2];
+    e[3] = -x[3];
     sd_quat_mul(z, e, e);
     if (e[0] < SD_C(0.0))
         for (j = 1; j < 4; j++)
@@ -265,7 +268,7 @@ static void cap_cov(int n, sd_real *P)
 int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
                   sd_real dt, int alone)
 {
-    sd_real th[3], qd[SD_KF_MAX_N - 1], d[4];
+    sd_real th[3], qd[SD_KF_MAX_N - 1] = {SD_C(0.0)}, d[4];
     int i;
     for (i = 0; i < 3; i++)
         th[i] = (n == 7 ? gyr[i] - x[4 + i] : gyr[i]) * dt;
@@ -274,10 +277,11 @@ int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const s
     sd_kin_delta(th, d);
     if (!SD_FINITE(d[0])) /* |w dt| overflowed: finite but absurd input */
         return SD_FLAG_BAD_GYRO;
-    /* q first: the noise and the bias coupling are rotated by the new R(q);
-     * the bias error turns the attitude by -dt/2 R (the paper's -Xi(q)/2) */
-    sd_quat_mul(x, d, x);
+    /* the noise and the bias coupling through R of the prior q, as the
+     * paper's G = Xi(q)/2 (and off the critical path of q (x) d); the bias
+     * error turns the attitude by -dt/2 R (the paper's -Xi(q)/2) */
     predict_cov_n(n, P, x, n == 7 ? SD_C(0.5) * dt : SD_C(0.0), qd);
+    sd_quat_mul(x, d, x);
     if (alone) { /* no update follows: renormalise here, and bound P */
         mirror(n, P);
         sd_quat_normalize(x);

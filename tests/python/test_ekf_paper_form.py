@@ -87,10 +87,11 @@ def fast_spin(rate=40.0, duration=30.0, spin=12.0, seed=5):
 
 CASES = [("paper", "ekf", None, None), ("paper", "ekf_rw", None, None),
          ("paper", "ekf_rw", [0.02, -0.03, 0.01], None),
-         # far from isotropic gyro noise: the turning of P matters (with the
-         # turn's sign flipped the difference is 0.10-0.13 deg)
+         # far from isotropic gyro noise: the body-frame noise must be rotated
+         # into the navigation frame (left unrotated: 0.38 deg)
          ("random", "ekf", None, [1e-4, 3e-2, 3e-3]), ("random", "ekf_rw", None, [1e-4, 3e-2, 3e-3]),
-         # 12 rad/s: a first-order turn (A = I - [th x]) was 0.4 deg off here
+         # 12 rad/s: the earlier body-frame form's first-order turn of P
+         # (A = I - [th x]) was 0.4 deg off here
          ("spin", "ekf", None, None), ("spin", "ekf_rw", None, None)]
 
 

@@ -1,6 +1,14 @@
 #include "sd_triad.h"
 #include "sd_quat.h"
 
+/* Smallest |v1|^2 / |v2|^2 (and, as it overflows past ~3e38 in float, about
+ * its inverse) the balanced triad accepts: the ratio and rho stay normal */
+#ifdef SD_DOUBLE
+#define SD_TRIAD_RATIO_MIN 1e-300
+#else
+#define SD_TRIAD_RATIO_MIN 1e-36f
+#endif
+
 /* not inlined: two calls, and flash is short on the Uno */
 SD_AVR_NOINLINE void cross(const sd_real a[3], const sd_real b[3], sd_real o[3])
 {
@@ -33,7 +41,12 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
     if (!(b > SD_EPS * SD_EPS))
         return SD_ERR_ZERO_MAG;
     if (m == SD_TRIAD_BALANCED) {
-        const sd_real rho = SD_SQRT(a / b), p = SD_C(2.0) * min_sin * a;
+        /* |v1|^2 / |v2|^2 must stay a normal number (float: lengths within
+         * ~1e18 of each other): else rho and the length test lose their
+         * precision, or rho overflows, and the pair is refused */
+        const sd_real r2 = a / b, rho = SD_SQRT(r2), p = SD_C(2.0) * min_sin * a;
+        if (!(r2 > SD_TRIAD_RATIO_MIN) || !SD_FINITE(r2))
+            return SD_ERR_PARALLEL;
         for (i = 0; i < 3; i++) {
             sd_real y = rho * v2[i];
             t1[i] = y + v1[i];
@@ -43,7 +56,7 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
         b = SD_SQRT(t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2]);
         /* lengths, not squares: the test scales as |v1|^2 and holds in
          * float up to |v1| ~ 1e19 (the squared length product overflowed
-         * near |v1| |v2| ~ 1e11) */
+         * near |v1| |v2| ~ 1e11); the ratio test above bounds |v2| */
         n = a * b;
         if (!(n > p))
             return SD_ERR_PARALLEL;

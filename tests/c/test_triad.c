@@ -269,6 +269,40 @@ static void test_scales(sd_triad_method m)
             }
 }
 
+/* Lengths far apart either way: exact up to a ratio of ~1e17, and beyond
+ * ~1e19 (the ratio of squares overflows float) a clear error, never a NaN or
+ * a wrong attitude with SD_OK. The balanced triad once took v1 as the longer:
+ * |mag| 1e20 times |acc| returned a 63-degree error as a success. */
+static void test_length_ratio(sd_triad_method m)
+{
+    const double acc_len[5] = {1e17, 1e-5, 1e18, 1e-6, 1.0};
+    const double mag_len[5] = {1.0, 1e12, 1e-2, 1e16, 1e19};
+    const int far[5] = {0, 0, 1, 1, 1}; /* ratios 1e17, 1e17, 1e20, 1e22, 1e19 */
+    sd_real acc_ref[3], mag_ref[3] = {SD_C(19.5), SD_C(-1.2), SD_C(45.0)};
+    double ar[3], mr[3] = {19.5, -1.2, 45.0};
+    sd_triad_ref ref;
+    int c, k, i;
+    sd_frame_acc_ref(SD_FRAME_NED, acc_ref);
+    for (i = 0; i < 3; i++)
+        ar[i] = acc_ref[i];
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, acc_ref, mag_ref, m), SD_OK);
+    for (c = 0; c < 5; c++)
+        for (k = 0; k < 50; k++) {
+            sd_real q[4], acc[3], mag[3], est[4] = {0, 0, 0, 0};
+            int st;
+            rand_quat(q);
+            to_body(q, ar, acc_len[c], acc);
+            to_body(q, mr, mag_len[c] / 49.0, mag);
+            st = sd_triad(&ref, acc, mag, est);
+            if (st == SD_OK) {
+                CHECK(check_quat_finite(est) && check_quat_angle(q, est) <= TOL(1e-9, 1e-5));
+            } else {
+                CHECK(far[c] && sizeof(sd_real) == 4); /* double holds every ratio here */
+                CHECK(est[0] == 0 && est[1] == 0 && est[2] == 0 && est[3] == 0);
+            }
+        }
+}
+
 int main(void)
 {
     test_exact(SD_TRIAD_BALANCED, SD_FRAME_NED);
@@ -282,5 +316,7 @@ int main(void)
     test_batch();
     test_scales(SD_TRIAD_BALANCED);
     test_scales(SD_TRIAD_GRAVITY_FIRST);
+    test_length_ratio(SD_TRIAD_BALANCED);
+    test_length_ratio(SD_TRIAD_GRAVITY_FIRST);
     return check_done("test_triad");
 }

@@ -40,16 +40,19 @@ int sd_quat_normalize(sd_real q[4])
 {
     /* Near unit norm (every call after a rotation or an update) the series
      * 1/sqrt(1 + e) = 1 - e/2 + 3e^2/8 leaves |q|^2 - 1 ~ 0.6 e^3, below
-     * round-off for |e| under the threshold, without sqrt or division; farther
-     * off, the full normalisation. */
+     * round-off for |e| under the threshold, without sqrt or division (its
+     * first term alone leaves 0.75 e^2, below round-off under fast1: the
+     * usual case after an update); farther off, the full normalisation. */
 #ifdef SD_DOUBLE
-    const sd_real fast = 4e-6;
+    const sd_real fast = 4e-6, fast1 = 1e-8;
 #else
-    const sd_real fast = 2e-3f;
+    const sd_real fast = 2e-3f, fast1 = 1e-4f;
 #endif
     sd_real s = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
-    sd_real e = s - SD_C(1.0), n;
-    if (SD_FABS(e) < fast) {
+    sd_real e = s - SD_C(1.0), a = SD_FABS(e), n;
+    if (a < fast1) {
+        n = SD_C(1.0) - SD_C(0.5) * e;
+    } else if (a < fast) {
         n = SD_C(1.0) - e * (SD_C(0.5) - SD_C(0.375) * e);
     } else {
         n = SD_SQRT(s);

@@ -6,10 +6,16 @@
 /* Variance floor: keeps P positive when float32 round-off eats a diagonal. */
 #define SD_KF_VAR_FLOOR SD_C(1e-12)
 /* Variance ceiling of the error quaternion's vector part: |e_v| <= 1, so 1
- * means "attitude unknown". Only reachable without measurements, when the
- * process noise and, in ekf_rw, the bias uncertainty (T^2/4 P_bb over a gap
- * of T seconds) would grow P past anything meaningful. */
+ * means "attitude unknown". Only reachable without measurements (or about an
+ * axis whose r is inf), when the process noise and, in ekf_rw, the bias
+ * uncertainty (T^2/4 P_bb over a gap of T seconds) would grow P past
+ * anything meaningful. */
 #define SD_KF_VAR_MAX SD_C(1.0)
+/* Variance ceiling of a bias state, (rad/s)^2: a gyro "bias" whose standard
+ * deviation passes 1 rad/s (57 deg/s) is unknown; only reached after an
+ * absurd dt, whose bias uncertainty would otherwise keep the attitude
+ * unknown for good through the coupling. */
+#define SD_KF_BIAS_VAR_MAX SD_C(1.0)
 
 /* On hosts the bodies are inlined with n fixed (4, 7) so loops unroll; on
  * the AVR one copy serves both sizes. Index 0 (radial) is never coupled to
@@ -48,7 +54,7 @@ static void mirror(const int n, sd_real *P)
 SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_real q[4],
                                const sd_real c, const sd_real *SD_RESTRICT qd)
 {
-    /* R = R(q) of the new estimate (row-major, v_nav = R v_body): the body
+    /* R = R(q) of the prior estimate (row-major, v_nav = R v_body): the body
      * axes in the navigation frame, where the attitude error lives */
     const sd_real w = q[0], x2 = SD_C(2.0) * q[1], y2 = SD_C(2.0) * q[2], z2 = SD_C(2.0) * q[3];
     const sd_real xx = x2 * q[1], yy = y2 * q[2], zz = z2 * q[3];
@@ -66,8 +72,9 @@ SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_rea
     if (n == 7) {
         /* a bias error (body frame) turns the attitude by -dt/2 R b:
          * F = [I -c R; 0 I] on (vector, bias). With Pvb' = Pvb - c R Pbb,
-         * Pvv' = Pvv - c (R Pvb^T + Pvb' R^T). c multiplies last: with an
-         * absurd dt the products overflow to inf of one sign, not inf - inf.
+         * Pvv' = Pvv - c (R Pvb^T + Pvb' R^T). c multiplies last, so that
+         * an absurd dt mostly overflows to infinities of one sign; cap_cov
+         * resets any variance that is not a number.
          * Pbb is symmetric in full (only its diagonal changes here). */
         sd_real X[9];
         R[2] = xz + wy;
@@ -230,38 +237,27 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt)
     return 0;
 }
 
-/* Attitude unknown about an axis (its variance past the ceiling): that row
- * and column are scaled so the variance sits at the ceiling (a congruence
- * with a diagonal matrix: symmetric, positive, correlations kept), or, for a
- * variance that is not finite (dt ~ 1e30), replaced by the ceiling alone. The
- * attitude's correlation with the bias is then dropped (a block-diagonal part
- * of a positive matrix is positive), so the measurements after an outage
- * bring the attitude back without kicking the bias; with every axis at the
- * ceiling, sd_kf_step restarts the attitude from the measurement (one
- * correction [1, D] (x) q turns at most 90 degrees). */
+/* Bounds on the variances after a prediction: an attitude variance past
+ * SD_KF_VAR_MAX ("unknown about that axis"), a bias variance past
+ * SD_KF_BIAS_VAR_MAX, or one that is not a number (an absurd dt), is set to
+ * its bound and its row and column are zeroed (upper triangle). What is
+ * left is a principal submatrix of a positive matrix, so P stays positive,
+ * and the update that follows never meets a variance so large that its
+ * round-off eats the result. Normally one comparison per variance. With every
+ * attitude axis at the bound, sd_kf_step restarts the attitude from the
+ * measurement (one correction [1, D] (x) q turns at most 90 degrees). */
 static void cap_cov(int n, sd_real *P)
 {
-    sd_real s[3];
-    int i, j, capped = 0;
-    for (i = 0; i < 3; i++) {
-        const sd_real v = P[(1 + i) * n + 1 + i];
-        s[i] = SD_C(1.0);
-        if (!(v <= SD_KF_VAR_MAX)) {
-            s[i] = SD_FINITE(v) ? SD_SQRT(SD_KF_VAR_MAX / v) : SD_C(0.0);
-            capped = 1;
+    int i, j;
+    for (i = 1; i < n; i++) {
+        const sd_real max = i < 4 ? SD_KF_VAR_MAX : SD_KF_BIAS_VAR_MAX;
+        if (!(P[i * n + i] <= max)) {
+            P[i * n + i] = max;
+            for (j = 1; j < i; j++)
+                P[j * n + i] = SD_C(0.0);
+            for (j = i + 1; j < n; j++)
+                P[i * n + j] = SD_C(0.0);
         }
-    }
-    if (!capped)
-        return;
-    for (i = 1; i < 4; i++) {
-        for (j = 1; j < 4; j++) { /* an unknown axis's row is 0 (not inf * 0) */
-            const sd_real k = s[i - 1] * s[j - 1];
-            P[i * n + j] = k == SD_C(0.0) ? SD_C(0.0) : P[i * n + j] * k;
-        }
-        if (s[i - 1] == SD_C(0.0))
-            P[i * n + i] = SD_KF_VAR_MAX;
-        for (j = 4; j < n; j++)
-            P[i * n + j] = P[j * n + i] = SD_C(0.0);
     }
 }
 
@@ -282,10 +278,10 @@ int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const s
      * error turns the attitude by -dt/2 R (the paper's -Xi(q)/2) */
     predict_cov_n(n, P, x, n == 7 ? SD_C(0.5) * dt : SD_C(0.0), qd);
     sd_quat_mul(x, d, x);
-    if (alone) { /* no update follows: renormalise here, and bound P */
+    cap_cov(n, P);
+    if (alone) { /* no update follows (it would mirror and renormalise) */
         mirror(n, P);
         sd_quat_normalize(x);
-        cap_cov(n, P);
     }
     return 0;
 }
@@ -302,10 +298,12 @@ int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_r
         flags |= SD_FLAG_REJECTED;
     } else {
         /* attitude unknown about every axis (after a long outage, see
-         * cap_cov; half the ceiling, clear of its round-off): start again
-         * from the measurement, bias and P kept */
+         * cap_cov; half the ceiling, clear of its round-off) and measured
+         * about every axis (r finite): start again from the measurement,
+         * bias and P kept */
         const sd_real unknown = SD_C(0.5) * SD_KF_VAR_MAX;
-        if (P[n + 1] >= unknown && P[2 * n + 2] >= unknown && P[3 * n + 3] >= unknown) {
+        if (P[n + 1] >= unknown && P[2 * n + 2] >= unknown && P[3 * n + 3] >= unknown &&
+            SD_FINITE(r[1]) && SD_FINITE(r[2]) && SD_FINITE(r[3])) {
             int i;
             for (i = 0; i < 4; i++)
                 x[i] = z[i];

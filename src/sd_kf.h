@@ -24,8 +24,9 @@ extern "C" {
 
 /* Covariance prediction over one step, n = 4 (quaternion) or 7 (+ bias), P
  * n x n row-major: P <- F P F^T + diag(0, R diag(qd_v) R^T, diag(qd_b)),
- * F = [1 0 0; 0 I -c R; 0 0 I], R = R(q) for q the predicted estimate (the
- * body axes in the navigation frame): the attitude block is not turned (the
+ * F = [1 0 0; 0 I -c R; 0 0 I], R = R(q) for q the estimate before the step
+ * (the paper's G(q_k); the body axes in the navigation frame): the attitude
+ * block is not turned (the
  * error lives in the navigation frame), the body-frame gyro noise qd_v is
  * rotated into it, and a bias error turns the attitude by -c R (c = dt / 2;
  * ignored when n = 4). qd: n - 1 variance increments (the vector part's per
@@ -56,16 +57,21 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt);
 /* One prediction of the quaternion EKFs (n = 4, or 7 with the bias in
  * x[4..6]): eq. 7 exactly, q <- q (x) exp([0, th / 2]), th = (w - b) dt, and
  * eq. 8 in the navigation frame (sd_kf_predict_cov), the process noise being
- * qd_rate (n - 1 variances per second) times dt. alone: no update follows,
- * so q is renormalised here and the attitude variances are capped at 1 (|e_v|
- * <= 1: a long outage must not grow P past meaning or overflow it). Returns
- * 0, or SD_FLAG_BAD_GYRO (nothing changed) when |w dt| overflows. */
+ * qd_rate (n - 1 variances per second) times dt. The variances are then
+ * bounded (attitude 1: |e_v| <= 1; bias 1 (rad/s)^2): one past its bound,
+ * or not a number, is set to it and its row and column zeroed, so a long
+ * outage, an ignored axis (r = inf) or an absurd dt can neither grow P past
+ * meaning nor overflow it. alone: no update follows, so q is renormalised
+ * and P mirrored here. Returns 0, or SD_FLAG_BAD_GYRO (nothing changed) when
+ * |w dt| overflows. */
 int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
                   sd_real dt, int alone);
 
 /* The part of a sample both EKFs share once initialised: predict (unless
  * the gyro sample or dt is unusable), then update with z (NULL: no
- * measurement) when r is not NULL (NULL: rejected). Returns SD_FLAG_* bits. */
+ * measurement) when r is not NULL (NULL: rejected); with every attitude
+ * variance at its bound and r[1..3] finite, the attitude first restarts from
+ * z. Returns SD_FLAG_* bits. */
 int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real *r,
                const sd_real *z, const sd_real gyr[3], sd_real dt);
 

@@ -437,6 +437,113 @@ static void test_long_spin_without_mag(int augmented)
     }
 }
 
+/* r = inf: that component of the measurement is ignored. In the navigation
+ * frame an infinite r_z ignores heading (a magnetometer that cannot be
+ * trusted), and infinite r_x..r_z ignore the attitude. With the field turned
+ * 90 degrees about the vertical after the start (TRIAD then reports pure
+ * heading), the ignored axes must not move: no pull, and no restart from
+ * the measurement once their variances reach the ceiling; P stays bounded,
+ * finite and positive. */
+static void test_ignored_axes(int augmented)
+{
+    const sd_real inf = SD_C(1.0) / (volatile sd_real)0, rr = SD_PAPER_MEAS_VAR;
+    const sd_real r_sets[2][4] = {{rr, rr, rr, inf}, {rr, inf, inf, inf}};
+    const double M_TURNED[3] = {1.2, 19.5, 45.0}; /* M_NED turned 90 deg about down */
+    const sd_real dt = SD_C(0.025);
+    const long N = 40L * 600;
+    int set;
+    for (set = 0; set < 2; set++) {
+        filters b;
+        sd_ekf_params pe;
+        sd_ekf_rw_params pr;
+        truth s = {{1, 0, 0, 0}, 0};
+        const sd_real *P, *x;
+        const int n = filters_n(augmented);
+        double worst = 0;
+        long k, bad = 0;
+        int i;
+        filters_init(&b);
+        sd_ekf_default_params(&pe);
+        sd_ekf_rw_default_params(&pr);
+        for (i = 0; i < 4; i++)
+            pe.meas_var[i] = pr.meas_var[i] = r_sets[set][i];
+        /* a gyro trusted little, so the ignored axes reach the ceiling in
+         * under a minute (with the paper's noise it would take years) */
+        for (i = 0; i < 3; i++)
+            pe.gyr_noise[i] = pr.gyr_noise[i] = SD_C(0.3);
+        sd_ekf_init(&b.f, &pe);
+        sd_ekf_rw_init(&b.g, &pr);
+        P = filters_P(&b, augmented), x = filters_x(&b, augmented);
+        for (k = 0; k < N; k++) {
+            double w[3];
+            sd_real gyr[3], acc[3], mag[3];
+            truth_step(&s, (double)dt, w, truth_rate);
+            sensors(&s, w, ZERO3, gyr, acc, mag);
+            if (k > 0)
+                truth_body_vec(s.q, M_TURNED, 0.5, mag);
+            filters_step(&b, augmented, gyr, acc, mag, dt);
+            for (i = 0; i < n * n; i++)
+                if (!isfinite((double)P[i]))
+                    break;
+            if (i < n * n || !cholesky_ok(P, n) || !exactly_symmetric(P, n) || P[n + 1] > 1 ||
+                P[2 * n + 2] > 1 || P[3 * n + 3] > 1)
+                bad++;
+            if (err_to_truth(x, &s) > worst)
+                worst = err_to_truth(x, &s);
+        }
+        CHECK_EQ_INT(bad, 0);
+        /* the gyro alone for 10 min (0.003 rad/s noise per sample): a few
+         * degrees at most; a pull or a restart toward the turned field: 90 */
+        if (!(worst < 0.2))
+            fprintf(stderr, "  %s, r set %d: worst error %.3g rad\n", augmented ? "ekf_rw" : "ekf",
+                    set, worst);
+        CHECK(worst < 0.2);
+    }
+}
+
+/* A gap of absurd length (a logger paused for days, a corrupted time stamp)
+ * followed by a measurement: the variances are bounded before the update,
+ * so it neither loses P to round-off nor turns it NaN, and the filter is
+ * back on the truth once normal samples come. */
+static void test_absurd_gap_then_measurement(int augmented)
+{
+    const sd_real dts[3] = {SD_C(1e5), SD_C(1e6), TOL(1e25, 1e30)};
+    const sd_real dt = SD_C(0.025);
+    int g;
+    for (g = 0; g < 3; g++) {
+        filters b;
+        truth s = {{1, 0, 0, 0}, 0};
+        const sd_real *P, *x;
+        const int n = filters_n(augmented);
+        long k, bad = 0;
+        int i, fin;
+        filters_init(&b);
+        P = filters_P(&b, augmented), x = filters_x(&b, augmented);
+        for (k = 0; k < 40L * 30; k++) {
+            double w[3];
+            sd_real gyr[3], acc[3], mag[3];
+            truth_step(&s, (double)dt, w, truth_rate);
+            sensors(&s, w, ZERO3, gyr, acc, mag);
+            filters_step(&b, augmented, gyr, acc, mag, k == 200 ? dts[g] : dt);
+            fin = 1;
+            for (i = 0; i < n * n; i++)
+                fin &= isfinite((double)P[i]);
+            for (i = 0; i < n; i++)
+                fin &= isfinite((double)x[i]);
+            if (!fin || !cholesky_ok(P, n))
+                bad++;
+        }
+        CHECK_EQ_INT(bad, 0);
+        {
+            const double e = err_to_truth(x, &s);
+            if (!(e < 0.05))
+                fprintf(stderr, "  %s after a gap of %g s: error %.3g rad\n",
+                        augmented ? "ekf_rw" : "ekf", (double)dts[g], e);
+            CHECK(e < 0.05);
+        }
+    }
+}
+
 int main(void)
 {
     test_covariance_long(0);
@@ -447,5 +554,9 @@ int main(void)
     test_bias_convergence();
     test_long_spin_without_mag(0);
     test_long_spin_without_mag(1);
+    test_ignored_axes(0);
+    test_ignored_axes(1);
+    test_absurd_gap_then_measurement(0);
+    test_absurd_gap_then_measurement(1);
     return check_done("test_ekf");
 }

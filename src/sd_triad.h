@@ -35,9 +35,12 @@ void sd_frame_acc_ref(sd_frame frame, sd_real out[3]);
 int sd_triad_ref_init(sd_triad_ref *ref, const sd_real acc_ref[3], const sd_real mag_ref[3],
                       sd_triad_method method);
 
-/* q: body -> navigation attitude, w >= 0, unit to round-off (a few ulps: not
- * renormalised). Returns SD_OK, or an error code when the measurement is
- * unusable; q is then left untouched (never NaN). */
+/* q: body -> navigation attitude, w >= 0, unit to round-off, not
+ * renormalised: a few ulps, but near the degeneracy threshold (observations
+ * within a few tenths of a degree of parallel) the float triad's axes are
+ * orthogonal only to ~eps / sin, and |q| - 1 reaches ~3e-5. Returns SD_OK,
+ * or an error code when the measurement is unusable; q is then left
+ * untouched (never NaN). */
 int sd_triad(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3], sd_real q[4]);
 
 /* The same with the rotation matrix (body -> navigation). */

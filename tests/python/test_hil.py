@@ -48,6 +48,17 @@ def built():
     return True
 
 
+def board_uart(tmp_path, mode, seconds):
+    """The board's UART bytes for `seconds` of a fresh trajectory in `mode` (also left in
+    tmp_path / "uart.bin")."""
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=seconds)
+    dump = tmp_path / "uart.bin"
+    assert main(["hil", str(traj), "-o", str(tmp_path / "h.csv"), "--mode", mode, "--mag-ref",
+                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build"]) == 0
+    return dump.read_bytes()
+
+
 def read_csv(path):
     import csv
     with open(path) as fh:
@@ -123,12 +134,7 @@ def test_raw_mode_reads_the_chips_right(tmp_path, built, capsys):
 
 
 def test_recorder_survives_corrupted_capture(tmp_path, built, capsys):
-    traj = tmp_path / "traj.csv"
-    trajectory(traj, seconds=2.5)
-    dump = tmp_path / "uart.bin"
-    assert main(["hil", str(traj), "-o", str(tmp_path / "h.csv"), "--mode", "ekf", "--mag-ref",
-                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build"]) == 0
-    data = bytearray(dump.read_bytes())
+    data = bytearray(board_uart(tmp_path, "ekf", 2.5))
     rng = np.random.default_rng(1)
     for i in rng.choice(np.arange(200, len(data)), 15, replace=False):
         data[i] ^= 0x5A
@@ -139,7 +145,7 @@ def test_recorder_survives_corrupted_capture(tmp_path, built, capsys):
     msg = capsys.readouterr().out
     assert "corrupted" in msg
     head, a = read_csv(out)
-    n_good = len(hil.decode(bytes(dump.read_bytes()))[0])
+    n_good = len(hil.decode((tmp_path / "uart.bin").read_bytes())[0])
     assert n_good - 16 <= len(a) < n_good
     assert np.all(np.diff(a[:, 0]) > 0)
     assert main(["record", "--input", str(tmp_path / "missing.bin"), "-o", str(out)]) == 2
@@ -152,12 +158,7 @@ def test_record_from_a_serial_port(tmp_path, built, capsys):
     import threading
     import time
 
-    traj = tmp_path / "traj.csv"
-    trajectory(traj, seconds=3.0)
-    dump = tmp_path / "uart.bin"
-    assert main(["hil", str(traj), "-o", str(tmp_path / "h.csv"), "--mode", "ekf_rw", "--mag-ref",
-                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build"]) == 0
-    data = dump.read_bytes()
+    data = board_uart(tmp_path, "ekf_rw", 3.0)
     master, slave = os.openpty()
     import tty
     tty.setraw(slave)
@@ -263,12 +264,7 @@ def test_record_sends_the_configuration_after_hello(tmp_path, built):
     import time
     import tty
 
-    traj = tmp_path / "traj.csv"
-    trajectory(traj, seconds=2.5)
-    dump = tmp_path / "uart.bin"
-    assert main(["hil", str(traj), "-o", str(tmp_path / "h.csv"), "--mode", "ekf", "--mag-ref",
-                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build"]) == 0
-    data = dump.read_bytes()
+    data = board_uart(tmp_path, "ekf", 2.5)
     hello_len = sp.OVERHEAD + sp.PAYLOAD_LEN[sp.HELLO]
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps({"mode": "ekf_rw", "rate_hz": 40, "mag_ref": [20.0, 1.0, 40.0],
@@ -307,7 +303,8 @@ def test_record_sends_the_configuration_after_hello(tmp_path, built):
     assert len(a) >= 45
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    assert main(["record", "--input", str(dump), "-o", str(out), "--config", str(bad)]) == 2
+    assert main(["record", "--input", str(tmp_path / "uart.bin"), "-o", str(out), "--config",
+                 str(bad)]) == 2
 
 
 def test_magnetometer_calibration_reaches_the_board(tmp_path, built):
@@ -344,12 +341,7 @@ def test_recorder_killed_mid_run_leaves_a_valid_file(tmp_path, built):
     import time
     import tty
 
-    traj = tmp_path / "traj.csv"
-    trajectory(traj, seconds=3.0)
-    dump = tmp_path / "uart.bin"
-    assert main(["hil", str(traj), "-o", str(tmp_path / "h.csv"), "--mode", "ekf", "--mag-ref",
-                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build"]) == 0
-    data = dump.read_bytes()
+    data = board_uart(tmp_path, "ekf", 3.0)
     master, slave = os.openpty()
     tty.setraw(slave)
     out = tmp_path / "killed.csv"

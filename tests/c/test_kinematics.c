@@ -1,6 +1,7 @@
 /* Attitude kinematics (paper eq. 1) against the closed form: for a constant
  * body rate w the exact solution is q(t) = q0 (x) exp([0, w t / 2]). */
 #include "check.h"
+#include "truth.h"
 #include "sd_batch.h"
 #include "sd_kinematics.h"
 #include "sd_quat.h"
@@ -169,19 +170,15 @@ static void test_transition_and_xi(void)
 static void test_batch_gyro(void)
 {
     enum { N = 6 };
-    const sd_real acc_ref[3] = {0, 0, -1}, mag_ref[3] = {20, 0, 45};
     sd_triad_ref ref;
     sd_real t[N] = {SD_C(0.0), SD_C(0.01), SD_C(0.02), SD_C(0.03), SD_C(0.03), SD_C(0.05)};
     sd_real gyr[N * 3] = {0}, acc[N * 3], mag[N * 3], q[N * 4];
     unsigned char fl[N];
     volatile sd_real zero = 0;
     int k;
-    CHECK_EQ_INT(sd_triad_ref_init(&ref, acc_ref, mag_ref, SD_TRIAD_BALANCED), SD_OK);
-    for (k = 0; k < N; k++) {
-        acc[3 * k] = 0, acc[3 * k + 1] = 0, acc[3 * k + 2] = -9.81f;
-        mag[3 * k] = 20, mag[3 * k + 1] = 0, mag[3 * k + 2] = 45;
+    truth_level_samples(&ref, N, acc, mag);
+    for (k = 0; k < N; k++)
         gyr[3 * k + 2] = 1; /* 1 rad/s yaw */
-    }
     acc[0] = zero / zero;   /* sample 0 unusable: no attitude yet */
     gyr[3 * 3] = zero / zero; /* sample 3: bad gyro */
     /* sample 4: dt = 0 */

@@ -1,6 +1,7 @@
 /* TRIAD (paper section 2.2): exact on noise-free vectors with both methods,
  * errors reported (never NaN, q untouched) on degenerate geometry. */
 #include "check.h"
+#include "truth.h"
 #include "sd_batch.h"
 #include "sd_quat.h"
 #include "sd_triad.h"
@@ -208,17 +209,12 @@ static void test_ref_init(void)
 static void test_batch(void)
 {
     enum { N = 5 };
-    const sd_real acc_ref[3] = {0, 0, -1}, mag_ref[3] = {20, 0, 45};
     sd_triad_ref ref;
     sd_real acc[N * 3], mag[N * 3], q[N * 4];
     unsigned char fl[N];
     volatile sd_real zero = 0;
     int k;
-    CHECK_EQ_INT(sd_triad_ref_init(&ref, acc_ref, mag_ref, SD_TRIAD_BALANCED), SD_OK);
-    for (k = 0; k < N; k++) {
-        acc[3 * k] = 0, acc[3 * k + 1] = 0, acc[3 * k + 2] = -9.81f;
-        mag[3 * k] = 20, mag[3 * k + 1] = 0, mag[3 * k + 2] = 45;
-    }
+    truth_level_samples(&ref, N, acc, mag);
     mag[0] = zero / zero;            /* 0: bad, nothing before */
     mag[3 * 2] = 0, mag[3 * 2 + 2] = 0; /* 2: zero mag */
     acc[3 * 3 + 2] = 0;              /* 3: zero acc */

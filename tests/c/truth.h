@@ -1,12 +1,14 @@
 /* Reference attitude for the filter tests, in double whatever sd_real is:
- * exact integration of a smooth body rate given by the test, and the
- * body-frame view of a navigation-frame vector with white noise. */
+ * exact integration of a smooth body rate given by the test, the body-frame
+ * view of a navigation-frame vector with white noise, and the level samples
+ * the batch tests start from. */
 #ifndef TRUTH_H
 #define TRUTH_H
 
 #include <math.h>
 
 #include "check.h"
+#include "sd_triad.h"
 
 typedef struct {
     double q[4]; /* body -> navigation */
@@ -50,6 +52,20 @@ static inline void truth_body_vec(const double q[4], const double v[3], double s
     R[6] = 2 * (x * z - w * y), R[7] = 2 * (y * z + w * x), R[8] = 1 - 2 * (x * x + y * y);
     for (i = 0; i < 3; i++)
         out[i] = (sd_real)(R[i] * v[0] + R[3 + i] * v[1] + R[6 + i] * v[2] + sigma * check_normal());
+}
+
+/* n samples of a level sensor facing north in NED (acc [0, 0, -9.81],
+ * mag [20, 0, 45]) and the TRIAD reference they match: the batch tests' base
+ * that they then spoil sample by sample. */
+static inline void truth_level_samples(sd_triad_ref *ref, int n, sd_real *acc, sd_real *mag)
+{
+    const sd_real acc_ref[3] = {0, 0, -1}, mag_ref[3] = {20, 0, 45};
+    int k;
+    CHECK_EQ_INT(sd_triad_ref_init(ref, acc_ref, mag_ref, SD_TRIAD_BALANCED), SD_OK);
+    for (k = 0; k < n; k++) {
+        acc[3 * k] = 0, acc[3 * k + 1] = 0, acc[3 * k + 2] = SD_C(-9.81);
+        mag[3 * k] = 20, mag[3 * k + 1] = 0, mag[3 * k + 2] = 45;
+    }
 }
 
 #endif

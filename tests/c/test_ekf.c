@@ -43,6 +43,15 @@ static double err_to_truth(const sd_real q[4], const truth *s)
 }
 
 /* ---- covariance checks ---- */
+static int all_finite(const sd_real *v, int m)
+{
+    int i;
+    for (i = 0; i < m; i++)
+        if (!isfinite((double)v[i]))
+            return 0;
+    return 1;
+}
+
 static int exactly_symmetric(const sd_real *P, int n)
 {
     int i, j;
@@ -73,6 +82,12 @@ static int cholesky_ok(const sd_real *P, int n)
             }
         }
     return 1;
+}
+
+/* finite, and positive definite by a Cholesky in sd_real */
+static int cov_ok(const sd_real *P, int n)
+{
+    return all_finite(P, n * n) && cholesky_ok(P, n);
 }
 
 static void make_ref(sd_triad_ref *ref)
@@ -167,10 +182,7 @@ static void test_covariance_long(int augmented)
         if (!cholesky_ok(P, n))
             bad_pd++;
         {
-            int i, fin = 1;
-            for (i = 0; i < n; i++)
-                fin &= isfinite((double)x[i]);
-            if (!fin || fabs((double)x[0] * x[0] + (double)x[1] * x[1] + (double)x[2] * x[2] +
+            if (!all_finite(x, n) || fabs((double)x[0] * x[0] + (double)x[1] * x[1] + (double)x[2] * x[2] +
                              (double)x[3] * x[3] - 1.0) > TOL(1e-12, 1e-5))
                 bad_state++;
         }
@@ -393,16 +405,12 @@ static void test_long_spin_without_mag(int augmented)
     for (k = 0; k < N; k++) {
         double w[3];
         sd_real gyr[3], acc[3], mag[3];
-        int i;
         truth_step(&s, (double)dt, w, spin_rate);
         sensors(&s, w, ZERO3, gyr, acc, mag);
         if (k >= gap0 && k < gap1)
             mag[0] = mag[1] = mag[2] = zero / zero;
         filters_step(&b, augmented, gyr, acc, mag, dt);
-        for (i = 0; i < n * n; i++)
-            if (!isfinite((double)P[i]))
-                break;
-        if (i < n * n || !cholesky_ok(P, n))
+        if (!cov_ok(P, n))
             bad++;
         /* the first sample with the field back starts again from TRIAD */
         if (k == gap1 + 1 && augmented)
@@ -421,19 +429,15 @@ static void test_long_spin_without_mag(int augmented)
         const sd_real big = TOL(1e200, 1e30);
         const sd_real gyr_big[3] = {big, SD_C(0.0), SD_C(0.0)}, w0[3] = {0, 0, 0};
         sd_real acc[3], mag[3];
-        int fl, i, fin = 1;
+        int fl;
         sensors(&s, ZERO3, ZERO3, acc, acc, mag);
         mag[0] = mag[1] = mag[2] = zero / zero; /* predict only */
         fl = filters_step(&b, augmented, w0, acc, mag, SD_C(3e21));
         CHECK(fl & SD_FLAG_NO_MEAS);
         fl = filters_step(&b, augmented, gyr_big, acc, mag, big);
         CHECK(fl & SD_FLAG_BAD_GYRO);
-        for (i = 0; i < n * n; i++)
-            fin &= isfinite((double)P[i]);
-        for (i = 0; i < n; i++)
-            fin &= isfinite((double)x[i]);
-        CHECK(fin);
-        CHECK(cholesky_ok(P, n));
+        CHECK(all_finite(x, n));
+        CHECK(cov_ok(P, n));
     }
 }
 
@@ -482,10 +486,7 @@ static void test_ignored_axes(int augmented)
             if (k > 0)
                 truth_body_vec(s.q, M_TURNED, 0.5, mag);
             filters_step(&b, augmented, gyr, acc, mag, dt);
-            for (i = 0; i < n * n; i++)
-                if (!isfinite((double)P[i]))
-                    break;
-            if (i < n * n || !cholesky_ok(P, n) || !exactly_symmetric(P, n) || P[n + 1] > 1 ||
+            if (!cov_ok(P, n) || !exactly_symmetric(P, n) || P[n + 1] > 1 ||
                 P[2 * n + 2] > 1 || P[3 * n + 3] > 1)
                 bad++;
             if (err_to_truth(x, &s) > worst)
@@ -516,7 +517,6 @@ static void test_absurd_gap_then_measurement(int augmented)
         const sd_real *P, *x;
         const int n = filters_n(augmented);
         long k, bad = 0;
-        int i, fin;
         filters_init(&b);
         P = filters_P(&b, augmented), x = filters_x(&b, augmented);
         for (k = 0; k < 40L * 30; k++) {
@@ -525,12 +525,7 @@ static void test_absurd_gap_then_measurement(int augmented)
             truth_step(&s, (double)dt, w, truth_rate);
             sensors(&s, w, ZERO3, gyr, acc, mag);
             filters_step(&b, augmented, gyr, acc, mag, k == 200 ? dts[g] : dt);
-            fin = 1;
-            for (i = 0; i < n * n; i++)
-                fin &= isfinite((double)P[i]);
-            for (i = 0; i < n; i++)
-                fin &= isfinite((double)x[i]);
-            if (!fin || !cholesky_ok(P, n))
+            if (!all_finite(x, n) || !cov_ok(P, n))
                 bad++;
         }
         CHECK_EQ_INT(bad, 0);

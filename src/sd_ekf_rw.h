@@ -16,7 +16,8 @@ typedef struct {
     sd_real bias_rw[3];   /* bias random-walk density K, rad/s/sqrt(s) */
     sd_real meas_var[4];  /* R diagonal for the TRIAD quaternion (as sd_ekf_params) */
     sd_real p0;           /* initial quaternion-component variance */
-    sd_real p0_bias;      /* initial bias variance, (rad/s)^2 */
+    sd_real p0_bias;      /* initial bias variance, (rad/s)^2 (at most 1: more is
+                             brought to 1 at the first prediction, sd_kf.h) */
 } sd_ekf_rw_params;
 
 typedef struct {

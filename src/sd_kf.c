@@ -6,15 +6,16 @@
 /* Variance floor: keeps P positive when float32 round-off eats a diagonal. */
 #define SD_KF_VAR_FLOOR SD_C(1e-12)
 /* Variance ceiling of the error quaternion's vector part: |e_v| <= 1, so 1
- * means "attitude unknown". Only reachable without measurements (or about an
- * axis whose r is inf), when the process noise and, in ekf_rw, the bias
- * uncertainty (T^2/4 P_bb over a gap of T seconds) would grow P past
- * anything meaningful. */
+ * means "attitude unknown". Reached without measurements, about an axis
+ * whose r is inf (ignored), or from p0 > 1, when the process noise and, in
+ * ekf_rw, the bias uncertainty (T^2/4 P_bb over a gap of T seconds) would
+ * grow P past anything meaningful. */
 #define SD_KF_VAR_MAX SD_C(1.0)
 /* Variance ceiling of a bias state, (rad/s)^2: a gyro "bias" whose standard
- * deviation passes 1 rad/s (57 deg/s) is unknown; only reached after an
- * absurd dt, whose bias uncertainty would otherwise keep the attitude
- * unknown for good through the coupling. */
+ * deviation passes 1 rad/s (57 deg/s) is unknown. Reached from p0_bias > 1
+ * (brought to 1 at the first prediction), after a gap longer than 1 / K^2
+ * (months at the paper's K) or an absurd dt, whose bias uncertainty would
+ * otherwise keep the attitude unknown for good through the coupling. */
 #define SD_KF_BIAS_VAR_MAX SD_C(1.0)
 
 /* On hosts the bodies are inlined with n fixed (4, 7) so loops unroll; on
@@ -238,25 +239,31 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt)
 }
 
 /* Bounds on the variances after a prediction: an attitude variance past
- * SD_KF_VAR_MAX ("unknown about that axis"), a bias variance past
- * SD_KF_BIAS_VAR_MAX, or one that is not a number (an absurd dt), is set to
- * its bound and its row and column are zeroed (upper triangle). What is
- * left is a principal submatrix of a positive matrix, so P stays positive,
+ * SD_KF_VAR_MAX ("unknown about that axis") or a bias variance past
+ * SD_KF_BIAS_VAR_MAX is brought to its bound. A bias variance by a
+ * congruence (its row and column scaled by sqrt(max / v)), which keeps its
+ * correlations: a bias held at the bound by its own process noise stays
+ * observable through them. An attitude variance, or any that is not a finite
+ * number of the right sign (round-off of an absurd dt), by zeroing its row
+ * and column: what is left is a principal submatrix of a positive matrix
+ * (scaling attitude rows whose correlations near +-1 came out of huge values
+ * and their round-off could leave P indefinite). Either way P stays positive
  * and the update that follows never meets a variance so large that its
- * round-off eats the result. Normally one comparison per variance. With every
- * attitude axis at the bound, sd_kf_step restarts the attitude from the
- * measurement (one correction [1, D] (x) q turns at most 90 degrees). */
+ * round-off eats the result. Upper triangle only. Normally one comparison
+ * per variance. */
 static void cap_cov(int n, sd_real *P)
 {
     int i, j;
     for (i = 1; i < n; i++) {
-        const sd_real max = i < 4 ? SD_KF_VAR_MAX : SD_KF_BIAS_VAR_MAX;
-        if (!(P[i * n + i] <= max)) {
+        const sd_real max = i < 4 ? SD_KF_VAR_MAX : SD_KF_BIAS_VAR_MAX, v = P[i * n + i];
+        if (!(SD_FABS(v) <= max)) {
+            const sd_real k =
+                i >= 4 && SD_FINITE(v) && v > SD_C(0.0) ? SD_SQRT(max / v) : SD_C(0.0);
             P[i * n + i] = max;
             for (j = 1; j < i; j++)
-                P[j * n + i] = SD_C(0.0);
+                P[j * n + i] = k == SD_C(0.0) ? SD_C(0.0) : P[j * n + i] * k;
             for (j = i + 1; j < n; j++)
-                P[i * n + j] = SD_C(0.0);
+                P[i * n + j] = k == SD_C(0.0) ? SD_C(0.0) : P[i * n + j] * k;
         }
     }
 }
@@ -299,11 +306,12 @@ int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_r
     } else {
         /* attitude unknown about every axis (after a long outage, see
          * cap_cov; half the ceiling, clear of its round-off) and measured
-         * about every axis (r finite): start again from the measurement,
-         * bias and P kept */
+         * better than that about every axis (r below it: not an ignored
+         * axis, r = inf or 1e6): start again from the measurement, bias and
+         * P kept */
         const sd_real unknown = SD_C(0.5) * SD_KF_VAR_MAX;
         if (P[n + 1] >= unknown && P[2 * n + 2] >= unknown && P[3 * n + 3] >= unknown &&
-            SD_FINITE(r[1]) && SD_FINITE(r[2]) && SD_FINITE(r[3])) {
+            r[1] < unknown && r[2] < unknown && r[3] < unknown) {
             int i;
             for (i = 0; i < 4; i++)
                 x[i] = z[i];

@@ -58,8 +58,10 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt);
  * x[4..6]): eq. 7 exactly, q <- q (x) exp([0, th / 2]), th = (w - b) dt, and
  * eq. 8 in the navigation frame (sd_kf_predict_cov), the process noise being
  * qd_rate (n - 1 variances per second) times dt. The variances are then
- * bounded (attitude 1: |e_v| <= 1; bias 1 (rad/s)^2): one past its bound,
- * or not a number, is set to it and its row and column zeroed, so a long
+ * bounded (attitude 1: |e_v| <= 1; bias 1 (rad/s)^2): one past its bound
+ * is brought to it, a bias variance by scaling its row and column (its
+ * correlations kept, so the bias stays learnable), an attitude variance, or
+ * one that is not a finite positive number, by zeroing them; so a long
  * outage, an ignored axis (r = inf) or an absurd dt can neither grow P past
  * meaning nor overflow it. alone: no update follows, so q is renormalised
  * and P mirrored here. Returns 0, or SD_FLAG_BAD_GYRO (nothing changed) when
@@ -70,8 +72,8 @@ int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const s
 /* The part of a sample both EKFs share once initialised: predict (unless
  * the gyro sample or dt is unusable), then update with z (NULL: no
  * measurement) when r is not NULL (NULL: rejected); with every attitude
- * variance at its bound and r[1..3] finite, the attitude first restarts from
- * z. Returns SD_FLAG_* bits. */
+ * variance at half its bound or more and r[1..3] below that (no ignored
+ * axis), the attitude first restarts from z. Returns SD_FLAG_* bits. */
 int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real *r,
                const sd_real *z, const sd_real gyr[3], sd_real dt);
 

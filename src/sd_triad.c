@@ -58,7 +58,7 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
          * float up to |v1| ~ 1e19 (the squared length product overflowed
          * near |v1| |v2| ~ 1e11); the ratio test above bounds |v2| */
         n = a * b;
-        if (!(n > p))
+        if (!(n > p) || !SD_FINITE(n)) /* |t1|^2 overflows near |v1| ~ 1e19 (float) */
             return SD_ERR_PARALLEL;
         n = SD_C(1.0) / n; /* 1 / |t1| = |t2| / (|t1| |t2|): one division for both */
         a *= n;

@@ -348,7 +348,11 @@ static void test_sign_alignment(void)
 }
 
 /* A constant gyro bias is estimated by the augmented filter. */
-static void test_bias_convergence(void)
+/* p0_bias, bias_rw (0: the defaults) and a gap of gap_dt seconds at 1 s in
+ * (0: none). A bias variance held at its bound (p0_bias above it, or a gap
+ * that grows it past it) must stay learnable: capping it once zeroed its
+ * correlations every step and the bias froze at 0. */
+static void bias_convergence(double p0_bias, double bias_rw, double gap_dt, double tol)
 {
     const double bias[3] = {0.02, -0.015, 0.01}; /* rad/s, ~1 deg/s */
     const sd_real dt = SD_C(0.01);
@@ -360,20 +364,32 @@ static void test_bias_convergence(void)
     int i;
     make_ref(&ref);
     sd_ekf_rw_default_params(&pr);
+    if (p0_bias > 0)
+        pr.p0_bias = (sd_real)p0_bias;
+    for (i = 0; i < 3 && bias_rw > 0; i++)
+        pr.bias_rw[i] = (sd_real)bias_rw;
     sd_ekf_rw_init(&g, &pr);
     for (k = 0; k < 60000; k++) { /* 10 min */
         double w[3];
         sd_real gyr[3], acc[3], mag[3];
         truth_step(&s, (double)dt, w, truth_rate);
         sensors(&s, w, bias, gyr, acc, mag);
-        sd_ekf_rw_step(&g, &ref, gyr, acc, mag, dt);
+        sd_ekf_rw_step(&g, &ref, gyr, acc, mag, k == 100 && gap_dt > 0 ? (sd_real)gap_dt : dt);
     }
     for (i = 0; i < 3; i++) {
-        if (!(fabs((double)g.x[4 + i] - bias[i]) < 1e-3))
-            fprintf(stderr, "  bias[%d]: estimated %.5f, true %.5f rad/s\n", i, (double)g.x[4 + i],
-                    bias[i]);
-        CHECK_NEAR(g.x[4 + i], bias[i], 1e-3); /* measured within 4e-4 */
+        if (!(fabs((double)g.x[4 + i] - bias[i]) < tol))
+            fprintf(stderr, "  p0_bias %g, K %g, gap %g s: bias[%d] estimated %.5f, true %.5f rad/s\n",
+                    p0_bias, bias_rw, gap_dt, i, (double)g.x[4 + i], bias[i]);
+        CHECK_NEAR(g.x[4 + i], bias[i], tol);
     }
+}
+
+static void test_bias_convergence(void)
+{
+    bias_convergence(0, 0, 0, 1e-3); /* measured within 4e-4 */
+    bias_convergence(2.0, 0, 0, 1e-3);
+    bias_convergence(1.0, 5e-3, 0, 3e-3);
+    bias_convergence(0, 0, 1e8, 1e-3);
 }
 
 /* A drone spinning at 6 rad/s with its magnetometer gone for 5 min at 40 Hz:
@@ -442,21 +458,21 @@ static void test_long_spin_without_mag(int augmented)
 }
 
 /* r = inf: that component of the measurement is ignored. In the navigation
- * frame an infinite r_z ignores heading (a magnetometer that cannot be
- * trusted), and infinite r_x..r_z ignore the attitude. With the field turned
- * 90 degrees about the vertical after the start (TRIAD then reports pure
- * heading), the ignored axes must not move: no pull, and no restart from
- * the measurement once their variances reach the ceiling; P stays bounded,
- * finite and positive. */
+ * frame an infinite r_z ignores heading, and infinite r_x..r_z ignore the
+ * attitude; r = 1e6 all but ignores it. With the field turned 90 degrees
+ * about the vertical after the start (TRIAD then reports pure heading), the
+ * ignored axes must not move: no pull, and no restart from the measurement
+ * once their variances reach the ceiling; P stays bounded, finite and
+ * positive. */
 static void test_ignored_axes(int augmented)
 {
     const sd_real inf = SD_C(1.0) / (volatile sd_real)0, rr = SD_PAPER_MEAS_VAR;
-    const sd_real r_sets[2][4] = {{rr, rr, rr, inf}, {rr, inf, inf, inf}};
+    const sd_real r_sets[3][4] = {{rr, rr, rr, inf}, {rr, inf, inf, inf}, {rr, 1e6, 1e6, 1e6}};
     const double M_TURNED[3] = {1.2, 19.5, 45.0}; /* M_NED turned 90 deg about down */
     const sd_real dt = SD_C(0.025);
     const long N = 40L * 600;
     int set;
-    for (set = 0; set < 2; set++) {
+    for (set = 0; set < 3; set++) {
         filters b;
         sd_ekf_params pe;
         sd_ekf_rw_params pr;

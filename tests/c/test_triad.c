@@ -170,14 +170,26 @@ static void test_degenerate(sd_triad_method m)
         CHECK_EQ_INT(sd_triad(&ref, a, ok, q), SD_OK);
         CHECK(check_quat_finite(q));
     }
-    /* huge but finite vectors must not overflow into NaN */
+    /* huge but finite vectors must not overflow into NaN (in float the
+     * balanced triad's |t1|^2 overflows from ~1e19: refused) */
     {
-        sd_real a[3] = {0, 0, (sd_real)-1e18}, mg[3] = {(sd_real)2e18, 0, (sd_real)4.5e18}, q[4] = {0, 0, 0, 0};
-        int st = sd_triad(&ref, a, mg, q);
-        if (st == SD_OK)
-            CHECK(check_quat_finite(q) && check_quat_angle(q, (const sd_real[4]){1, 0, 0, 0}) < 1e-3);
-        else
-            CHECK(q[0] == 0 && q[1] == 0 && q[2] == 0 && q[3] == 0);
+        const double scale[2] = {1e18, 1.5e19};
+        int k;
+        for (k = 0; k < 2; k++) {
+            const sd_real big = (sd_real)scale[k];
+            sd_real a[3] = {0, 0, -big}, mg[3] = {SD_C(2.0) * big, 0, SD_C(4.5) * big};
+            sd_real m1[3] = {SD_C(20.0), 0, SD_C(45.0)}; /* only acc huge */
+            sd_real q[4] = {0, 0, 0, 0};
+            int j;
+            for (j = 0; j < 2; j++) {
+                int st = sd_triad(&ref, a, j ? m1 : mg, q);
+                if (st == SD_OK)
+                    CHECK(check_quat_finite(q) &&
+                          check_quat_angle(q, (const sd_real[4]){1, 0, 0, 0}) < 1e-3);
+                else
+                    CHECK(q[0] == 0 && q[1] == 0 && q[2] == 0 && q[3] == 0);
+            }
+        }
     }
 }
 

@@ -24,7 +24,7 @@
  * is separate), so its row and column stay zero off the diagonal. */
 
 /* a[0] b[0] + a[1] b[sb] + a[2] b[2 sb]. Out of line on the AVR: one copy
- * for the nine uses, and less flash. */
+ * for the bias coupling's 21 dot products, and less flash. */
 SD_AVR_NOINLINE sd_real dot3(const sd_real *SD_RESTRICT a, const sd_real *SD_RESTRICT b, int sb)
 {
     return a[0] * b[0] + a[1] * b[sb] + a[2] * b[2 * sb];

@@ -50,8 +50,15 @@ static void mirror(const int n, sd_real *P)
             P[j * n + i] = P[i * n + j];
 }
 
-/* The covariance prediction on the upper triangle (the lower one is left
- * stale: the update and sd_kf_predict_cov mirror it). */
+/* Covariance prediction over one step, n = 4 (quaternion) or 7 (+ bias):
+ * P <- F P F^T + diag(0, R diag(qd_v) R^T, diag(qd_b)), F = [1 0 0; 0 I -c R;
+ * 0 0 I], R = R(q) for q the estimate before the step (the paper's G(q_k);
+ * the body axes in the navigation frame): the attitude block is not turned
+ * (the error lives in the navigation frame), the body-frame gyro noise qd_v
+ * is rotated into it, and a bias error turns the attitude by -c R (c = dt /
+ * 2; ignored when n = 4). qd: n - 1 variance increments (the vector part's
+ * per body axis, then the bias). Upper triangle only: the lower one is left
+ * stale for the update, or sd_kf_predict when alone, to mirror. */
 SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_real q[4],
                                const sd_real c, const sd_real *SD_RESTRICT qd)
 {
@@ -116,14 +123,6 @@ static void predict_cov_n(int n, sd_real *P, const sd_real q[4], sd_real c, cons
         predict_cov(7, P, q, c, qd);
 }
 
-void sd_kf_predict_cov(int n, sd_real *P, const sd_real q[4], sd_real c, const sd_real *qd)
-{
-    if (n != 4 && n != 7)
-        return;
-    predict_cov_n(n, P, q, c, qd);
-    mirror(n, P);
-}
-
 SD_HOT_INLINE void floor_var(sd_real *v)
 {
     if (*v < SD_KF_VAR_FLOOR)
@@ -139,10 +138,7 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
     int c, i, j;
     /* the measured error quaternion z (x) q^*, with z put on the
      * prediction's hemisphere (its scalar part is z . q) */
-    e[0] = x[0];
-    e[1] = -x[1];
-    e[2] = -x[2];
-    e[3] = -x[3];
+    sd_quat_conj(x, e);
     sd_quat_mul(z, e, e);
     if (e[0] < SD_C(0.0))
         for (j = 1; j < 4; j++)

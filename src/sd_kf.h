@@ -22,17 +22,6 @@ extern "C" {
 
 #define SD_KF_MAX_N 7
 
-/* Covariance prediction over one step, n = 4 (quaternion) or 7 (+ bias), P
- * n x n row-major: P <- F P F^T + diag(0, R diag(qd_v) R^T, diag(qd_b)),
- * F = [1 0 0; 0 I -c R; 0 0 I], R = R(q) for q the estimate before the step
- * (the paper's G(q_k); the body axes in the navigation frame): the attitude
- * block is not turned (the
- * error lives in the navigation frame), the body-frame gyro noise qd_v is
- * rotated into it, and a bias error turns the attitude by -c R (c = dt / 2;
- * ignored when n = 4). qd: n - 1 variance increments (the vector part's per
- * body axis, then the bias). Other n are ignored. */
-void sd_kf_predict_cov(int n, sd_real *P, const sd_real q[4], sd_real c, const sd_real *qd);
-
 /* Measurement update with a measured attitude quaternion z (TRIAD): the
  * innovation is the error quaternion z (x) q^* (z put on q's hemisphere by
  * its scalar part) minus [1 0 0 0], R = diag(r) in that frame (= the paper's
@@ -56,8 +45,9 @@ int sd_kf_input_flags(const sd_real gyr[3], sd_real dt);
 
 /* One prediction of the quaternion EKFs (n = 4, or 7 with the bias in
  * x[4..6]): eq. 7 exactly, q <- q (x) exp([0, th / 2]), th = (w - b) dt, and
- * eq. 8 in the navigation frame (sd_kf_predict_cov), the process noise being
- * qd_rate (n - 1 variances per second) times dt. The variances are then
+ * eq. 8 in the navigation frame (P <- F P F^T + noise, predict_cov in
+ * sd_kf.c), the process noise being qd_rate (n - 1 variances per second)
+ * times dt. The variances are then
  * bounded (attitude 1: |e_v| <= 1; bias 1 (rad/s)^2): one past its bound
  * is brought to it, a bias variance by scaling its row and column (its
  * correlations kept, so the bias stays learnable), an attitude variance, or

@@ -17,5 +17,8 @@ enum sd_status {
 #define SD_FLAG_BAD_GYRO 0x04 /* gyro unusable: attitude held */
 #define SD_FLAG_BAD_DT 0x08   /* time step <= 0 or not finite: no prediction */
 #define SD_FLAG_REJECTED 0x10 /* measurement gated out by the filter */
+#define SD_FLAG_NO_MAG 0x20   /* no usable magnetometer: tilt-only update, heading from the gyro */
+#define SD_FLAG_REST 0x40     /* rest detected */
+#define SD_FLAG_MAG_DIST 0x80 /* magnetic field disturbed: heading update down-weighted or gated */
 
 #endif

@@ -16,10 +16,11 @@ execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
                 OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
 find_package(nanobind CONFIG REQUIRED)
 
-# `pip install .` builds from source on the machine that runs it, so tune for
-# its CPU (FMA/AVX: ~1.4x on the EKFs). Turn off to build portable wheels:
-# pip install . -Ccmake.define.SD_NATIVE=OFF
-option(SD_NATIVE "compile the core with -march=native" ON)
+# Portable by default (a built wheel runs on any x86-64/arm64 CPU). A local
+# build may tune for its own CPU: pip install . -Ccmake.define.SD_NATIVE=ON
+option(SD_NATIVE "compile the core with -march=native" OFF)
+# warnings as errors: CI only (make test with CI=true), never in a user's build
+option(SD_WERROR "compile the core with -Werror" OFF)
 include(CheckCCompilerFlag)
 check_c_compiler_flag(-march=native SD_HAS_MARCH_NATIVE)
 set(SD_ARCH_FLAGS "")
@@ -43,7 +44,7 @@ foreach(prec 32 64)
   # no errno from sqrt (the core never reads errno): lets it inline; small fixed loops unroll
   # GCC's default limits stop short of fully unrolling the EKFs' fixed 4x7 and
   # 7x7 loops (bench/bench_filters.py --core-dir: ekf_rw +15-30% with these raised)
-  target_compile_options(sdcore${prec} PRIVATE -Wall -Wextra -Werror -O3 -funroll-loops -fno-math-errno ${SD_ARCH_FLAGS}
+  target_compile_options(sdcore${prec} PRIVATE -Wall -Wextra $<$<BOOL:${SD_WERROR}>:-Werror> -O3 -funroll-loops -fno-math-errno ${SD_ARCH_FLAGS}
     "$<$<C_COMPILER_ID:GNU>:--param=max-completely-peeled-insns=2000;--param=max-completely-peel-times=64;--param=max-unrolled-insns=2000>")
   if(prec EQUAL 64)
     target_compile_definitions(sdcore${prec} PUBLIC SD_DOUBLE)

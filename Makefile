@@ -11,10 +11,22 @@ BUILD_STAMP := $(VENV)/.build-stamp
 CORE := $(wildcard src/*.c src/*.h) $(wildcard python/bind/*.cpp python/bind/*.h) CMakeLists.txt \
         python/strapdown $(wildcard python/strapdown/*/)
 CC ?= gcc
-CFLAGS_TEST := -std=c99 -Wall -Wextra -Werror -pedantic -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -Isrc
+# warnings are errors in CI only (CI=true there): a newer compiler's new
+# warning must not break a user's build
+ifeq ($(CI),true)
+WERROR := -Werror
+CMAKE_WERROR := -Ccmake.define.SD_WERROR=ON
+endif
+CFLAGS_TEST := -std=c99 -Wall -Wextra $(WERROR) -pedantic -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -Isrc
 CTESTS := $(wildcard tests/c/test_*.c)
 
-.PHONY: all venv install demo test ctest pytest bench clean
+.PHONY: all venv install demo test ctest pytest bench clean sysdeps lint format
+
+# Debian/Ubuntu packages `make test` needs: a C toolchain and CMake for the
+# core, the AVR toolchain and simavr for the firmware on the simulated board.
+SYS_PKGS := build-essential cmake pkg-config python3-venv python3-dev gcc-avr avr-libc binutils-avr \
+	simavr libsimavr-dev libsimavr-examples arduino-core-avr arduino-builder libelf-dev
+SYS_STAMP := build/.sysdeps-stamp
 
 all: install
 
@@ -22,14 +34,14 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q "scikit-build-core>=0.10" "nanobind>=2.0" cmake ninja
-	$(PIP) install -q --no-build-isolation -e ".[test,bench]"
+	$(PIP) install -q --no-build-isolation $(CMAKE_WERROR) -e ".[test,bench]"
 	touch $@ $(BUILD_STAMP)
 
 venv: $(STAMP)
 
 # Rebuild the extension whenever the C core or the binding changes.
 $(BUILD_STAMP): $(STAMP) $(CORE)
-	$(PIP) install -q --no-build-isolation --no-deps -e .
+	$(PIP) install -q --no-build-isolation --no-deps $(CMAKE_WERROR) -e .
 	touch $@
 
 install: $(BUILD_STAMP)
@@ -54,7 +66,36 @@ ctest: $(CTEST_BINS)
 pytest: install
 	$(PY) -m pytest -q
 
-test: ctest pytest
+# Installs the missing system packages (apt-get as root, or through sudo);
+# where neither works, one line says what to install.
+$(SYS_STAMP):
+	@missing=""; for p in $(SYS_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=""; elif command -v sudo >/dev/null; then SUDO=sudo; \
+	  else echo "make: missing system packages:$$missing (install them as root: apt-get install$$missing)" >&2; exit 1; fi; \
+	  command -v apt-get >/dev/null || { echo "make: missing system packages:$$missing (no apt-get here: install them with your package manager)" >&2; exit 1; }; \
+	  echo "installing system packages:$$missing"; \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get update -q && \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q --no-install-recommends $$missing; \
+	fi
+	@mkdir -p $(dir $@) && touch $@
+
+sysdeps: $(SYS_STAMP)
+
+# Style: ruff for Python, clang-format for C/C++ (both installed into .venv)
+CFORMAT_SRC := $(wildcard src/*.[ch] tests/c/*.[ch] examples/strapdown_imu/*.[ch] \
+	examples/strapdown_imu/*.cpp sim/hil/*.[ch] python/bind/*.cpp python/bind/*.h)
+lint: install
+	$(VENV)/bin/ruff check python tests/python bench sim
+	$(VENV)/bin/clang-format --dry-run -Werror $(CFORMAT_SRC)
+
+format: install
+	$(VENV)/bin/ruff check --fix python tests/python bench sim
+	$(VENV)/bin/clang-format -i $(CFORMAT_SRC)
+
+# every test: C unit tests, pytest (the simulated board included) and style
+test: sysdeps
+	$(MAKE) ctest pytest
 
 # Peers measured in the same run; figures go to docs/benchmarks.md (never a timed test).
 bench: install

@@ -25,3 +25,19 @@ def broad_dir(shared_data) -> Path:
 @pytest.fixture(scope="session")
 def xio_csv(shared_data) -> Path:
     return shared_data / "xio" / "sensor_data.csv"
+
+
+# Markers for a contributor without the AVR toolchain or ../shared
+# (`pytest -m "not hil and not data"`); `make test` runs and requires everything.
+_DATA_FIXTURES = {"shared_data", "broad_dir", "xio_csv"}
+_HIL_WORDS = ("hil", "board", "firmware")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        names = set(getattr(item, "fixturenames", ()))
+        if names & _DATA_FIXTURES:
+            item.add_marker(pytest.mark.data)
+        module = item.path.name if hasattr(item, "path") else str(item.fspath)
+        if "built" in names or any(w in module for w in _HIL_WORDS):
+            item.add_marker(pytest.mark.hil)

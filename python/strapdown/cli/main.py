@@ -66,6 +66,8 @@ def _load(name: str):
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser = _Parser(prog="strapdown", description="Attitude estimation and noise "
                                      "characterisation for low-cost IMUs.")
+    from .. import __version__
+    parser.add_argument("--version", action="version", version=f"strapdown {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         if only is not None and name != only:

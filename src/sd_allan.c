@@ -168,6 +168,7 @@ static void sumsq4(const double *x0, const double *const *x1, const double *cons
  * cut where any cluster of the group changes source block, so that inside
  * a segment every pointer is contiguous and every correction constant.
  * acc holds (hi, lo) pairs when dd, else plain sums. */
+SD_DISPATCH_CLONES
 static void fine_range(const sd_allan *a, uint64_t b0, size_t nb, size_t r1_last, double *acc, int dd)
 {
     const size_t C = a->cfg.channels, B = a->cfg.block;

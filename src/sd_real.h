@@ -54,6 +54,17 @@ typedef float sd_real;
 #define SD_AVR_NOINLINE SD_HOT_INLINE
 #endif
 
+/* Runtime CPU dispatch for the host's long loops (the Allan kernels): the
+ * build stays portable (baseline x86-64) while a CPU with AVX2 + FMA runs a
+ * clone compiled for it. GCC on x86-64 Linux only (ifunc); a no-op elsewhere,
+ * the AVR included. Enabled by the host build (-DSD_DISPATCH). */
+#if defined(SD_DISPATCH) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
+    defined(__linux__)
+#define SD_DISPATCH_CLONES __attribute__((target_clones("arch=haswell", "default")))
+#else
+#define SD_DISPATCH_CLONES
+#endif
+
 /* C99 isfinite: an exponent-bit test, far cheaper on the Uno than float
  * arithmetic (avr-libc and glibc both provide it) */
 #define SD_FINITE(x) isfinite(x)

@@ -81,7 +81,8 @@ def test_decimal_year():
 @pytest.mark.parametrize("kw, match", [
     (dict(lat=91, lon=0), "latitude"),
     (dict(lat=0, lon=0, alt_km=1500), r"altitude .* km"),
-    (dict(lat=0, lon=0, date="2035-01-01"), "outside the WMM validity"),
+    (dict(lat=0, lon=0, date="2035-01-01"), r"outside the IGRF validity 1900-2030 \(--allow-outside"),
+    (dict(lat=0, lon=0, date="2035-01-01", model="wmm"), "outside the WMM validity"),
     (dict(lat=0, lon=0, date="yesterday"), "bad date"),
     (dict(lat=0, lon=0, model="emm"), "unknown field model"),
 ])
@@ -98,3 +99,27 @@ def test_cli_json():
     bad = subprocess.run([sys.executable, "-m", "strapdown.cli.main", "field", "--lat", "95", "--lon",
                           "0"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "latitude" in bad.stderr
+
+
+def test_auto_model_covers_any_date():
+    # inside WMM2025's validity auto is the WMM; outside it IGRF-14, and says so
+    w = reference_field(-23.66, -46.53, 0.76, "2026-06-01")
+    assert w.model == "wmm"
+    old = reference_field(-23.66, -46.53, 0.76, "2015-09-13")
+    assert old.model == "igrf"
+    i = reference_field(-23.66, -46.53, 0.76, "2015-09-13", model="igrf")
+    assert np.allclose(old.ned_nT, i.ned_nT)
+
+
+def test_readme_field_example(capsys):
+    # the README's own example: a 2015 date (the paper's experiment)
+    from strapdown.cli.main import main
+    assert main(["field", "--lat", "-23.66", "--lon", "-46.53", "--alt", "0.76",
+                 "--date", "2015-09-13"]) == 0
+    out, err = capsys.readouterr()
+    assert "IGRF-14" in out and "outside WMM2025" in err
+    # forcing the WMM there is refused, and the message names the way out
+    assert main(["field", "--lat", "-23.66", "--lon", "-46.53", "--date", "2015-09-13",
+                 "--model", "wmm"]) == 2
+    err = capsys.readouterr().err
+    assert "outside the WMM validity" in err and "--model igrf" in err

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import InputError
 
-MODELS = ("wmm", "igrf")
+MODELS = ("auto", "wmm", "igrf")
 WMM_VALID = (2025.0, 2030.0)    # WMM2025 lifespan
 IGRF_VALID = (1900.0, 2030.0)   # IGRF-14: definitive/provisional to 2025, forecast to 2030
 
@@ -91,19 +91,34 @@ def _check(lat, lon, alt_km, year, model, allow_outside):
         raise InputError(f"altitude {alt_km} km is outside -1..850 km (altitude is in km)")
     lo, hi = WMM_VALID if model == "wmm" else IGRF_VALID
     if not (lo <= year <= hi) and not allow_outside:
-        raise InputError(f"date {year:.3f} is outside the {model.upper()} validity {lo:.0f}-{hi:.0f}")
+        hint = (" (--model igrf covers 1900-2030)" if model == "wmm" and IGRF_VALID[0] <= year <= IGRF_VALID[1]
+                else " (--allow-outside extrapolates)")
+        raise InputError(f"date {year:.3f} is outside the {model.upper()} validity {lo:.0f}-{hi:.0f}{hint}")
 
 
-def reference_field(lat: float, lon: float, alt_km: float = 0.0, date=None, model: str = "wmm",
+def choose_model(year: float) -> str:
+    """'auto': the WMM inside its validity, else IGRF (which spans 1900-2030)."""
+    return "wmm" if WMM_VALID[0] <= year <= WMM_VALID[1] else "igrf"
+
+
+def model_name(model: str) -> str:
+    return "WMM2025" if model == "wmm" else "IGRF-14"
+
+
+def reference_field(lat: float, lon: float, alt_km: float = 0.0, date=None, model: str = "auto",
                     allow_outside: bool = False) -> Field:
     """Main geomagnetic field at a geodetic position (deg, deg, km above the WGS-84
-    ellipsoid) and date. model: 'wmm' (WMM2025, pygeomag) or 'igrf' (IGRF-14, ppigrf)."""
-    model = (model or "wmm").lower()
+    ellipsoid) and date. model: 'auto' (default: WMM2025 inside 2025-2030, IGRF-14
+    for any other date; Field.model says which was used), 'wmm' (WMM2025, pygeomag)
+    or 'igrf' (IGRF-14, ppigrf)."""
+    model = (model or "auto").lower()
     if model not in MODELS:
-        raise InputError(f"unknown field model {model!r} (wmm or igrf)")
+        raise InputError(f"unknown field model {model!r} (auto, wmm or igrf)")
     lat, lon, alt_km = float(lat), float(lon), float(alt_km)
     lon = (lon + 180.0) % 360.0 - 180.0
     year = decimal_year(date)
+    if model == "auto":
+        model = choose_model(year)
     _check(lat, lon, alt_km, year, model, allow_outside)
     if model == "wmm":
         from pygeomag import GeoMag

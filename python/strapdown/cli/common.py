@@ -18,7 +18,8 @@ def add_attitude_options(p) -> None:
     p.add_argument("--lon", type=float, help="longitude (deg)")
     p.add_argument("--alt", type=float, default=0.0, help="altitude (km), default 0")
     p.add_argument("--date", help="date YYYY-MM-DD for the geomagnetic model (default today)")
-    p.add_argument("--model", choices=["wmm", "igrf"], default="wmm", help="geomagnetic model")
+    p.add_argument("--model", choices=["auto", "wmm", "igrf"], default="auto",
+                   help="geomagnetic model (auto: WMM2025 inside 2025-2030, else IGRF-14)")
     p.add_argument("--mag-cal", metavar="JSON", help="magnetometer calibration from `strapdown magcal`")
     p.add_argument("--noise", metavar="JSON", help="noise parameters from `strapdown allan`")
     p.add_argument("--triad", choices=["balanced", "gravity_first"], default="balanced",

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <memory>
 #include <new>
+#include <cmath>
 #include <thread>
 #include <vector>
 
@@ -105,8 +106,18 @@ class Engine {
         const double *p = x.data();
         size_t n = x.shape(0);
         std::vector<int> st(groups_.size(), SD_OK);
+        bool bad = false;
         {
             nb::gil_scoped_release nogil;
+            // each group checks its own columns; with several groups a chunk
+            // refused by one must not be kept by another: check it whole first
+            if (groups_.size() > 1)
+                for (size_t i = 0; i < n * channels_; i++)
+                    if (!std::isfinite(p[i])) {
+                        bad = true;
+                        n = 0;
+                        break;
+                    }
             auto work = [&](size_t i) {
                 st[i] = sd_allan_push(&groups_[i].a, p + groups_[i].c0, n, channels_);
             };
@@ -123,8 +134,9 @@ class Engine {
             }
         }
         for (int s : st)
-            if (s != SD_OK)
-                throw std::invalid_argument("allan: non-finite value (NaN or inf) in the input");
+            bad = bad || s != SD_OK;
+        if (bad)
+            throw std::invalid_argument("allan: non-finite value (NaN or inf) in the input");
     }
 
     // (sumsq (T, C), avar (T, C), count (T,))

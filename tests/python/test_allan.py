@@ -227,3 +227,24 @@ def test_long_record_with_large_offset_is_exact():
         d = (P[2 * m:] - 2 * P[m:-m] + P[:-2 * m]).astype(float) / 2.0**20
         ref = np.sqrt(np.sum(d * d) / (2.0 * m * m * len(d)))
         assert r.adev[t, 0] == pytest.approx(ref, rel=1e-12)
+
+
+@pytest.mark.parametrize("threads", [1, 3])
+def test_refused_chunk_changes_no_channel(threads):
+    # a chunk with one bad value is refused whole, in every channel group:
+    # the stream then equals one that never saw it (without the whole-chunk
+    # check, threads=3 kept the chunk in the groups without the NaN)
+    from strapdown.analysis.allan import AllanStream
+    rng = np.random.default_rng(7)
+    a, b, bad = rng.standard_normal((3, 20000, 6))
+    bad[100, 5] = np.nan
+    s = AllanStream(6, FS, max_tau=10.0, threads=threads)
+    ref = AllanStream(6, FS, max_tau=10.0, threads=1)
+    s.push(a)
+    with pytest.raises(InputError, match="ch5 at sample 20100"):
+        s.push(bad)
+    s.push(b)
+    ref.push(a)
+    ref.push(b)
+    assert s.samples == ref.samples == 40000
+    np.testing.assert_array_equal(s.result().adev, ref.result().adev)

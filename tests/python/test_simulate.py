@@ -376,3 +376,13 @@ def test_cli_subprocess(tmp_path):
                          capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
     assert "Traceback" not in bad.stderr
+
+
+@pytest.mark.parametrize("text, seconds", [("1h30min", 5400.0), ("90s", 90.0), ("2.5", 2.5),
+                                           ("1d", 86400.0), ("30 min", 1800.0)])
+def test_one_duration_grammar_for_every_command(tmp_path, text, seconds):
+    # simulate --duration and allan --max-tau read durations the same way
+    from strapdown.duration import parse_duration
+    assert parse_duration(text) == seconds
+    import strapdown.cli.allan as allan_cli
+    assert allan_cli.parse_duration is parse_duration

@@ -32,6 +32,8 @@ import numpy as np
 from scipy.optimize import nnls
 
 from ..errors import InputError
+from ..constants import DEFAULT_MAG_REF_NED_UT, G0
+from ..frames import ned_to_frame
 from .allan import AllanResult, edf_simple
 
 TERMS = ("Q", "N", "B", "K", "R")
@@ -338,9 +340,9 @@ def filter_params(noise: dict, rate: float, acc_ref=None, mag_ref=None, frame: s
     gyr_noise = vec(g, "N")
     bias_rw = vec(g, "K")
     up = 1.0 if frame == "ned" else -1.0
-    acc_ref = np.array([0.0, 0.0, -9.80665 * up]) if acc_ref is None else np.asarray(acc_ref, float)
+    acc_ref = np.array([0.0, 0.0, -G0 * up]) if acc_ref is None else np.asarray(acc_ref, float)
     if mag_ref is None:
-        mag_ref = np.array([20.0, 0.0, 45.0]) if frame == "ned" else np.array([0.0, 20.0, -45.0])
+        mag_ref = ned_to_frame(DEFAULT_MAG_REF_NED_UT, frame)
     mag_ref = np.asarray(mag_ref, float)
     s_acc = vec(noise.get("acc") or {}, "N") * math.sqrt(rate)
     s_mag = vec(noise.get("mag") or {}, "N") * math.sqrt(rate)

@@ -2,9 +2,9 @@
 (the paper's section 4.1, Tables 1-2, Fig. 2)."""
 from __future__ import annotations
 
-import re
 import sys
 
+from ..duration import parse_duration
 from ..errors import InputError
 
 EPILOG = """examples:
@@ -12,17 +12,6 @@ EPILOG = """examples:
   strapdown allan static.csv --taus 20 --max-tau 1h --kalibr imu.yaml --inflate 2
   cat log.f32 | strapdown allan - --format f32le --channels 6 --rate 1000
 """
-
-
-def _seconds(text: str) -> float:
-    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*(s|min|h|d)?\s*", str(text))
-    if not m:
-        raise InputError(f"--max-tau: cannot read {text!r} (e.g. 3600, 60min, 1h)")
-    try:
-        v = float(m.group(1))
-    except ValueError:
-        raise InputError(f"--max-tau: cannot read {text!r}")
-    return v * {"s": 1, None: 1, "min": 60, "h": 3600, "d": 86400}[m.group(2)]
 
 
 def add_parser(sub):
@@ -60,7 +49,7 @@ def run(args) -> int:
     taus = args.taus
     if not (taus == "octave" or str(taus).isdigit()):
         raise InputError(f"--taus: use 'octave' or a number of points per decade, got {taus!r}")
-    max_tau = _seconds(args.max_tau) if args.max_tau is not None else None
+    max_tau = parse_duration(args.max_tau, "--max-tau") if args.max_tau is not None else None
     if args.rate is not None and not args.rate > 0:
         raise InputError(f"--rate must be positive, got {args.rate}")
     terms = tuple(t.strip().upper() for t in args.terms.split(",") if t.strip())

@@ -6,6 +6,7 @@ import csv
 import numpy as np
 
 from .. import attitude
+from ..constants import G0
 from ..errors import InputError
 
 
@@ -49,7 +50,7 @@ def noise_filter_params(noise: dict, inp, mag, rate: float, frame: str) -> dict:
     from ..analysis.noise import filter_params
     mag_norm = float(np.nanmedian(np.linalg.norm(mag, axis=1)))
     mag_ref = inp.mag_ref.astype(float)
-    return filter_params(noise, rate, inp.acc_ref.astype(float) * 9.80665,
+    return filter_params(noise, rate, inp.acc_ref.astype(float) * G0,
                          mag_ref / np.linalg.norm(mag_ref) * mag_norm, frame)
 
 

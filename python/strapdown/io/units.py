@@ -7,8 +7,8 @@ from __future__ import annotations
 import math
 
 from ..errors import InputError
+from ..constants import G0  # noqa: F401  (units.G0: the "g" of accelerometer datasheets)
 
-G0 = 9.80665  # standard gravity, m/s^2: the "g" of accelerometer datasheets
 
 # canonical spelling -> factor to the internal unit; aliases map onto canonical spellings
 GYR_UNITS = {"rad/s": 1.0, "deg/s": math.pi / 180.0}

@@ -23,6 +23,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+
+from ..constants import G0
 from ..errors import InputError
 
 SENSORS = ("gyr", "acc", "mag")
@@ -243,7 +245,6 @@ PAPER_GYR_SIGMA_RW = np.array([3.873e-5, 8.669e-5, 1.019e-5])    # rad/s
 HMC5883L_SIGMA_WN = np.full(3, 0.2)                              # uT
 
 # SEN-10724 (SparkFun 9DOF Sensor Stick) chips, datasheet resolutions/ranges.
-G0 = 9.80665
 ADXL345_LSB = 3.9e-3 * G0          # full resolution: 3.9 mg/LSB
 ADXL345_RANGE = 16.0 * G0          # +-16 g
 ITG3200_LSB = math.radians(1.0 / 14.375)   # 14.375 LSB per deg/s

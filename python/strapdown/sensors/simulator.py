@@ -3,12 +3,13 @@ returned as a Recording with q_ref truth (docs/sensors.md)."""
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 
 import numpy as np
 
+from ..duration import parse_duration  # noqa: F401  (re-exported)
 from ..errors import InputError
+from ..frames import ned_to_frame
 from ..recording import Recording
 from . import trajectory as tr
 from .sensor_models import (SENSORS, SensorSet, ideal_sensors, paper_sensors, sensors_from_noise,
@@ -22,40 +23,6 @@ PROFILES = ("paper", "static", "random")
 # (GeoMag("wmm/WMM_2015v2.COF").calculate): X 17014.06, Y -6554.04,
 # Z -13876.84 nT (declination -21.07 deg, inclination -37.27 deg, F 22912.9 nT).
 PAPER_MAG_REF_NED = (17.01406, -6.55404, -13.87684)   # uT, north, east, down
-
-_UNITS = {"": 1.0, "s": 1.0, "sec": 1.0, "secs": 1.0, "second": 1.0, "seconds": 1.0,
-          "ms": 1e-3, "m": 60.0, "min": 60.0, "mins": 60.0, "minute": 60.0, "minutes": 60.0,
-          "h": 3600.0, "hr": 3600.0, "hrs": 3600.0, "hour": 3600.0, "hours": 3600.0,
-          "d": 86400.0, "day": 86400.0, "days": 86400.0}
-_PART = re.compile(r"\s*((?:\d+(?:\.\d*)?|\.\d+)(?:e[-+]?\d+)?)\s*([a-z]*)\s*")
-
-
-def parse_duration(text) -> float:
-    """'4h', '90s', '30min', '1h30min', '2.5', 45 -> seconds (> 0)."""
-    if isinstance(text, (int, float)) and not isinstance(text, bool):
-        value = float(text)
-    else:
-        s = str(text).strip().lower()
-        value, pos = 0.0, 0
-        if not s:
-            raise InputError("duration is empty (use e.g. 60, 90s, 30min, 4h)")
-        while pos < len(s):
-            m = _PART.match(s, pos)
-            bare_inside = m is not None and not m.group(2) and m.end() < len(s)  # "1.2.3s"
-            if not m or m.end() == pos or m.group(2) not in _UNITS or bare_inside:
-                raise InputError(f"cannot parse duration {text!r} (use e.g. 60, 90s, 30min, 4h)")
-            value += float(m.group(1)) * _UNITS[m.group(2)]
-            pos = m.end()
-    if not math.isfinite(value) or value <= 0:
-        raise InputError(f"duration must be a positive time, got {text!r}")
-    return value
-
-
-def ned_to_frame(v_ned, frame: str) -> np.ndarray:
-    """A [N, E, D] vector in the navigation frame's own axes (ENU: [E, N, -D])."""
-    n, e, d = np.asarray(v_ned, float)
-    return np.array([n, e, d]) if frame == "ned" else np.array([e, n, -d])
-
 
 def _sensors(noise) -> SensorSet:
     if noise is None or (isinstance(noise, str) and noise.lower() == "paper"):

@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _core64 as _c
+from ..constants import G0
 from ..errors import InputError
 
-G0 = 9.80665  # standard gravity, m/s^2 (the simulator's |g| everywhere)
 
 # The paper's initial condition read off its TRIAD (sec. 4.2):
 # phi0 ~ -5.1 deg, theta0 ~ -8.2 deg, psi0 ~ 6 deg.

@@ -17,7 +17,8 @@ import numpy as np
 
 from . import attitude
 from .analysis.evaluate import rmse
-from .cli.common import noise_filter_params, write_estimates
+from .analysis.noise import filter_params_for
+from .io.estimates import write_estimates
 from .plots import attitude_figure
 from .recording import write_csv
 from .sensors import simulate
@@ -54,7 +55,7 @@ def run_scenario(name: str, outdir: Path, seed: int = 1, rate: float = 40.0,
                               mag_ref=rec.meta["mag_ref_ned"])
     results = attitude.run(inp)
     if noise is not None:  # the paper's loop closed: covariances from the Allan analysis
-        p = noise_filter_params(noise, inp, rec.mag, rate, rec.frame)
+        p = filter_params_for(noise, inp, rec.mag, rate, rec.frame)
         for fname in ("ekf", "ekf_rw"):
             r = attitude.run(inp, [fname], {fname: p})[fname]
             r.name = f"{fname}_allan"

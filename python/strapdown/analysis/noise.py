@@ -433,3 +433,13 @@ def table(noise: dict) -> str:
             row = [d["sigma_wn"][a], d["sigma_rw"][a], d["N"][a], d["K"][a], d["B"][a], d["Q"][a], d["R"][a]]
             lines.append(f"  {ax:<5}" + "".join(f"{fmt(v):>12}" for v in row))
     return "\n".join(lines)
+
+
+def filter_params_for(noise: dict, inp, mag, rate: float, frame: str) -> dict:
+    """filter_params for prepared attitude inputs (strapdown.attitude.prepare). The
+    Monte Carlo through TRIAD needs the references in the sensors' units: g for the
+    accelerometer, the measured field strength for the magnetometer."""
+    mag_norm = float(np.nanmedian(np.linalg.norm(mag, axis=1)))
+    mag_ref = inp.mag_ref.astype(float)
+    return filter_params(noise, rate, inp.acc_ref.astype(float) * G0,
+                         mag_ref / np.linalg.norm(mag_ref) * mag_norm, frame)

@@ -1,13 +1,11 @@
 """Options and output shared by the commands that run the filters."""
 from __future__ import annotations
 
-import csv
-
 import numpy as np
 
 from .. import attitude
-from ..constants import G0
 from ..errors import InputError
+from ..io.estimates import write_estimates  # noqa: F401  (the commands' writer)
 
 
 def add_attitude_options(p) -> None:
@@ -43,17 +41,6 @@ def _mag_ref(args):
     return None
 
 
-def noise_filter_params(noise: dict, inp, mag, rate: float, frame: str) -> dict:
-    """EKF parameters from identified noise for prepared inputs. The Monte Carlo
-    through TRIAD needs the references in the sensors' units: g for the
-    accelerometer, the measured field strength for the magnetometer."""
-    from ..analysis.noise import filter_params
-    mag_norm = float(np.nanmedian(np.linalg.norm(mag, axis=1)))
-    mag_ref = inp.mag_ref.astype(float)
-    return filter_params(noise, rate, inp.acc_ref.astype(float) * G0,
-                         mag_ref / np.linalg.norm(mag_ref) * mag_norm, frame)
-
-
 def attitude_inputs(rec, args):
     """Prepared inputs, info and per-filter parameters from a Recording and CLI args."""
     mag = rec.mag
@@ -66,20 +53,8 @@ def attitude_inputs(rec, args):
                                  precision=args.precision, triad=args.triad)
     params = {"gyro": {"q0": "zero" if getattr(args, "gyro_start", "triad") == "zero" else None}}
     if args.noise:
-        from ..analysis.noise import load_noise
-        p = noise_filter_params(load_noise(args.noise), inp, mag, rec.rate, frame)
+        from ..analysis.noise import filter_params_for, load_noise
+        p = filter_params_for(load_noise(args.noise), inp, mag, rec.rate, frame)
         params.update({"ekf": p, "ekf_rw": p, "mekf": p})
         info["noise_params"] = p
     return inp, info, params
-
-
-def write_estimates(path, t, results: dict) -> None:
-    """t, then per filter F: F_q_w..F_q_z, F_roll, F_pitch, F_yaw (deg); one row per input."""
-    cols = ["t"]
-    blocks = [np.asarray(t, float)[:, None]]
-    for name, r in results.items():
-        cols += [f"{name}_q_{c}" for c in "wxyz"] + [f"{name}_{a}" for a in ("roll", "pitch", "yaw")]
-        blocks += [r.q, r.euler_deg]
-    with open(path, "w", newline="") as fh:
-        csv.writer(fh).writerow(cols)
-        np.savetxt(fh, np.hstack(blocks), delimiter=",", fmt="%.9g")

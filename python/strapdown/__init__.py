@@ -1,22 +1,36 @@
 """Strapdown: attitude estimation and noise characterisation for low-cost IMUs.
 
 Pipeline: sensors (simulation) -> calibration (field, magnetometer) ->
-attitude (TRIAD, gyro, EKFs; one C core) -> analysis (Allan variance,
+attitude (TRIAD, gyro, EKFs, mekf; one C core) -> analysis (Allan variance,
 evaluation) -> I/O and the `strapdown` command line.
 """
-from .attitude import FILTERS, estimate
 from .errors import InputError
-from .recording import Recording
 
 __version__ = "0.1.0"
 
+# The public names are imported on first use: `import strapdown` (and so the
+# command line's start-up, which an early Ctrl-C must be able to interrupt
+# cleanly) stays light.
+_LAZY = {
+    "FILTERS": (".attitude", "FILTERS"),
+    "estimate": (".attitude", "estimate"),
+    "Recording": (".recording", "Recording"),
+    "allan_deviation": (".analysis.allan", "allan_deviation"),
+}
+
 
 def __getattr__(name):
-    # lazily exposed so importing strapdown stays light
-    if name == "allan_deviation":
-        from .analysis.allan import allan_deviation
-        return allan_deviation
-    raise AttributeError(name)
+    if name in _LAZY:
+        import importlib
+        mod, attr = _LAZY[name]
+        value = getattr(importlib.import_module(mod, __name__), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'strapdown' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
 
 
 __all__ = ["FILTERS", "InputError", "Recording", "allan_deviation", "estimate"]

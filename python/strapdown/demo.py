@@ -18,6 +18,7 @@ import numpy as np
 from . import attitude
 from .analysis.evaluate import rmse
 from .analysis.noise import filter_params_for
+from .io.atomic import write_text
 from .io.estimates import write_estimates
 from .plots import attitude_figure
 from .recording import write_csv
@@ -42,7 +43,7 @@ def characterise(outdir: Path, seed: int, duration: str = "1h", rate: float = 50
     noise["source"] = f"simulated static recording, {duration} at {rate:g} Hz"
     nz.save_noise(noise, outdir / "allan.json")
     nz.plot(nz.refined_intervals(res, noise), noise, outdir / "allan.png")
-    (outdir / "allan.txt").write_text(nz.table(noise) + "\n")
+    write_text(outdir / "allan.txt", nz.table(noise) + "\n")
     return noise
 
 
@@ -92,8 +93,8 @@ def run_demo(outdir: str | Path = "results", seed: int = 1) -> list[dict]:
     rows = []
     for name in SCENARIOS:
         rows += run_scenario(name, out, seed=seed, noise=noise)
-    (out / "errors.json").write_text(json.dumps(rows, indent=2))
-    (out / "errors.md").write_text("# Error of each filter against the simulated truth\n\n" +
+    write_text(out / "errors.json", json.dumps(rows, indent=2))
+    write_text(out / "errors.md", "# Error of each filter against the simulated truth\n\n" +
                                    "\n".join(f"- `{k}`: {v[0]}" for k, v in SCENARIOS.items()) +
                                    "\n- `*_allan`: the filter with process and measurement noise "
                                    "from the Allan analysis of a static recording (allan.json)" +

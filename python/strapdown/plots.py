@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .io.atomic import atomic_path
+
 
 def _mpl():
     import matplotlib
@@ -51,5 +53,6 @@ def attitude_figure(t, euler_deg: dict[str, np.ndarray], path, truth_deg=None, z
     axes[2, 0].set_xlabel("time [s]")
     axes[2, 1].set_xlabel("time [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)

@@ -46,6 +46,12 @@ class AllanResult:
     columns: list = field(default_factory=list)
     ci: float = ONE_SIGMA
 
+    def __repr__(self) -> str:
+        # a summary, not every array
+        t = f"{self.tau[0]:.3g} .. {self.tau[-1]:.3g} s" if len(self.tau) else "none"
+        return (f"AllanResult({len(self.columns)} channels {self.columns}, {self.samples} samples "
+                f"at {self.rate:g} Hz, {len(self.tau)} taus {t}, ci {self.ci:.3f})")
+
     @property
     def avar(self) -> np.ndarray:
         return self.adev ** 2

@@ -34,6 +34,7 @@ from scipy.optimize import nnls
 from ..errors import InputError
 from ..constants import DEFAULT_MAG_REF_NED_UT, G0
 from ..frames import ned_to_frame
+from ..io.atomic import atomic_path, write_text
 from .allan import AllanResult, edf_simple
 
 TERMS = ("Q", "N", "B", "K", "R")
@@ -255,7 +256,7 @@ def _clean(v):
 
 
 def save_noise(noise: dict, path) -> None:
-    Path(path).write_text(json.dumps(_clean(noise), indent=1) + "\n")
+    write_text(path, json.dumps(_clean(noise), indent=1) + "\n")
 
 
 def load_noise(path) -> dict:
@@ -304,7 +305,7 @@ def kalibr_yaml(noise: dict, path, inflate: float = 1.0, rostopic: str = "/imu0"
            "gyroscope_random_walk": worst("gyr", "K"),
            "rostopic": rostopic,
            "update_rate": float(noise["rate"])}
-    Path(path).write_text(yaml.safe_dump(doc, sort_keys=False))
+    write_text(path, yaml.safe_dump(doc, sort_keys=False))
 
 
 # --- filter parameters -----------------------------------------------------------------
@@ -408,7 +409,8 @@ def plot(res: AllanResult, noise: dict, path, seed: int = 0) -> None:
         lab += ["fitted terms", "simulated from fit"]
         ax.legend(h, lab, fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
 
 

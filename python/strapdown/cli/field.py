@@ -32,8 +32,8 @@ def run(args) -> int:
         if args.json == "-":
             print(text)
         else:
-            with open(args.json, "w") as fh:
-                fh.write(text + "\n")
+            from ..io.atomic import write_text
+            write_text(args.json, text + "\n")
             print(f"field -> {args.json}", file=sys.stderr)
         return 0
     name = model_name(f.model)

@@ -82,6 +82,16 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        # Ctrl-C at any moment, start-up imports included: one line, exit 130
+        name = next((a for a in (sys.argv[1:] if argv is None else argv) if a in COMMANDS), "")
+        print(f"strapdown{' ' + name if name else ''}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     # only import the module of the command being run (fast start-up)
     only = argv[0] if argv and argv[0] in COMMANDS else None
@@ -106,9 +116,6 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{e.filename}: " if e.filename else ""
         print(f"strapdown {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"strapdown {args.command}: interrupted", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":

@@ -69,7 +69,9 @@ def run_scenario(name: str, outdir: Path, seed: int = 1, rate: float = 40.0,
     truth = np.degrees(attitude.core.core().quat_to_euler(np.ascontiguousarray(rec.q_ref)))
     attitude_figure(rec.t, {k: r.euler_deg for k, r in results.items()},
                     outdir / f"{name}_attitude.png", truth_deg=truth,
-                    title=f"Attitude estimation: {desc}")
+                    title=f"Attitude estimation: {desc}", frame=rec.frame,
+                    reference="field " + ", ".join(f"{v:.1f}" for v in rec.meta["mag_ref_ned"])
+                    + " uT NED (the simulation's)")
     rows = []
     for fname, r in results.items():
         m = rmse(r.q, rec.q_ref)

@@ -81,3 +81,21 @@ def test_public_api_is_discoverable_and_prints_readably():
     text = repr(res)
     assert text.startswith("AllanResult(2 channels") and "2000 samples at 50 Hz" in text
     assert len(text) < 200
+
+
+def test_figure_lines_unwrapped_together():
+    # roll near +-180 (a z-up sensor read as NED) and a spinning yaw: each line is
+    # drawn relative to the truth, so a filter that agrees is drawn on top of it,
+    # never 360 deg away and never flipping sample to sample
+    from strapdown.plots import near_reference, unwrap_deg, wrap_deg
+    t = np.linspace(0, 60, 3000)
+    truth = wrap_deg(179.5 + np.sin(t))
+    est = wrap_deg(truth + np.random.default_rng(0).normal(0, 1.0, t.size))
+    ref = unwrap_deg(truth)
+    drawn = near_reference(est, ref)
+    assert np.max(np.abs(drawn - ref)) < 10
+    assert np.max(np.abs(np.diff(drawn))) < 15           # no +-360 flips
+    assert np.max(np.abs(np.diff(est))) > 300            # the raw angles do flip
+    yaw = wrap_deg(20 * t)
+    far = wrap_deg(yaw + 3.0)
+    assert np.allclose(near_reference(far, unwrap_deg(yaw)) - unwrap_deg(yaw), 3.0)

@@ -248,3 +248,31 @@ def test_refused_chunk_changes_no_channel(threads):
     ref.push(b)
     assert s.samples == ref.samples == 40000
     np.testing.assert_array_equal(s.result().adev, ref.result().adev)
+
+
+def test_transposed_array_refused_before_any_allocation(tmp_path, capsys):
+    # (channels, samples) is refused at once (it used 6.4 GB, then failed), through
+    # the API and through the CLI on a .npy file
+    import tracemalloc
+    x = np.zeros((3, 200000))
+    tracemalloc.start()
+    with pytest.raises(InputError, match=r"shape \(3, 200000\).*pass data.T"):
+        allan_deviation(x, FS)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 50e6
+    np.save(tmp_path / "t.npy", x)
+    assert main(["allan", str(tmp_path / "t.npy"), "--rate", "50", "-o", str(tmp_path / "a.json")]) == 2
+    err = capsys.readouterr().err
+    assert "200000 channels" in err and "transposed" in err and err.count("\n") == 1
+
+
+def test_moving_log_warned(tmp_path, capsys):
+    from strapdown.sensors import simulate
+    for profile, moves in (("random", True), ("static", False)):
+        rec = simulate(profile, rate=50.0, duration=120.0, seed=3)
+        f = tmp_path / f"{profile}.csv"
+        write_csv(rec, f)
+        assert main(["allan", str(f), "-o", str(tmp_path / f"{profile}.json")]) == 0
+        err = capsys.readouterr().err
+        assert ("the gyroscope moves" in err) == moves, err

@@ -275,3 +275,27 @@ def test_nan_rows_counted_exactly(tmp_path, n, nan_rows, seed):
 def test_infinite_readings_become_nan(tmp_path):
     rec = sio.load(_write(tmp_path, HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.01,inf,0,0,0,0,9.8,1,2,-1e400\n"))
     assert np.isnan(rec.gyr[1, 0]) and np.isnan(rec.mag[1, 2]) and rec.meta["nan_rows"]["any"] == 1
+
+
+def test_plausibility_gyro_in_deg_s_and_time_in_ms(tmp_path, capsys):
+    # a gyro in deg/s declared (or defaulted) as rad/s, and time in ms read as s:
+    # each gets one line naming the flag that fixes it; right units get none
+    import numpy as np
+    from strapdown.cli.main import main
+    from strapdown.recording import Recording, write_csv
+    from strapdown.sensors import simulate
+    rec = simulate("random", rate=100.0, duration=60.0, seed=2)
+    good = tmp_path / "good.csv"
+    write_csv(rec, good)
+    assert not [w for w in sio.load(good).meta["warnings"] if "gyroscope turns" in w]
+    deg = tmp_path / "deg.csv"
+    write_csv(Recording(rec.t, np.degrees(rec.gyr), rec.acc, rec.mag), deg)
+    w = [w for w in sio.load(deg).meta["warnings"] if "gyroscope turns" in w]
+    assert len(w) == 1 and "--gyr-unit deg/s" in w[0]
+    assert not [w for w in sio.load(deg, gyr_unit="deg/s").meta["warnings"] if "gyroscope turns" in w]
+    ms = tmp_path / "ms.csv"
+    write_csv(Recording(rec.t * 1000.0, rec.gyr, rec.acc, rec.mag), ms)
+    w = [w for w in sio.load(ms).meta["warnings"] if "time step" in w]
+    assert len(w) == 1 and "--time-unit ms" in w[0] and "(0.1 Hz)" in w[0]
+    assert not [w for w in sio.load(ms).meta["warnings"] if "gyroscope turns" in w]
+    assert not [w for w in sio.load(ms, t_unit="ms").meta["warnings"] if "time step" in w]

@@ -177,6 +177,9 @@ def plan(channels: int, m: np.ndarray, memory: int = DEFAULT_MEMORY, block: int 
     return m, int(fine[-1]) if fine.size else 0
 
 
+MAX_CHANNELS = 1024  # an IMU log has a few dozen at most; more is a transposed array
+
+
 class AllanStream:
     """Push (n, C) chunks, then `result()`: memory bounded by the longest
     cluster (and `memory`), never by the record length."""
@@ -187,6 +190,9 @@ class AllanStream:
 
         if channels < 1:
             raise InputError("no channels to analyse")
+        if channels > MAX_CHANNELS:
+            raise InputError(f"{channels} channels: more than {MAX_CHANNELS} (rows are samples, "
+                             f"columns channels: is the data transposed?)")
         self.rate = float(rate)
         self.channels = int(channels)
         self.columns = list(columns) if columns is not None else [f"ch{i}" for i in range(channels)]
@@ -275,6 +281,10 @@ def allan_deviation(data, rate, taus="octave", max_tau=None, *, columns=None, ci
         x = x[:, None]
     if x.ndim != 2 or x.shape[1] < 1:
         raise InputError(f"data must be (N,) or (N, C), got shape {np.shape(data)}")
+    if x.shape[1] > x.shape[0]:
+        # (channels, samples) is the usual slip: refused before any allocation
+        raise InputError(f"data has shape {x.shape}: more channels than samples; rows are "
+                         f"samples, columns channels (pass data.T)")
     s = AllanStream(x.shape[1], rate, taus, max_tau, n=x.shape[0], columns=columns, memory=memory,
                     threads=threads)
     step = 1 << 20

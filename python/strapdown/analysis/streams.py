@@ -424,6 +424,46 @@ def open_source(path, fmt: str = "auto", channels: int | None = None, rate: floa
     return src
 
 
+class MotionCheck:
+    """Is the log static? An Allan analysis needs one: a log that moves gives the
+    motion's spectrum, not the sensor's. Running std of the gyro channels (named
+    gyr_*, in rad/s): a static MEMS gyro's std at IMU rates is ~0.001-0.01 rad/s
+    whatever its offset; hand-held motion gives 0.1-1 rad/s."""
+
+    LIMIT = 0.05  # rad/s
+
+    def __init__(self, columns):
+        self.idx = [i for i, c in enumerate(columns) if str(c).startswith("gyr")]
+        self.n = 0
+        self.s1 = np.zeros(len(self.idx))
+        self.s2 = np.zeros(len(self.idx))
+        self.ref = None
+
+    def add(self, x) -> None:
+        if not self.idx:
+            return
+        g = np.asarray(x, float)[:, self.idx]
+        if self.ref is None and len(g):
+            self.ref = g[0].copy()  # shifted sums: no cancellation with a large offset
+        d = g - self.ref
+        self.n += len(d)
+        self.s1 += d.sum(axis=0)
+        self.s2 += (d * d).sum(axis=0)
+
+    def warning(self, scale=None):
+        if self.n < 2:
+            return None
+        var = np.maximum(self.s2 / self.n - (self.s1 / self.n) ** 2, 0.0)
+        std = np.sqrt(var)
+        if scale is not None:
+            std = std * np.abs(np.asarray(scale, float)[self.idx])
+        worst = float(std.max())
+        if worst > self.LIMIT:
+            return (f"the gyroscope moves (std {np.degrees(worst):.3g} deg/s): an Allan analysis "
+                    f"needs a static recording (the result describes the motion, not the sensor)")
+        return None
+
+
 def allan_from_source(src: Source, taus="octave", max_tau=None, *, rate_given: bool = False,
                       progress: bool = True, memory: int | None = None, threads: int = 1):
     """Streams a Source through the Allan engine. Returns (AllanResult, warnings).
@@ -443,15 +483,20 @@ def allan_from_source(src: Source, taus="octave", max_tau=None, *, rate_given: b
                        transient=True)
         bar.start()
         task = bar.add_task(src.name, total=src.total)
+    motion = MotionCheck(src.columns)
     try:
         for x in src.chunks():
             stream.push(x)
+            motion.add(x)
             if bar is not None:
                 bar.update(task, advance=x.shape[0])
     finally:
         if bar is not None:
             bar.stop()
     warnings = list(src.notes)
+    moving = motion.warning(src.scale)
+    if moving:
+        warnings.append(moving)
     if src.timing.n:
         w = src.timing.check()
         if w:

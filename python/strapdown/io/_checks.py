@@ -63,6 +63,16 @@ def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="n
         meta["nan_row_index"] = np.flatnonzero(nan_any)[:20].tolist()
     meta["gaps"] = find_gaps(t)
     meta["duplicate_times"] = int((dt == 0).sum())
+    warnings = meta.setdefault("warnings", [])
+    med = float(np.median(dt)) if len(dt) else 0.0
+    if n > 50 and med >= 0.5:
+        # IMUs sample at 10 Hz and more: a step of seconds is time in ms read as s
+        warnings.append(f"median time step is {med:.4g} s ({1 / med:.3g} Hz): if time is in ms, "
+                        f"pass --time-unit ms")
+    # (time in ms also makes the gyro look wrong: that hint waits for the time's)
+    hint = None if n > 50 and med >= 0.5 else gyro_unit_hint(t, arrays["gyr"], arrays["acc"], arrays["mag"])
+    if hint:
+        warnings.append(hint)
     if q_ref is not None:
         q_ref = np.ascontiguousarray(q_ref, dtype=float)
         if q_ref.shape != (n, 4):
@@ -72,6 +82,48 @@ def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="n
         if movement.shape != (n,):
             raise InputError(f"{source}: movement mask has {movement.size} entries, expected {n}")
     return Recording(t, arrays["gyr"], arrays["acc"], arrays["mag"], q_ref, movement, frame, meta)
+
+
+def gyro_unit_hint(t, gyr, acc, mag, window: float = 0.2, min_deg: float = 5.0):
+    """A gyro in the wrong unit, from the data itself: over windows of `window` s
+    in which the accelerometer's or magnetometer's direction turns by more than
+    `min_deg`, the rotation integrated from the gyro is compared with the smaller
+    of the two vectors' turns (a rotation about a vector does not turn it, motion
+    or a magnet turns only one). Right units give a ratio of 0.4-0.9 on BROAD and
+    the x-io log, deg/s read as rad/s 0.01, rad/s read as deg/s 25-50. Returns
+    a one-line hint or None (too little rotation to judge)."""
+    n = len(t)
+    if n < 3:
+        return None
+    dt = np.diff(t)
+    med = float(np.median(dt))
+    if not med > 0:
+        return None
+    k = max(1, int(round(window / med)))
+    i = np.arange(0, n - k, k)
+    if len(i) < 20:
+        return None
+    steps = np.concatenate([[med], dt])[:, None]
+    turned = np.cumsum(np.where(np.isfinite(gyr), gyr, 0.0) * steps, axis=0)
+    g = np.linalg.norm(turned[i + k] - turned[i], axis=1)
+    seen = []
+    with np.errstate(all="ignore"):
+        for v in (acc, mag):
+            u = v / np.linalg.norm(v, axis=1, keepdims=True)
+            seen.append(np.arccos(np.clip(np.sum(u[i] * u[i + k], axis=1), -1.0, 1.0)))
+        both = np.vstack(seen)
+        th = np.where(np.isfinite(both).all(axis=0), both.min(axis=0), np.nanmax(both, axis=0))
+    sel = np.isfinite(th) & (th > np.radians(min_deg)) & np.isfinite(g)
+    if sel.sum() < 20:
+        return None
+    ratio = float(th[sel].sum() / max(g[sel].sum(), 1e-300))
+    if ratio < 0.08:
+        return (f"the gyroscope turns {1 / ratio:.0f}x more than the accelerometer/magnetometer "
+                f"directions do: if it is in deg/s, pass --gyr-unit deg/s")
+    if ratio > 5.0:
+        return (f"the gyroscope turns {ratio:.0f}x less than the accelerometer/magnetometer "
+                f"directions do: if it is in rad/s, drop --gyr-unit deg/s")
+    return None
 
 
 def find_gaps(t: np.ndarray, factor: float = GAP_FACTOR) -> dict:

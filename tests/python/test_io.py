@@ -281,7 +281,6 @@ def test_plausibility_gyro_in_deg_s_and_time_in_ms(tmp_path, capsys):
     # a gyro in deg/s declared (or defaulted) as rad/s, and time in ms read as s:
     # each gets one line naming the flag that fixes it; right units get none
     import numpy as np
-    from strapdown.cli.main import main
     from strapdown.recording import Recording, write_csv
     from strapdown.sensors import simulate
     rec = simulate("random", rate=100.0, duration=60.0, seed=2)

@@ -23,7 +23,8 @@ def add_attitude_options(p) -> None:
     p.add_argument("--noise", metavar="JSON", help="noise parameters from `strapdown allan`")
     p.add_argument("--triad", choices=["balanced", "gravity_first"], default="balanced",
                    help="TRIAD variant for the measurement (default: the paper's balanced TRIAD3)")
-    p.add_argument("--precision", choices=["float64", "float32"], default="float64")
+    p.add_argument("--precision", choices=["float64", "float32"], default="float64",
+                   help="precision of the C core: float64 (default) or float32, the board's")
     p.add_argument("--gyro-start", choices=["triad", "zero"], default="triad",
                    help="initial attitude of the gyro-only estimate: the first TRIAD (default) "
                    "or zero, as in the paper's Fig. 3")

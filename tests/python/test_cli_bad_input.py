@@ -406,3 +406,22 @@ def test_allan_raw_floats_with_nan_one_line(tmp_path, capsys):
         code, _, err = run(capsys, "allan", p, "--channels", "6", "--rate", "100", "--no-progress")
     assert_one_line_error(code, err, "allan")
     assert "non-finite" in err and "sample 51" in err
+
+
+def test_same_bad_row_same_words_in_allan_and_estimate(tmp_path, capsys):
+    # the Allan stream and the estimation reader report a bad cell identically:
+    # the file's line number, the 1-based column, the text
+    good = tmp_path / "g.csv"
+    write_csv(simulate("static", rate=50.0, duration=2.0, seed=0), good)
+    lines = good.read_text().splitlines()
+    cells = lines[50].split(",")
+    cells[2] = "abc"
+    lines[50] = ",".join(cells)
+    bad = tmp_path / "b.csv"
+    bad.write_text("\n".join(lines) + "\n")
+    msgs = []
+    for cmd in (["allan", str(bad), "-o", str(tmp_path / "a.json")],
+                ["estimate", str(bad), "-o", str(tmp_path / "e.csv")]):
+        assert main(cmd) == 2
+        msgs.append(capsys.readouterr().err.split("error: ", 1)[1])
+    assert msgs[0] == msgs[1] == "b.csv: row 51, column 3: not a number: 'abc'\n"

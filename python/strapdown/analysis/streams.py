@@ -169,6 +169,22 @@ def _sensor_names(names: list[str], given) -> list[str]:
     return given
 
 
+def _bad_line(name, lines, row0, delim, usecols, err) -> str:
+    """The same words as the CSV reader's (io/csvfile.py): the file's line number,
+    the 1-based column, the text that is not a number."""
+    for r, line in enumerate(lines):
+        fields = line.rstrip("\r\n").split(delim) if delim else line.split()
+        if len(fields) <= max(usecols):
+            return f"{name}: row {row0 + r + 1} has {len(fields)} fields, expected {max(usecols) + 1}"
+        for c in usecols:
+            text = fields[c].strip()
+            try:
+                float(text)
+            except ValueError:
+                return f"{name}: row {row0 + r + 1}, column {c + 1}: not a number: {text[:30]!r}"
+    return f"{name}: unreadable rows {row0 + 1}-{row0 + len(lines)}: {str(err).splitlines()[0]}"
+
+
 def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
     from ..io import csvfile, units
 
@@ -221,8 +237,7 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
                 try:
                     a = np.loadtxt(lines, delimiter=delim, usecols=usecols, ndmin=2, dtype=float)
                 except ValueError as e:
-                    raise InputError(f"{path.name}: unreadable row near line {row0 + 1}: "
-                                     f"{str(e).splitlines()[0]}")
+                    raise InputError(_bad_line(path.name, lines, row0, delim, usecols, e)) from None
                 row0 += len(lines)
                 if tcol is not None:
                     yield a[:, 1:] * fac, a[:, 0] * tfac

@@ -124,6 +124,7 @@ class Source:
     timing: TimeCheck = field(default_factory=TimeCheck)
     select_idx: list | None = None
     notes: list = field(default_factory=list)  # warnings known from the file itself
+    si: bool = False  # columns named from the data's own labels, in SI units (not raw counts)
 
     def select(self, names) -> "Source":
         """Keep some columns: names, groups ('gyr', 'acc', 'mag') or indices."""
@@ -149,7 +150,7 @@ class Source:
         base = self.select_idx if self.select_idx is not None else list(range(len(self.columns)))
         return Source(self.name, [self.columns[i] for i in idx], self.rate, self.total, self._chunks,
                       None if self.scale is None else self.scale[idx], self.timing,
-                      [base[i] for i in idx], list(self.notes))
+                      [base[i] for i in idx], list(self.notes), self.si)
 
     def chunks(self) -> Iterator[np.ndarray]:
         for x, t in self._chunks():
@@ -248,7 +249,7 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
     total = None
     if second.strip():
         total = max(int(size / max(len(second), 1)), 1)  # estimate for the progress bar
-    src = Source(path.name, names, rate, total, gen)
+    src = Source(path.name, names, rate, total, gen, si=has_header)
     _unit_hint(src, path, has_header, delim, cols, names, factors)
     if tcol is not None and rate is None:
         # nominal rate from the head of the file (the grid needs it up front)
@@ -382,7 +383,7 @@ def _open_recording(path: Path, columns=None) -> Source:
             yield x[i:i + CHUNK_ROWS], t[i:i + CHUNK_ROWS]
 
     rate = float(rec.meta.get("rate") or rec.rate)
-    src = Source(path.name, names, rate, len(t), gen)
+    src = Source(path.name, names, rate, len(t), gen, si=True)
     if rec.movement is not None and np.any(rec.movement):
         src.notes.append(f"{100 * np.mean(rec.movement):.0f}% of the samples are marked as moving: "
                          f"the noise model assumes a static recording")
@@ -498,7 +499,7 @@ def allan_from_source(src: Source, taus="octave", max_tau=None, *, rate_given: b
                        transient=True)
         bar.start()
         task = bar.add_task(src.name, total=src.total)
-    motion = MotionCheck(src.columns)
+    motion = MotionCheck(src.columns if src.si else [])
     try:
         for x in src.chunks():
             stream.push(x)

@@ -89,7 +89,24 @@ int sd_allan_init(sd_allan *a, const sd_allan_config *cfg, double *mem, size_t m
 
 #define SD_ALLAN_LANES 32
 
-static double sumsq(const double *x0, const double *x1, const double *x2, size_t n, double corr)
+/* Runtime dispatch: fine_range gets an x86-64-v3 (AVX2, FMA, BMI2) clone
+ * picked by CPU features. "arch=haswell" would be picked by CPU model
+ * (__builtin_cpu_is), so never on AMD: the baseline SSE2 code ran there.
+ * The kernels are inlined into fine_range so that the clone compiles them
+ * for AVX2 too: called, they would stay baseline code. */
+#if defined(SD_DISPATCH) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
+    defined(__linux__) && __GNUC__ >= 12
+#define SD_ALLAN_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define SD_ALLAN_CLONES SD_DISPATCH_CLONES
+#endif
+#if defined(__GNUC__)
+#define SD_ALLAN_KERNEL static inline __attribute__((always_inline))
+#else
+#define SD_ALLAN_KERNEL static
+#endif
+
+SD_ALLAN_KERNEL double sumsq(const double *x0, const double *x1, const double *x2, size_t n, double corr)
 {
     /* independent lanes: the compiler vectorises them (several vector
      * accumulators hide the add latency) without reassociating anything */
@@ -120,7 +137,7 @@ static size_t clampz(size_t v, size_t lo, size_t hi)
 
 /* Four clusters at once: the newest rows x0 are loaded once for all four
  * (2.25 loads per term instead of 3). Adds the sums to out[0..3]. */
-static void sumsq4(const double *x0, const double *const *x1, const double *const *x2, size_t n,
+SD_ALLAN_KERNEL void sumsq4(const double *x0, const double *const *x1, const double *const *x2, size_t n,
                    const double *corr, double *out)
 {
     double a0[8], a1[8], a2[8], a3[8], d, v;
@@ -168,7 +185,7 @@ static void sumsq4(const double *x0, const double *const *x1, const double *cons
  * cut where any cluster of the group changes source block, so that inside
  * a segment every pointer is contiguous and every correction constant.
  * acc holds (hi, lo) pairs when dd, else plain sums. */
-SD_DISPATCH_CLONES
+SD_ALLAN_CLONES
 static void fine_range(const sd_allan *a, uint64_t b0, size_t nb, size_t r1_last, double *acc, int dd)
 {
     const size_t C = a->cfg.channels, B = a->cfg.block;

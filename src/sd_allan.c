@@ -106,6 +106,102 @@ int sd_allan_init(sd_allan *a, const sd_allan_config *cfg, double *mem, size_t m
 #define SD_ALLAN_KERNEL static
 #endif
 
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__aarch64__))
+/* Explicit 4-double vectors (GCC/Clang vector extension): one ymm register
+ * in the AVX2 clone, two SSE2 registers in the baseline. Left to itself the
+ * compiler vectorised the lane loops into shuffles and stack spills, 5x
+ * slower than these. */
+#define SD_ALLAN_VEC 1
+typedef double sd_v4 __attribute__((vector_size(32)));
+/* unaligned, and allowed to alias the ring's doubles */
+typedef double sd_v4u __attribute__((vector_size(32), aligned(8), may_alias));
+#define ld4(p) (*(const sd_v4u *)(p))
+#define hsum4(v) (((v)[0] + (v)[1]) + ((v)[2] + (v)[3]))
+
+/* d = (x0 + x2) - 2 x1 + corr, sum of d^2 over n rows */
+SD_ALLAN_KERNEL double sumsq(const double *x0, const double *x1, const double *x2, size_t n, double corr)
+{
+    sd_v4 a0 = {0.0, 0.0, 0.0, 0.0}, a1 = a0, a2 = a0, a3 = a0, d;
+    const sd_v4 k = {corr, corr, corr, corr};
+    double s = 0.0, e;
+    size_t r = 0;
+    for (; r + 16 <= n; r += 16) { /* four accumulators hide the FMA latency */
+        d = (ld4(x0 + r) + ld4(x2 + r)) - 2.0 * ld4(x1 + r) + k;
+        a0 += d * d;
+        d = (ld4(x0 + r + 4) + ld4(x2 + r + 4)) - 2.0 * ld4(x1 + r + 4) + k;
+        a1 += d * d;
+        d = (ld4(x0 + r + 8) + ld4(x2 + r + 8)) - 2.0 * ld4(x1 + r + 8) + k;
+        a2 += d * d;
+        d = (ld4(x0 + r + 12) + ld4(x2 + r + 12)) - 2.0 * ld4(x1 + r + 12) + k;
+        a3 += d * d;
+    }
+    for (; r + 4 <= n; r += 4) {
+        d = (ld4(x0 + r) + ld4(x2 + r)) - 2.0 * ld4(x1 + r) + k;
+        a0 += d * d;
+    }
+    for (; r < n; r++) {
+        e = (x0[r] + x2[r]) - 2.0 * x1[r] + corr;
+        s += e * e;
+    }
+    a0 = (a0 + a1) + (a2 + a3);
+    return hsum4(a0) + s;
+}
+
+#define SD_ALLAN_FUSE 4
+
+/* Four clusters at once: the newest rows x0 are loaded once for all four
+ * (2.25 loads per term instead of 3). Adds the sums to out[0..3]. */
+SD_ALLAN_KERNEL void sumsq4(const double *x0, const double *const *x1, const double *const *x2, size_t n,
+                            const double *corr, double *out)
+{
+    const double *p10 = x1[0], *p11 = x1[1], *p12 = x1[2], *p13 = x1[3];
+    const double *p20 = x2[0], *p21 = x2[1], *p22 = x2[2], *p23 = x2[3];
+    const sd_v4 k0 = {corr[0], corr[0], corr[0], corr[0]}, k1 = {corr[1], corr[1], corr[1], corr[1]};
+    const sd_v4 k2 = {corr[2], corr[2], corr[2], corr[2]}, k3 = {corr[3], corr[3], corr[3], corr[3]};
+    sd_v4 a0 = {0.0, 0.0, 0.0, 0.0}, a1 = a0, a2 = a0, a3 = a0, b0 = a0, b1 = a0, b2 = a0, b3 = a0, v, w, d;
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, e, u;
+    size_t r = 0;
+    for (; r + 8 <= n; r += 8) { /* two row vectors per cluster: 8 accumulators */
+        v = ld4(x0 + r);
+        w = ld4(x0 + r + 4);
+        d = (v + ld4(p20 + r)) - 2.0 * ld4(p10 + r) + k0;
+        a0 += d * d;
+        d = (w + ld4(p20 + r + 4)) - 2.0 * ld4(p10 + r + 4) + k0;
+        b0 += d * d;
+        d = (v + ld4(p21 + r)) - 2.0 * ld4(p11 + r) + k1;
+        a1 += d * d;
+        d = (w + ld4(p21 + r + 4)) - 2.0 * ld4(p11 + r + 4) + k1;
+        b1 += d * d;
+        d = (v + ld4(p22 + r)) - 2.0 * ld4(p12 + r) + k2;
+        a2 += d * d;
+        d = (w + ld4(p22 + r + 4)) - 2.0 * ld4(p12 + r + 4) + k2;
+        b2 += d * d;
+        d = (v + ld4(p23 + r)) - 2.0 * ld4(p13 + r) + k3;
+        a3 += d * d;
+        d = (w + ld4(p23 + r + 4)) - 2.0 * ld4(p13 + r + 4) + k3;
+        b3 += d * d;
+    }
+    for (; r < n; r++) {
+        u = x0[r];
+        e = (u + p20[r]) - 2.0 * p10[r] + corr[0];
+        s0 += e * e;
+        e = (u + p21[r]) - 2.0 * p11[r] + corr[1];
+        s1 += e * e;
+        e = (u + p22[r]) - 2.0 * p12[r] + corr[2];
+        s2 += e * e;
+        e = (u + p23[r]) - 2.0 * p13[r] + corr[3];
+        s3 += e * e;
+    }
+    a0 += b0;
+    out[0] += hsum4(a0) + s0;
+    a1 += b1;
+    out[1] += hsum4(a1) + s1;
+    a2 += b2;
+    out[2] += hsum4(a2) + s2;
+    a3 += b3;
+    out[3] += hsum4(a3) + s3;
+}
+#else
 SD_ALLAN_KERNEL double sumsq(const double *x0, const double *x1, const double *x2, size_t n, double corr)
 {
     /* independent lanes: the compiler vectorises them (several vector
@@ -126,11 +222,6 @@ SD_ALLAN_KERNEL double sumsq(const double *x0, const double *x1, const double *x
     for (j = 0; j < SD_ALLAN_LANES; j++)
         s += acc[j];
     return s;
-}
-
-static size_t clampz(size_t v, size_t lo, size_t hi)
-{
-    return v < lo ? lo : (v > hi ? hi : v);
 }
 
 #define SD_ALLAN_FUSE 4
@@ -178,10 +269,72 @@ SD_ALLAN_KERNEL void sumsq4(const double *x0, const double *const *x1, const dou
     }
 }
 
+#endif
+
+static size_t clampz(size_t v, size_t lo, size_t hi)
+{
+    return v < lo ? lo : (v > hi ? hi : v);
+}
+
+/* Rows of a block processed for all clusters before moving on: the newest
+ * rows stay in L1 and the lagged rows, shared between clusters (the octave
+ * grid's lag 2m of cluster m is the lag m of cluster 2m), come from L2
+ * instead of each cluster streaming the whole batch from L3 or memory. */
+#ifndef SD_ALLAN_TILE
+#define SD_ALLAN_TILE 512
+#endif
+/* clusters whose per-block constants are kept at once (stack) */
+#define SD_ALLAN_GROUP 64
+
+/* Where cluster m reads block b's terms: rows [r0, r1) of the block, the
+ * lagged rows change source block at rows s1 and s2. v1 = (row < s1),
+ * v2 = (row < s2) pick the lagged row pointers p1[v1], p2[v2] (offset by the
+ * row) and the correction corr[v1][v2] (the block-start sums). */
+typedef struct {
+    size_t r0, s1, s2;
+    const double *p1[2], *p2[2];
+    double corr[2][2];
+} sd_allan_lag;
+
+static void lag_of(const sd_allan *a, uint64_t b, size_t c, size_t m, size_t r1, sd_allan_lag *l)
+{
+    const size_t C = a->cfg.channels, B = a->cfg.block;
+    const uint64_t k0 = b * (uint64_t)B, m2 = 2 * (uint64_t)m;
+    const size_t q1 = m / B, q2 = (2 * m) / B;
+    const double *bb = a->base + (size_t)(b % a->nbase) * C * 2 + 2 * c;
+    int v1, v2;
+    l->r0 = m2 > k0 ? (size_t)(m2 - k0) : 0;
+    l->s1 = m % B;
+    l->s2 = (2 * m) % B;
+    for (v1 = 0; v1 < 2; v1++)
+        for (v2 = 0; v2 < 2; v2++) {
+            /* only rows [lo, hi) use this pair; the others may lie before
+             * the record, where nothing has been written */
+            const size_t lo0 = v1 ? 0 : l->s1, lo1 = v2 ? 0 : l->s2;
+            const size_t hi0 = v1 ? l->s1 : B, hi1 = v2 ? l->s2 : B;
+            size_t lo = l->r0 > lo0 ? l->r0 : lo0, hi = r1 < hi0 ? r1 : hi0;
+            const uint64_t j1 = b - q1 - (uint64_t)v1, j2 = b - q2 - (uint64_t)v2;
+            const double *b1, *b2;
+            double hi_, lo_;
+            lo = lo > lo1 ? lo : lo1;
+            hi = hi < hi1 ? hi : hi1;
+            if (lo >= hi)
+                continue;
+            l->p1[v1] = a->ring + (size_t)(j1 % a->nslots) * C * LD(B) + c * LD(B) + (v1 ? B : 0) - l->s1;
+            l->p2[v2] = a->ring + (size_t)(j2 % a->nslots) * C * LD(B) + c * LD(B) + (v2 ? B : 0) - l->s2;
+            b1 = a->base + (size_t)(j1 % a->nbase) * C * 2 + 2 * c;
+            b2 = a->base + (size_t)(j2 % a->nbase) * C * 2 + 2 * c;
+            hi_ = bb[0];
+            lo_ = bb[1];
+            dd_acc(&hi_, &lo_, -2.0 * b1[0], -2.0 * b1[1]);
+            dd_acc(&hi_, &lo_, b2[0], b2[1]);
+            l->corr[v1][v2] = hi_ + lo_;
+        }
+}
+
 /* Terms d_i of the fine clusters whose newest prefix index lies in blocks
- * [b0, b0 + nb), all rows but r1 rows of the last. Loop order channel,
- * group of clusters, block: the history windows of neighbouring clusters
- * overlap, so they are read from cache rather than memory. Each block is
+ * [b0, b0 + nb), all rows but r1 rows of the last. Loop order block,
+ * channel, tile of SD_ALLAN_TILE rows, group of four clusters. Each tile is
  * cut where any cluster of the group changes source block, so that inside
  * a segment every pointer is contiguous and every correction constant.
  * acc holds (hi, lo) pairs when dd, else plain sums. */
@@ -189,91 +342,85 @@ SD_ALLAN_CLONES
 static void fine_range(const sd_allan *a, uint64_t b0, size_t nb, size_t r1_last, double *acc, int dd)
 {
     const size_t C = a->cfg.channels, B = a->cfg.block;
-    size_t t0, c, ib, q;
-    for (c = 0; c < C; c++)
-        for (t0 = 0; t0 < a->nfine; t0 += SD_ALLAN_FUSE) {
-            const size_t nt = a->nfine - t0 < SD_ALLAN_FUSE ? a->nfine - t0 : SD_ALLAN_FUSE;
-            double tot[SD_ALLAN_FUSE] = {0.0, 0.0, 0.0, 0.0};
-            for (ib = 0; ib < nb; ib++) {
-                const uint64_t b = b0 + ib, k0 = b * (uint64_t)B;
-                const size_t r1 = ib + 1 == nb ? r1_last : B;
-                const double *cur = a->ring + (size_t)(b % a->nslots) * C * LD(B) + c * LD(B);
-                const double *bb = a->base + (size_t)(b % a->nbase) * C * 2 + 2 * c;
-                size_t r0[SD_ALLAN_FUSE], cut[3 * SD_ALLAN_FUSE + 1], ncut = 0, k, seg;
-                int act[SD_ALLAN_FUSE], any = 0;
-                for (q = 0; q < nt; q++) {
-                    const size_t m = a->cfg.m[t0 + q];
-                    const uint64_t m2 = 2 * (uint64_t)m;
-                    act[q] = k0 + r1 > m2; /* newest index k0 + r1 - 1 >= 2m */
-                    if (!act[q])
-                        continue;
-                    any = 1;
-                    r0[q] = m2 > k0 ? (size_t)(m2 - k0) : 0;
-                    cut[ncut++] = r0[q];
-                    cut[ncut++] = clampz(m % B, r0[q], r1);
-                    cut[ncut++] = clampz((2 * m) % B, r0[q], r1);
+    sd_allan_lag lag[SD_ALLAN_GROUP];
+    double tot[SD_ALLAN_GROUP];
+    size_t ib, c, g0, ng, q, ta, t0, k;
+    for (ib = 0; ib < nb; ib++) {
+        const uint64_t b = b0 + ib, k0 = b * (uint64_t)B;
+        const size_t r1 = ib + 1 == nb ? r1_last : B;
+        for (c = 0; c < C; c++) {
+            const double *cur = a->ring + (size_t)(b % a->nslots) * C * LD(B) + c * LD(B);
+            for (g0 = 0; g0 < a->nfine; g0 += SD_ALLAN_GROUP) {
+                /* the clusters of this group with a term in this block */
+                ng = a->nfine - g0 < SD_ALLAN_GROUP ? a->nfine - g0 : SD_ALLAN_GROUP;
+                while (ng > 0 && k0 + r1 <= 2 * (uint64_t)a->cfg.m[g0 + ng - 1])
+                    ng--; /* newest index k0 + r1 - 1 < 2m: none yet */
+                if (ng == 0)
+                    break;
+                for (q = 0; q < ng; q++) {
+                    lag_of(a, b, c, a->cfg.m[g0 + q], r1, &lag[q]);
+                    tot[q] = 0.0;
                 }
-                if (!any)
-                    continue;
-                cut[ncut++] = r1;
-                for (k = 1; k < ncut; k++) { /* insertion sort, at most 13 points */
-                    size_t v = cut[k], l = k;
-                    while (l > 0 && cut[l - 1] > v) {
-                        cut[l] = cut[l - 1];
-                        l--;
-                    }
-                    cut[l] = v;
-                }
-                for (seg = 0; seg + 1 < ncut; seg++) {
-                    const size_t ra = cut[seg], rb = cut[seg + 1];
-                    const double *p1[SD_ALLAN_FUSE], *p2[SD_ALLAN_FUSE];
-                    double corr[SD_ALLAN_FUSE];
-                    size_t idx[SD_ALLAN_FUSE], na = 0;
-                    if (ra >= rb)
-                        continue;
-                    for (q = 0; q < nt; q++) {
-                        const size_t m = a->cfg.m[t0 + q];
-                        const size_t q1 = m / B, s1 = m % B, q2 = (2 * m) / B, s2 = (2 * m) % B;
-                        uint64_t j1, j2;
-                        const double *b1, *b2;
-                        double hi, lo;
-                        if (!act[q] || ra < r0[q])
-                            continue;
-                        /* the segment lies wholly on one side of s1 and of s2 */
-                        j1 = b - q1 - (ra < s1 ? 1 : 0);
-                        j2 = b - q2 - (ra < s2 ? 1 : 0);
-                        p1[na] = a->ring + (size_t)(j1 % a->nslots) * C * LD(B) + c * LD(B) + ra +
-                                 (ra < s1 ? B : 0) - s1;
-                        p2[na] = a->ring + (size_t)(j2 % a->nslots) * C * LD(B) + c * LD(B) + ra +
-                                 (ra < s2 ? B : 0) - s2;
-                        b1 = a->base + (size_t)(j1 % a->nbase) * C * 2 + 2 * c;
-                        b2 = a->base + (size_t)(j2 % a->nbase) * C * 2 + 2 * c;
-                        hi = bb[0];
-                        lo = bb[1];
-                        dd_acc(&hi, &lo, -2.0 * b1[0], -2.0 * b1[1]);
-                        dd_acc(&hi, &lo, b2[0], b2[1]);
-                        corr[na] = hi + lo;
-                        idx[na++] = q;
-                    }
-                    if (na == SD_ALLAN_FUSE) {
-                        double out[SD_ALLAN_FUSE] = {0.0, 0.0, 0.0, 0.0};
-                        sumsq4(cur + ra, p1, p2, rb - ra, corr, out);
-                        for (k = 0; k < SD_ALLAN_FUSE; k++)
-                            tot[idx[k]] += out[k];
-                    } else {
-                        for (k = 0; k < na; k++)
-                            tot[idx[k]] += sumsq(cur + ra, p1[k], p2[k], rb - ra, corr[k]);
+                for (ta = 0; ta < r1; ta += SD_ALLAN_TILE) {
+                    const size_t tb = r1 - ta < SD_ALLAN_TILE ? r1 : ta + SD_ALLAN_TILE;
+                    for (t0 = 0; t0 < ng; t0 += SD_ALLAN_FUSE) {
+                        const size_t nt = ng - t0 < SD_ALLAN_FUSE ? ng - t0 : SD_ALLAN_FUSE;
+                        size_t cut[3 * SD_ALLAN_FUSE + 2], ncut = 0, seg;
+                        cut[ncut++] = ta;
+                        cut[ncut++] = tb;
+                        for (q = 0; q < nt; q++) {
+                            const sd_allan_lag *l = &lag[t0 + q];
+                            cut[ncut++] = clampz(l->r0, ta, tb);
+                            cut[ncut++] = clampz(l->s1, ta, tb);
+                            cut[ncut++] = clampz(l->s2, ta, tb);
+                        }
+                        for (k = 1; k < ncut; k++) { /* insertion sort, at most 14 points */
+                            size_t v = cut[k], j = k;
+                            while (j > 0 && cut[j - 1] > v) {
+                                cut[j] = cut[j - 1];
+                                j--;
+                            }
+                            cut[j] = v;
+                        }
+                        for (seg = 0; seg + 1 < ncut; seg++) {
+                            const size_t ra = cut[seg], rb = cut[seg + 1];
+                            const double *p1[SD_ALLAN_FUSE], *p2[SD_ALLAN_FUSE];
+                            double corr[SD_ALLAN_FUSE];
+                            size_t idx[SD_ALLAN_FUSE], na = 0;
+                            if (ra >= rb)
+                                continue;
+                            for (q = 0; q < nt; q++) {
+                                const sd_allan_lag *l = &lag[t0 + q];
+                                const int v1 = ra < l->s1, v2 = ra < l->s2;
+                                if (ra < l->r0)
+                                    continue;
+                                p1[na] = l->p1[v1] + ra;
+                                p2[na] = l->p2[v2] + ra;
+                                corr[na] = l->corr[v1][v2];
+                                idx[na++] = t0 + q;
+                            }
+                            if (na == SD_ALLAN_FUSE) {
+                                double out[SD_ALLAN_FUSE] = {0.0, 0.0, 0.0, 0.0};
+                                sumsq4(cur + ra, p1, p2, rb - ra, corr, out);
+                                for (k = 0; k < SD_ALLAN_FUSE; k++)
+                                    tot[idx[k]] += out[k];
+                            } else {
+                                for (k = 0; k < na; k++)
+                                    tot[idx[k]] += sumsq(cur + ra, p1[k], p2[k], rb - ra, corr[k]);
+                            }
+                        }
                     }
                 }
-            }
-            for (q = 0; q < nt; q++) {
-                const size_t t = t0 + q;
-                if (dd)
-                    dd_acc(&acc[2 * (t * C + c)], &acc[2 * (t * C + c) + 1], tot[q], 0.0);
-                else
-                    acc[t * C + c] += tot[q];
+                for (q = 0; q < ng; q++) {
+                    const size_t t = g0 + q;
+                    if (dd)
+                        dd_acc(&acc[2 * (t * C + c)], &acc[2 * (t * C + c) + 1], tot[q], 0.0);
+                    else
+                        acc[t * C + c] += tot[q];
+                }
             }
         }
+    }
 }
 
 /* Coarse clusters: one term per block start, from the block-start sums. */

@@ -281,7 +281,7 @@ static size_t clampz(size_t v, size_t lo, size_t hi)
  * grid's lag 2m of cluster m is the lag m of cluster 2m), come from L2
  * instead of each cluster streaming the whole batch from L3 or memory. */
 #ifndef SD_ALLAN_TILE
-#define SD_ALLAN_TILE 512
+#define SD_ALLAN_TILE 1024
 #endif
 /* clusters whose per-block constants are kept at once (stack) */
 #define SD_ALLAN_GROUP 64
@@ -446,14 +446,84 @@ static void coarse_block(sd_allan *a, uint64_t b)
     }
 }
 
+/* Running sums of n rows into channel-major rows dst[c * ld + i]: l[c] +=
+ * x[i * stride + c] - off[c]. The channels are independent dependency
+ * chains, four to a vector where the build has them. */
+SD_ALLAN_CLONES
+static void prefix_rows(const double *x, size_t n, size_t stride, size_t C, double *l, const double *off,
+                        double *dst, size_t ld)
+{
+    size_t c0 = 0, i, g;
+#ifdef SD_ALLAN_VEC
+    for (; c0 + 8 <= C; c0 += 8) { /* two vectors: two chains in flight */
+        sd_v4 u = ld4(l + c0), w = ld4(l + c0 + 4);
+        const sd_v4 ou = ld4(off + c0), ow = ld4(off + c0 + 4);
+        double *d = dst + c0 * ld;
+        for (i = 0; i < n; i++) {
+            const double *src = x + i * stride + c0;
+            u += ld4(src) - ou;
+            w += ld4(src + 4) - ow;
+            for (g = 0; g < 4; g++) {
+                d[g * ld + i] = u[g];
+                d[(g + 4) * ld + i] = w[g];
+            }
+        }
+        for (g = 0; g < 4; g++) {
+            l[c0 + g] = u[g];
+            l[c0 + 4 + g] = w[g];
+        }
+    }
+    for (; c0 + 4 <= C; c0 += 4) {
+        sd_v4 u = ld4(l + c0);
+        const sd_v4 ou = ld4(off + c0);
+        double *d = dst + c0 * ld;
+        for (i = 0; i < n; i++) {
+            u += ld4(x + i * stride + c0) - ou;
+            for (g = 0; g < 4; g++)
+                d[g * ld + i] = u[g];
+        }
+        for (g = 0; g < 4; g++)
+            l[c0 + g] = u[g];
+    }
+#endif
+    for (; c0 < C; c0 += 4) {
+        const size_t nc = C - c0 < 4 ? C - c0 : 4;
+        double v[4], o[4];
+        for (g = 0; g < nc; g++) {
+            v[g] = l[c0 + g];
+            o[g] = off[c0 + g];
+        }
+        for (i = 0; i < n; i++)
+            for (g = 0; g < nc; g++) {
+                v[g] += x[i * stride + c0 + g] - o[g];
+                dst[(c0 + g) * ld + i] = v[g];
+            }
+        for (g = 0; g < nc; g++)
+            l[c0 + g] = v[g];
+    }
+}
+
 /* x - x is 0 for finite x and NaN otherwise; lanes keep the loop fast */
+SD_ALLAN_CLONES
 static int all_finite(const double *x, size_t nrows, size_t C, size_t stride)
 {
     double z[8] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
     size_t r, c, j;
     if (stride == C) {
         const size_t n = nrows * C;
-        for (r = 0; r + 8 <= n; r += 8)
+        r = 0;
+#ifdef SD_ALLAN_VEC
+        {
+            sd_v4 z0 = {0.0, 0.0, 0.0, 0.0}, z1 = z0;
+            for (; r + 8 <= n; r += 8) {
+                z0 += ld4(x + r) - ld4(x + r);
+                z1 += ld4(x + r + 4) - ld4(x + r + 4);
+            }
+            z0 += z1;
+            z[0] = hsum4(z0);
+        }
+#endif
+        for (; r + 8 <= n; r += 8)
             for (j = 0; j < 8; j++)
                 z[j] += x[r + j] - x[r + j];
         for (; r < n; r++)
@@ -503,27 +573,9 @@ int sd_allan_push(sd_allan *a, const double *x, size_t nrows, size_t stride)
             }
             coarse_block(a, b);
         } else {
-            /* rows that stay inside block b; channels interleaved so that the
-             * C running sums are independent dependency chains */
-            size_t n = B - rr < nrows - r ? B - rr : nrows - r, i, c0, g, nc;
-            for (c0 = 0; c0 < C; c0 += 8) {
-                double l[8], off[8];
-                nc = C - c0 < 8 ? C - c0 : 8;
-                for (g = 0; g < nc; g++) {
-                    l[g] = a->local[c0 + g];
-                    off[g] = a->offset[c0 + g];
-                }
-                for (i = 0; i < n; i++) {
-                    const double *src = x + (r + i) * stride + c0;
-                    double *dst = slot + c0 * LD(B) + rr + i;
-                    for (g = 0; g < nc; g++) {
-                        l[g] += src[g] - off[g];
-                        dst[g * LD(B)] = l[g];
-                    }
-                }
-                for (g = 0; g < nc; g++)
-                    a->local[c0 + g] = l[g];
-            }
+            /* rows that stay inside block b */
+            const size_t n = B - rr < nrows - r ? B - rr : nrows - r;
+            prefix_rows(x + r * stride, n, stride, C, a->local, a->offset, slot + rr, LD(B));
             a->np = k + n;
             r += n;
         }

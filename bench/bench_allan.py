@@ -75,16 +75,15 @@ def stream_case(hours, rate=1000, channels=6, chunk=1 << 16, seed=1):
     cmd = ["/usr/bin/time", "-f", "maxrss_kb=%M", sys.executable, "-m", "strapdown.cli.main", "allan", "-", "--format", "f32le", "--channels",
            str(channels), "--rate", str(rate), "--no-progress"]
     rng = np.random.default_rng(seed)
-    block = (rng.standard_normal((chunk, channels)) * 1e-3).astype("<f4")
     t0 = time.perf_counter()
     p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     sent = 0
     walk = np.zeros(channels, np.float32)
     while sent < n:
         k = min(chunk, n - sent)
-        # fresh white noise is costly to draw at this rate: rotate one block and add a
-        # random walk and a new random sign per chunk, so no two chunks repeat
-        x = np.roll(block[:k], int(rng.integers(0, k)), axis=0) * rng.choice([-1, 1], channels)
+        # fresh white noise in every chunk (a repeated block would be a periodic signal the
+        # noise fit rightly refuses) plus a bias random walk stepping once per chunk
+        x = rng.standard_normal((k, channels), dtype=np.float32) * np.float32(1e-3)
         walk += rng.standard_normal(channels).astype(np.float32) * 1e-5
         p.stdin.write((x + walk).astype("<f4").tobytes())
         sent += k
@@ -105,15 +104,15 @@ def engine_throughput(hours=2, rate=1000, channels=6):
     n = int(hours * 3600 * rate)
     rng = np.random.default_rng(2)
     chunk = (rng.standard_normal((1 << 20, channels)) * 1e-3)
+    t0, c0 = time.perf_counter(), time.process_time()
     s = AllanStream(channels, rate, n=n)
-    t0 = time.perf_counter()
     done = 0
     while done < n:
         k = min(len(chunk), n - done)
         s.push(chunk[:k])
         done += k
     s.result()
-    return n, time.perf_counter() - t0, len(s.m), s.mem_bytes / 2**20
+    return n, time.perf_counter() - t0, time.process_time() - c0, len(s.m), s.mem_bytes / 2**20
 
 
 def main():
@@ -125,9 +124,10 @@ def main():
     print(f"host: {platform.processor() or platform.machine()}, python {platform.python_version()}, "
           f"numpy {np.__version__}, allantools {allantools.__version__}")
     versus_allantools(1 if a.quick else 3)
-    n, dt, taus, mb = engine_throughput(0.2 if a.quick else 2)
-    print(f"\nengine alone, 6 channels, {taus} octave taus: {n:,} rows in {dt:.2f} s = "
-          f"{n / dt / 1e6:.2f} M rows/s ({n * 6 / dt / 1e6:.1f} M values/s), engine memory {mb:.0f} MB")
+    n, dt, cpu, taus, mb = engine_throughput(0.2 if a.quick else 2)
+    print(f"\nengine alone, 6 channels, {taus} octave taus: {n:,} rows in {cpu:.2f} s CPU ({dt:.2f} s wall) = "
+          f"{n / cpu / 1e6:.2f} M rows/s ({n * 6 / cpu / 1e6:.1f} M values/s) per CPU second, "
+          f"engine memory {mb:.0f} MB")
     cases = [0.1] if a.quick else [24] + ([] if a.skip_100h else [100])
     print("\nstream: raw f32 on stdin of `strapdown allan - --format f32le --channels 6 --rate 1000`")
     print(f"{'hours':>6}{'rows':>14}{'wall s':>9}{'M rows/s':>10}{'peak RSS MB':>13}  result")

@@ -57,22 +57,24 @@ def versus_allantools(reps):
         rel = max(float(np.max(np.abs(r.adev[:, c] / ref[c][1] - 1))) for r in (r1, r2) for c in range(9))
         label = f"{grid}" + (" / per dec" if grid == 20 else "")
         rows.append((label, "(N-1)/2" if max_tau is None else "1 h", len(taus), w_at, c_at, w1, c1, w2, rel))
+        print(f"  {label}: allantools {c_at:.3f} s CPU, ours {c1:.3f} s CPU", flush=True)
     print(f"\n720,000 x 9 array at 50 Hz (best of {reps}; CPU = process time, wall = elapsed)")
-    print(f"{'grid':<14}{'max tau':>8}{'taus':>6}{'allantools':>12}{'ours 1 thr':>12}{'ours 2 thr':>12}"
-          f"{'CPU ratio':>11}{'wall ratio':>11}{'2 thr wall':>11}{'max rel diff':>14}")
+    print(f"{'grid':<14}{'max tau':>8}{'taus':>6}{'at CPU':>9}{'ours CPU':>10}{'CPU ratio':>11}"
+          f"{'at wall':>9}{'ours wall':>10}{'2 thr wall':>11}{'wall ratio':>11}{'2 thr ratio':>12}{'max rel diff':>14}")
     for g, mt, k, wa, ca, w1, c1, w2, rel in rows:
-        print(f"{g:<14}{mt:>8}{k:>6}{wa:>11.3f}s{w1:>11.3f}s{w2:>11.3f}s{ca / c1:>10.1f}x{wa / w1:>10.1f}x"
-              f"{wa / w2:>10.1f}x{rel:>14.1e}")
+        print(f"{g:<14}{mt:>8}{k:>6}{ca:>8.3f}s{c1:>9.3f}s{ca / c1:>10.1f}x{wa:>8.3f}s{w1:>9.3f}s{w2:>10.3f}s"
+              f"{wa / w1:>10.1f}x{wa / w2:>11.1f}x{rel:>14.1e}")
     return rows
 
 
 def stream_case(hours, rate=1000, channels=6, chunk=1 << 16, seed=1):
     """Generates raw f32 rows here and pipes them to `strapdown allan -` (a child):
-    its wall time, rows/s and peak RSS. Nothing is written to disk."""
+    its wall time, its own CPU time (the generator excluded), rows per CPU second and
+    peak RSS. Nothing is written to disk."""
     n = int(hours * 3600 * rate)
     # /usr/bin/time reports the child's own peak RSS (ru_maxrss of a forked child would
     # include the pages it inherited from this process before exec)
-    cmd = ["/usr/bin/time", "-f", "maxrss_kb=%M", sys.executable, "-m", "strapdown.cli.main", "allan", "-", "--format", "f32le", "--channels",
+    cmd = ["/usr/bin/time", "-f", "maxrss_kb=%M user_s=%U sys_s=%S", sys.executable, "-m", "strapdown.cli.main", "allan", "-", "--format", "f32le", "--channels",
            str(channels), "--rate", str(rate), "--no-progress"]
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
@@ -93,9 +95,11 @@ def stream_case(hours, rate=1000, channels=6, chunk=1 << 16, seed=1):
     wall = time.perf_counter() - t0
     if p.returncode != 0:
         raise RuntimeError(err.decode())
-    peak = float(err.decode().rsplit("maxrss_kb=", 1)[1].split()[0]) / 1024  # MB
+    tail = err.decode().rsplit("maxrss_kb=", 1)[1].split()
+    peak = float(tail[0]) / 1024  # MB
+    cpu = float(tail[1].split("=")[1]) + float(tail[2].split("=")[1])  # the child's CPU time
     line = out.decode().splitlines()[0]
-    return n, wall, peak, line
+    return n, wall, cpu, peak, line
 
 
 def engine_throughput(hours=2, rate=1000, channels=6):
@@ -130,10 +134,10 @@ def main():
           f"engine memory {mb:.0f} MB")
     cases = [0.1] if a.quick else [24] + ([] if a.skip_100h else [100])
     print("\nstream: raw f32 on stdin of `strapdown allan - --format f32le --channels 6 --rate 1000`")
-    print(f"{'hours':>6}{'rows':>14}{'wall s':>9}{'M rows/s':>10}{'peak RSS MB':>13}  result")
+    print(f"{'hours':>6}{'rows':>14}{'wall s':>9}{'CPU s':>8}{'M rows/CPU s':>14}{'peak RSS MB':>13}  result")
     for h in cases:
-        n, wall, peak, line = stream_case(h)
-        print(f"{h:>6g}{n:>14,}{wall:>9.1f}{n / wall / 1e6:>10.2f}{peak:>13.0f}  {line}")
+        n, wall, cpu, peak, line = stream_case(h)
+        print(f"{h:>6g}{n:>14,}{wall:>9.1f}{cpu:>8.1f}{n / cpu / 1e6:>14.2f}{peak:>13.0f}  {line}")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,32 @@
 #define HMC_CRB 0x01          // bits 7:5 gain
 #define HMC_MODE 0x02         // 0 = continuous measurement
 #define HMC_DATA_X_MSB 0x03   // X MSB, X LSB, Z MSB, Z LSB, Y MSB, Y LSB
+#define HMC_STATUS 0x09       // bit 0 RDY
 #define HMC_ID_A 0x0A         // 'H' '4' '3'
+
+// Mounting on the SEN-10724 (docs/firmware.md, "Body frame"; Razor AHRS's
+// Sensors.ino and FreeIMU's SEN_10724 path): chip axes -> body axes
+// (x forward, y right, z down). The ADXL345 and ITG-3200 are parallel:
+// body = (-Y, -X, -Z) of the chip; the HMC5883L is turned 90 degrees about z
+// against them: body = (X, -Y, -Z). Both are rotations (det +1).
+static int16_t neg(int16_t v)
+{
+    return v == -32768 ? (int16_t)32767 : (int16_t)-v; // -(-32768) saturates
+}
+
+static void mount_acc_gyr(int16_t *out, int16_t x, int16_t y, int16_t z)
+{
+    out[0] = neg(y);
+    out[1] = neg(x);
+    out[2] = neg(z);
+}
+
+static void mount_mag(int16_t *out, int16_t x, int16_t y, int16_t z)
+{
+    out[0] = x;
+    out[1] = neg(y);
+    out[2] = neg(z);
+}
 
 // Every transfer ends with a STOP, also a failed one (the chip lets go).
 static bool write_reg(uint8_t addr, uint8_t reg, uint8_t val)
@@ -47,7 +72,9 @@ static bool read_regs(uint8_t addr, uint8_t reg, uint8_t *buf, uint8_t n)
 uint8_t sen10724_begin(uint16_t rate_hz)
 {
     uint8_t found = 0, b[3];
-    twim_init(); // 400 kHz; bounded waits: a missing chip must not hang the loop
+    // a slave left mid-transfer by a reset (the Uno's DTR) holds SDA low until
+    // clocked out; then 400 kHz, bounded waits: a missing chip must not hang
+    twi_recover();
 
     // Output data rates at about twice the sample rate (anti-aliasing by the
     // chips' own filters). ADXL345 rate code 0x08 = 25 Hz, doubling per step.
@@ -74,22 +101,32 @@ uint8_t sen10724_begin(uint16_t rate_hz)
         write_reg(HMC5883L_ADDR, HMC_CRA, 0x18) && write_reg(HMC5883L_ADDR, HMC_CRB, 0x20) &&
         write_reg(HMC5883L_ADDR, HMC_MODE, 0x00))
         found |= SEN_CHIP_MAG;
-    delay(10); // first conversions (HMC5883L needs ~6 ms after the mode write)
+    // continuous mode's first data comes ~2 / f_DO (27 ms at 75 Hz) after the
+    // mode write: wait for the status register's RDY bit, at most 50 ms
+    for (uint8_t i = 0; i < 50 && (found & SEN_CHIP_MAG); i++) {
+        if (read_regs(HMC5883L_ADDR, HMC_STATUS, b, 1) && (b[0] & 0x01))
+            break;
+        delay(1);
+    }
+    delay(2); // the ADXL345's and ITG-3200's first conversions at their ODR
     return found;
 }
 
 uint8_t sen10724_read(struct sen10724_raw *r)
 {
     uint8_t b[6], st = 0;
+    int16_t v[3];
     if (read_regs(ADXL345_ADDR, ADXL_DATAX0, b, 6)) {
         for (uint8_t i = 0; i < 3; i++)
-            r->c[SEN_ACC + i] = (int16_t)((uint16_t)b[2 * i] | ((uint16_t)b[2 * i + 1] << 8));
+            v[i] = (int16_t)((uint16_t)b[2 * i] | ((uint16_t)b[2 * i + 1] << 8));
+        mount_acc_gyr(r->c + SEN_ACC, v[0], v[1], v[2]);
     } else {
         st |= SD_ST_ACC_ERR;
     }
     if (read_regs(ITG3200_ADDR, ITG_GYRO_XOUT_H, b, 6)) {
         for (uint8_t i = 0; i < 3; i++)
-            r->c[SEN_GYR + i] = (int16_t)(((uint16_t)b[2 * i] << 8) | b[2 * i + 1]);
+            v[i] = (int16_t)(((uint16_t)b[2 * i] << 8) | b[2 * i + 1]);
+        mount_acc_gyr(r->c + SEN_GYR, v[0], v[1], v[2]);
     } else {
         st |= SD_ST_GYR_ERR;
     }
@@ -99,11 +136,13 @@ uint8_t sen10724_read(struct sen10724_raw *r)
         int16_t y = (int16_t)(((uint16_t)b[4] << 8) | b[5]);
         if (x == -4096 || y == -4096 || z == -4096)
             st |= SD_ST_MAG_OVF;
-        r->c[SEN_MAG + 0] = x;
-        r->c[SEN_MAG + 1] = y;
-        r->c[SEN_MAG + 2] = z;
+        mount_mag(r->c + SEN_MAG, x, y, z);
     } else {
         st |= SD_ST_MAG_ERR;
     }
+    // a failed transfer may have left a slave holding SDA (a reset mid-read):
+    // clock it out, so the next sample finds a free bus
+    if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR | SD_ST_MAG_ERR))
+        twi_recover();
     return st;
 }

@@ -21,8 +21,9 @@
 #define SEN_CHIP_GYR 0x02
 #define SEN_CHIP_MAG 0x04
 
-// counts, body x, y, z of acc, gyr, mag (the magnetometer already reordered
-// from the chip's X, Z, Y): the order of the protocol's frames
+// counts in the board's body frame (x forward, y right, z down; each chip's
+// mounting applied, the magnetometer's X, Z, Y registers reordered): x, y, z
+// of acc, gyr, mag, the order of the protocol's frames
 struct sen10724_raw {
     int16_t c[9];
 };

@@ -84,3 +84,59 @@ void twim_stop(void)
             return;
     TWCR = 0; // back to idle; the next START's TWEN re-enables the TWI
 }
+
+// ---- bus recovery --------------------------------------------------------
+
+#include <util/delay.h>
+
+#define SDA_BIT _BV(PORTC4)
+#define SCL_BIT _BV(PORTC5)
+// open drain by the direction bit: output (PORT bit 0) = low, input = released
+// (the stick's pull-ups, and ours, pull it high)
+static void line(uint8_t bit, bool high)
+{
+    PORTC &= (uint8_t)~bit;
+    if (high)
+        DDRC &= (uint8_t)~bit;
+    else
+        DDRC |= bit;
+}
+
+// released SCL rises unless a slave stretches the clock: wait for it, bounded
+static bool scl_high(void)
+{
+    for (uint8_t i = 0; i < 50; i++) { // <= 50 us
+        if (PINC & SCL_BIT)
+            return true;
+        _delay_us(1);
+    }
+    return false;
+}
+
+bool twi_recover(void)
+{
+    TWCR = 0; // the TWI lets go of the pins; they are GPIO again
+    line(SDA_BIT, true);
+    line(SCL_BIT, true);
+    _delay_us(5);
+    for (uint8_t i = 0; i < 9 && !(PINC & SDA_BIT); i++) {
+        line(SCL_BIT, false);
+        _delay_us(5);
+        line(SCL_BIT, true);
+        scl_high();
+        _delay_us(5);
+    }
+    // STOP: SDA low -> high while SCL is high
+    line(SCL_BIT, false);
+    _delay_us(5);
+    line(SDA_BIT, false);
+    _delay_us(5);
+    line(SCL_BIT, true);
+    scl_high();
+    _delay_us(5);
+    line(SDA_BIT, true);
+    _delay_us(5);
+    bool free = (PINC & SDA_BIT) && (PINC & SCL_BIT);
+    twim_init();
+    return free;
+}

@@ -22,6 +22,16 @@ bool twim_read(uint8_t *buf, uint8_t n);
 // STOP; if it cannot go out (bus held) the TWI is reset instead.
 void twim_stop(void);
 
+// I2C bus recovery (UM10204 3.1.16), for start-up and after a failed
+// transfer: a slave left mid-read by a reset (the Uno's DTR when the port
+// opens) holds SDA low and answers nothing until its byte is clocked out.
+// Releases the TWI, clocks SCL as a GPIO (open drain, ~100 kHz) until SDA is
+// high, at most 9 times, sends a STOP, then twim_init(). Every wait bounded
+// (~0.2 ms in all). Returns true if both lines are high afterwards (the bus
+// is free), false if SDA or SCL is still held (a dead chip or a short).
+// Safe to call at any time between transfers; ~15 us on a free bus.
+bool twi_recover(void);
+
 #ifdef __cplusplus
 }
 #endif

@@ -5,7 +5,14 @@
  *
  *   hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin]
  *           [--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S]
+ *           [--imu ideal|published|datasheet] [--seed N] [--mag-hard X Y Z]
+ *           [--mag-soft M11 .. M33] [--nack acc|gyr|mag T0 T1] [--stuck-bus CLOCKS]
  *           [--quiet]
+ *   --imu: the chips' imperfections (imu_models.h; default published), --seed
+ *   their draw; --mag-hard/--mag-soft board iron (body frame, uT), on top;
+ *   --nack: that chip does not acknowledge from T0 to T1 s (simulated time);
+ *   --stuck-bus: at power-on a slave holds SDA low until CLOCKS (1..9) SCL
+ *   pulses clock it out; --reset-at during a read burst leaves it so too.
  *   hil_sim --bench BENCH.elf      cycle counts of the bench sections (JSON)
  */
 #include <fcntl.h>
@@ -182,10 +189,17 @@ static uint8_t *read_file(const char *path, size_t *len)
     return buf;
 }
 
+static int chip_index(const char *w)
+{
+    return !strcmp(w, "acc") ? 0 : !strcmp(w, "gyr") ? 1 : !strcmp(w, "mag") ? 2 : -1;
+}
+
 static void usage(void)
 {
     fprintf(stderr, "usage: hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin] "
-                    "[--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S] [--quiet]\n"
+                    "[--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S]\n"
+                    "               [--imu ideal|published|datasheet] [--seed N] [--mag-hard X Y Z]\n"
+                    "               [--mag-soft M11..M33] [--nack acc|gyr|mag T0 T1] [--stuck-bus CLOCKS] [--quiet]\n"
                     "       hil_sim --bench BENCH.elf\n");
 }
 
@@ -193,7 +207,11 @@ int main(int argc, char **argv)
 {
     const char *elf = NULL, *traj_path = NULL, *uin = NULL, *uout = NULL;
     double duration = -1, reset_at = -1;
-    int quiet = 0, i, absent[3] = {0, 0, 0};
+    int quiet = 0, i, k, absent[3] = {0, 0, 0}, stuck = 0, have_hard = 0, have_soft = 0;
+    const char *preset = "published";
+    unsigned long long seed = 1;
+    double hard[3], soft[9], nack[3][2] = {{-1, -1}, {-1, -1}, {-1, -1}};
+    imu_imperf im;
     elf_firmware_t fw;
     traj_t tr;
     imu_bus bus;
@@ -221,13 +239,35 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--reset-at") && i + 1 < argc)
             reset_at = atof(argv[++i]);
         else if (!strcmp(argv[i], "--absent") && i + 1 < argc) {
-            const char *w = argv[++i];
-            int k = !strcmp(w, "acc") ? 0 : !strcmp(w, "gyr") ? 1 : !strcmp(w, "mag") ? 2 : -1;
-            if (k < 0) {
+            if ((k = chip_index(argv[++i])) < 0) {
                 usage();
                 return 2;
             }
             absent[k] = 1;
+        }
+        else if (!strcmp(argv[i], "--nack") && i + 3 < argc) {
+            if ((k = chip_index(argv[++i])) < 0) {
+                usage();
+                return 2;
+            }
+            nack[k][0] = atof(argv[++i]);
+            nack[k][1] = atof(argv[++i]);
+        }
+        else if (!strcmp(argv[i], "--imu") && i + 1 < argc)
+            preset = argv[++i];
+        else if (!strcmp(argv[i], "--seed") && i + 1 < argc)
+            seed = strtoull(argv[++i], NULL, 10);
+        else if (!strcmp(argv[i], "--stuck-bus") && i + 1 < argc)
+            stuck = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--mag-hard") && i + 3 < argc) {
+            for (k = 0; k < 3; k++)
+                hard[k] = atof(argv[++i]);
+            have_hard = 1;
+        }
+        else if (!strcmp(argv[i], "--mag-soft") && i + 9 < argc) {
+            for (k = 0; k < 9; k++)
+                soft[k] = atof(argv[++i]);
+            have_soft = 1;
         }
         else {
             usage();
@@ -237,6 +277,21 @@ int main(int argc, char **argv)
     if (!elf || !traj_path) {
         usage();
         return 2;
+    }
+    if (imu_imperf_preset(&im, preset, seed) != 0) {
+        fprintf(stderr, "hil_sim: unknown --imu preset %s (ideal, published, datasheet)\n", preset);
+        return 2;
+    }
+    if (stuck < 0 || stuck > 9) {
+        fprintf(stderr, "hil_sim: --stuck-bus takes 1..9 clocks\n");
+        return 2;
+    }
+    for (k = 0; k < 3; k++) {
+        if (have_hard)
+            im.mag_hard[k] = hard[k];
+        if (have_soft)
+            for (int j = 0; j < 3; j++)
+                im.mag_soft[k][j] = soft[3 * k + j];
     }
     if (traj_load(&tr, traj_path) != 0)
         return 2;
@@ -263,9 +318,14 @@ int main(int argc, char **argv)
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
                             uart_out_hook, &u);
     u.rx_irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
-    imu_bus_init(&bus, avr, &tr);
-    for (i = 0; i < 3; i++)
+    imu_bus_init(&bus, avr, &tr, &im);
+    for (i = 0; i < 3; i++) {
         bus.chips[i].absent = absent[i];
+        bus.chips[i].nack_t0 = nack[i][0];
+        bus.chips[i].nack_t1 = nack[i][1];
+    }
+    if (stuck)
+        imu_bus_stick(&bus, stuck);
 
     end = (avr_cycle_count_t)(duration * F_CPU);
     uint16_t sp_min = 0xFFFF;
@@ -273,6 +333,7 @@ int main(int argc, char **argv)
     while (avr->cycle < end) {
         int st = avr_run(avr);
         uint16_t sp = (uint16_t)(avr->data[R_SPL] | (avr->data[R_SPH] << 8));
+        imu_bus_poll(&bus);
         if (sp < sp_min) { /* stack high-water mark, and where */
             sp_min = sp;
             pc_min = avr->pc;
@@ -286,6 +347,13 @@ int main(int argc, char **argv)
          * stays; the PC's bytes are not sent again */
         if (reset_at >= 0 && avr->cycle >= (avr_cycle_count_t)(reset_at * F_CPU)) {
             avr_reset(avr);
+            {
+                const char *held = imu_bus_mcu_reset(&bus);
+                if (held && !quiet)
+                    fprintf(stderr, "hil_sim: reset at %.6f s in a read burst: %s holds SDA low\n",
+                            (double)avr->cycle / F_CPU, held);
+                stuck = stuck || held;
+            }
             reset_at = -1;
             u.hello_seen = 0;
             u.in_pos = u.in_len;
@@ -309,6 +377,16 @@ int main(int argc, char **argv)
                 !u.in ? "none" : (u.in_pos == u.in_len ? "sent" : "NOT sent"), stack,
                 (int)sp_min + 1 - (int)(0x100 + fw.datasize + fw.bsssize), pc_min, bus.chips[0].reads, bus.chips[1].reads, bus.chips[2].reads,
                 bus.chips[0].saturated, bus.chips[1].saturated, bus.chips[2].saturated);
+        /* the bus at its real 400 kHz (2.5 us a bit, 9 a byte) against
+         * simavr's TWI, which moves a byte in a few cycles */
+        fprintf(stderr, "hil_sim: I2C %llu transfers, %llu bytes, %llu bit times = %.1f ms at 400 kHz "
+                        "(simavr took %.1f ms); imu %s seed %llu; stuck bus %s\n",
+                (unsigned long long)bus.transfers, (unsigned long long)bus.bytes,
+                (unsigned long long)bus.bits, bus.bits * 2.5e-3, bus.sim_cycles * 1e3 / F_CPU,
+                preset, seed, !stuck ? "none" : (bus.stuck ? "NEVER cleared" : "cleared"));
+        if (stuck && !bus.stuck && bus.stuck_cleared_cycle)
+            fprintf(stderr, "hil_sim: stuck bus cleared at %.6f s\n",
+                    (double)bus.stuck_cleared_cycle / F_CPU);
     }
     return 0;
 }

@@ -1,7 +1,10 @@
 """The real firmware on a simulated Uno (simavr, virtual SEN-10724): the
-configuration reaches the board, the sensors it reads match the trajectory to the
-chips' resolution, its estimate tracks the truth and agrees with a float64 host run
-of the same C core. Builds the firmware and the harness itself (via strapdown hil)."""
+configuration reaches the board, the sensors it reads match the trajectory (body
+frame) to the chips' resolution, its estimate tracks the truth and agrees with a
+float64 host run of the same C core. Builds the firmware and the harness itself (via
+strapdown hil). The virtual chips are imperfect (the harness's default `published`
+preset: offsets, scale and cross-axis errors, noise) unless a test needs exactness
+(`--imu ideal`)."""
 import shutil
 
 import numpy as np
@@ -48,14 +51,14 @@ def built():
     return True
 
 
-def board_uart(tmp_path, mode, seconds):
+def board_uart(tmp_path, mode, seconds, *extra):
     """The board's UART bytes for `seconds` of a fresh trajectory in `mode` (also left in
-    tmp_path / "uart.bin")."""
+    tmp_path / "uart.bin"), on the default imperfect chips."""
     traj = tmp_path / "traj.csv"
     trajectory(traj, seconds=seconds)
     dump = tmp_path / "uart.bin"
     assert main(["hil", str(traj), "-o", str(tmp_path / "h.csv"), "--mode", mode, "--mag-ref",
-                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build"]) == 0
+                 *map(str, MAG_REF), "--uart-dump", str(dump), "--no-build", *extra]) == 0
     return dump.read_bytes()
 
 
@@ -71,9 +74,17 @@ def read_csv(path):
 def test_board_tracks_truth_and_agrees_with_host(tmp_path, built, mode, capsys):
     traj = tmp_path / "traj.csv"
     _, _, _, _, _ = trajectory(traj)
+    # imperfect chips: the board and the host run the same filter on the same samples
+    out_p, dump_p = tmp_path / "hil_p.csv", tmp_path / "uart_p.bin"
+    assert main(["hil", str(traj), "-o", str(out_p), "--mode", mode, "--mag-ref",
+                 *map(str, MAG_REF), "--uart-dump", str(dump_p), "--no-build"]) == 0
+    rows_p, _, conv_p = hil.decode(dump_p.read_bytes())
+    res_p = hil.compare(rows_p, mode, "ned", MAG_REF, "balanced", hil.host_params(conv_p.config))
+    assert res_p["max_deg"] < 0.1
+    # exact chips: the whole chain (mounting, scales, filter) tracks the truth
     out, dump = tmp_path / "hil.csv", tmp_path / "uart.bin"
     rc = main(["hil", str(traj), "-o", str(out), "--mode", mode, "--mag-ref", *map(str, MAG_REF),
-               "--uart-dump", str(dump), "--no-build"])
+               "--uart-dump", str(dump), "--no-build", "--imu", "ideal"])
     assert rc == 0
     text = capsys.readouterr().out
     assert "float32 vs host float64" in text
@@ -112,7 +123,7 @@ def test_raw_mode_reads_the_chips_right(tmp_path, built, capsys):
     _, _, acc, mag, _ = trajectory(traj, seconds=2.0, moving=False)
     out, dump = tmp_path / "raw.csv", tmp_path / "uart.bin"
     rc = main(["hil", str(traj), "-o", str(out), "--mode", "raw", "--mag-ref", *map(str, MAG_REF),
-               "--uart-dump", str(dump), "--no-build"])
+               "--uart-dump", str(dump), "--no-build", "--imu", "ideal"])
     assert rc == 0
     head, a = read_csv(out)
     assert not any(c.endswith("_q_w") for c in head)
@@ -195,7 +206,7 @@ def test_mekf_variant_on_the_board(tmp_path, built, capsys):
     trajectory(traj, seconds=4.0)
     out, dump = tmp_path / "mekf.csv", tmp_path / "uart.bin"
     rc = main(["hil", str(traj), "-o", str(out), "--mode", "mekf", "--mag-ref",
-               *map(str, MAG_REF), "--uart-dump", str(dump)])
+               *map(str, MAG_REF), "--uart-dump", str(dump), "--imu", "ideal"])
     assert rc == 0
     rows, dec, conv = hil.decode(dump.read_bytes())
     assert conv.hello["modes"] == (1 << sp.MODES["raw"]) | (1 << sp.MODES["mekf"])
@@ -308,27 +319,34 @@ def test_record_sends_the_configuration_after_hello(tmp_path, built):
 
 
 def test_magnetometer_calibration_reaches_the_board(tmp_path, built):
-    """Hard and soft iron in the sensor, the inverse sent in the CONFIG frame: what the
-    board feeds its filter (and the PC logs) is the calibrated field."""
+    """Hard and soft iron on the simulated board (body frame, before the chip's
+    mounting), the inverse sent in the CONFIG frame: what the board feeds its filter
+    (and the PC logs) is the calibrated field."""
     traj = tmp_path / "static.csv"
     _, _, _, mag, _ = trajectory(traj, seconds=1.5, moving=False)
     soft = np.array([[1.05, 0.02, 0.0], [0.02, 0.97, 0.0], [0.0, 0.0, 1.01]])
     offset = np.array([6.0, -4.0, 2.5])
-    raw = np.loadtxt(traj, delimiter=",", skiprows=1)
-    raw[:, 7:10] = (np.linalg.inv(soft) @ raw[:, 7:10].T).T + offset  # what the chip sees
-    dist = tmp_path / "distorted.csv"
-    np.savetxt(dist, raw, delimiter=",", comments="", fmt="%.10g",
-               header="t,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z,q_w,q_x,q_y,q_z")
+    board_soft = np.linalg.inv(soft)  # what the board's iron does: m' = soft^-1 m + offset
     out = tmp_path / "cal.csv"
-    assert main(["hil", str(dist), "-o", str(out), "--mode", "ekf", "--mag-ref",
+    assert main(["hil", str(traj), "-o", str(out), "--mode", "ekf", "--mag-ref",
                  *map(str, MAG_REF), "--mag-offset", *map(str, offset),
-                 "--mag-soft", *map(str, soft.ravel()), "--no-build"]) == 0
+                 "--mag-soft", *map(str, soft.ravel()), "--no-build", "--imu", "ideal",
+                 "--board-mag-hard", *map(str, offset),
+                 "--board-mag-soft", *map(str, board_soft.ravel())]) == 0
     head, a = read_csv(out)
     lsb = sp.DEFAULT_SCALE["mag_lsb"]
     assert np.all(np.abs(a[:, 7:10] - mag[0]) <= 1.1 * lsb)  # within a count after S
     err = hil.quat_angle_deg(a[:, [head.index(f"ekf_q_{c}") for c in "wxyz"]],
-                             hil.truth_at(strapdown_io.load(dist), a[:, 0]))
+                             hil.truth_at(strapdown_io.load(traj), a[:, 0]))
     assert err.max() < 0.5
+    # without the calibration the board's iron shows: the field is off by the offset
+    out2 = tmp_path / "uncal.csv"
+    assert main(["hil", str(traj), "-o", str(out2), "--mode", "raw", "--mag-ref",
+                 *map(str, MAG_REF), "--no-build", "--imu", "ideal",
+                 "--board-mag-hard", *map(str, offset),
+                 "--board-mag-soft", *map(str, board_soft.ravel())]) == 0
+    _, b = read_csv(out2)
+    assert np.allclose(b[:, 7:10].mean(0), board_soft @ mag[0] + offset, atol=2 * lsb)
 
 
 def test_recorder_killed_mid_run_leaves_a_valid_file(tmp_path, built):

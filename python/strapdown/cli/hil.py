@@ -24,6 +24,7 @@ REPO = Path(__file__).resolve().parents[3]
 # firmware variant per mode (mk/firmware.mk): the default image holds the paper's two
 # filters; mekf does not fit the flash with them and has its own image
 VARIANT = {"mekf": "mekf"}
+IMU_PRESETS = ("ideal", "published", "datasheet")
 
 
 def fw_dir(mode: str) -> Path:
@@ -51,6 +52,22 @@ def add_parser(sub) -> None:
     p.add_argument("--uart-dump", metavar="FILE", help="keep the board's UART bytes here")
     p.add_argument("--absent", choices=["acc", "gyr", "mag"], action="append",
                    help="simulate a missing chip (repeatable)")
+    p.add_argument("--imu", choices=IMU_PRESETS, default="published",
+                   help="the simulated chips' imperfections: ideal (none), published (default: "
+                        "a real board's offsets, datasheet-typical scale and cross-axis errors, "
+                        "noise), datasheet (every term drawn within the datasheets' limits, "
+                        "board iron included)")
+    p.add_argument("--seed", type=int, default=1, help="draw of the imperfections (default 1)")
+    p.add_argument("--board-mag-hard", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                   help="board hard iron in the simulated magnetometer, uT (body frame)")
+    p.add_argument("--board-mag-soft", nargs=9, type=float, metavar="M",
+                   help="board soft iron in the simulated magnetometer, row-major (body frame)")
+    p.add_argument("--nack", nargs=3, action="append", metavar=("CHIP", "T0", "T1"),
+                   help="fault: CHIP (acc, gyr, mag) does not answer from T0 to T1 s of board "
+                        "time (repeatable)")
+    p.add_argument("--stuck-bus", type=int, metavar="CLOCKS",
+                   help="fault: at power-on a slave holds SDA low until CLOCKS (1..9) SCL "
+                        "pulses clock it out")
     p.add_argument("--no-build", action="store_true", help="do not run make first")
     p.set_defaults(func=run)
 
@@ -153,8 +170,7 @@ def simulate(args, rec, mag_ref_ned, workdir: Path):
     d = fw_dir(args.mode)
     cmd = [str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj", str(traj),
            "--uart-in", str(cfg), "--uart-out", str(uart)]
-    for chip in getattr(args, "absent", None) or []:
-        cmd += ["--absent", chip]
+    cmd += harness_options(args)
     if args.duration is not None:
         if not args.duration > 0:
             raise InputError("--duration must be positive")
@@ -165,12 +181,39 @@ def simulate(args, rec, mag_ref_ned, workdir: Path):
     return uart.read_bytes(), r.stderr.strip()
 
 
+def harness_options(args) -> list[str]:
+    """The simulated board's chips and faults as hil_sim options."""
+    cmd = []
+    for chip in getattr(args, "absent", None) or []:
+        cmd += ["--absent", chip]
+    cmd += ["--imu", getattr(args, "imu", "published"), "--seed", str(getattr(args, "seed", 1))]
+    if getattr(args, "board_mag_hard", None):
+        cmd += ["--mag-hard", *map(str, args.board_mag_hard)]
+    if getattr(args, "board_mag_soft", None):
+        cmd += ["--mag-soft", *map(str, args.board_mag_soft)]
+    for chip, t0, t1 in getattr(args, "nack", None) or []:
+        if chip not in ("acc", "gyr", "mag"):
+            raise InputError(f"--nack: unknown chip {chip!r} (acc, gyr, mag)")
+        try:
+            a, b = float(t0), float(t1)
+        except ValueError:
+            raise InputError(f"--nack {chip}: T0 and T1 must be numbers, got {t0!r} {t1!r}")
+        if not (np.isfinite(a) and np.isfinite(b) and 0 <= a < b):
+            raise InputError(f"--nack {chip}: needs 0 <= T0 < T1, got {t0} {t1}")
+        cmd += ["--nack", chip, repr(a), repr(b)]
+    if getattr(args, "stuck_bus", None) is not None:
+        if not 1 <= args.stuck_bus <= 9:
+            raise InputError("--stuck-bus takes 1..9 clocks")
+        cmd += ["--stuck-bus", str(args.stuck_bus)]
+    return cmd
+
+
 def check_options(args) -> None:
     """The numbers sent to the board: finite, and a soft iron that can be applied."""
     if not 1 <= args.rate <= 500:
         raise InputError("--rate must be 1..500 Hz")
-    for name in ("mag_ref", "mag_offset", "mag_soft"):
-        v = getattr(args, name)
+    for name in ("mag_ref", "mag_offset", "mag_soft", "board_mag_hard", "board_mag_soft"):
+        v = getattr(args, name, None)
         if v is not None and not np.all(np.isfinite(v)):
             raise InputError(f"--{name.replace('_', '-')}: values must be finite numbers")
     if args.mag_ref is not None and not np.linalg.norm(args.mag_ref) > 0:
@@ -257,6 +300,9 @@ def run(args) -> int:
     m = re.search(r"stack peak (\d+) B \(RAM free at the peak (-?\d+) B", sim_log)
     if m:
         print(f"  stack peak {m.group(1)} B, RAM free at the peak {m.group(2)} B (of 2048)")
+    for line in sim_log.splitlines():
+        if line.startswith("hil_sim: I2C") or line.startswith("hil_sim: stuck bus cleared"):
+            print("  " + line[len("hil_sim: "):])
     if conv.hello and conv.hello["chips"] != 7:
         missing = [n for b, n in ((1, "ADXL345"), (2, "ITG-3200"), (4, "HMC5883L"))
                    if not conv.hello["chips"] & b]

@@ -94,14 +94,19 @@ firmware: $(FW_ELF)
 # is the library; its library.properties and src/ are copied in as
 # libraries/Strapdown (a copy, not a link: no loop of the repository in build/).
 FW_AB := $(FW_DIR)/arduino-builder
-# the IDE's own -Os -flto plus the size flags of the make build
+# the IDE's own -Os -flto plus the size flags of the make build. Debian's
+# arduino-builder keeps its ctags recipe (tools.ctags.*, run on the sketch to
+# generate prototypes) in /usr/share/arduino-builder/platform.txt, which is read
+# only as a -hardware folder: without it, "ctags pattern is missing". The
+# recipe runs /usr/bin/arduino-ctags (package arduino-ctags).
 AB_FLAGS := -mcall-prologues -mrelax $(AVR_SIZE)
 firmware-arduino-builder:
+	@test -x /usr/bin/arduino-ctags || { echo "arduino-builder needs arduino-ctags: apt-get install arduino-ctags"; exit 1; }
 	@rm -rf $(FW_AB)/libraries
 	@mkdir -p $(FW_AB)/build $(FW_AB)/libraries/Strapdown $(FW_AB)/sketch/strapdown_imu
 	cp -r library.properties src $(FW_AB)/libraries/Strapdown/
 	cp $(FW_SKETCH)/*.ino $(FW_SKETCH)/*.h $(FW_SKETCH)/*.c $(FW_SKETCH)/*.cpp $(FW_AB)/sketch/strapdown_imu/
-	arduino-builder -compile -hardware /usr/share/arduino/hardware -tools /usr/bin \
+	arduino-builder -compile -hardware /usr/share/arduino/hardware -hardware /usr/share/arduino-builder -tools /usr/bin \
 		-libraries $(CURDIR)/$(FW_AB)/libraries -fqbn arduino:avr:uno \
 		-prefs="compiler.cpp.extra_flags=-DDECIMAL_DIG=9 $(AB_FLAGS)" \
 		-prefs="compiler.c.extra_flags=$(AB_FLAGS)" -prefs="compiler.c.elf.extra_flags=-lm $(AB_FLAGS)" \

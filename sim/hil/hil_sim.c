@@ -7,7 +7,9 @@
  *           [--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S]
  *           [--imu ideal|published|datasheet] [--seed N] [--mag-hard X Y Z]
  *           [--mag-soft M11 .. M33] [--nack acc|gyr|mag T0 T1] [--stuck-bus CLOCKS]
- *           [--quiet]
+ *           [--bus-timing real|simavr] [--quiet]
+ *   --bus-timing: real (default) holds each TWI step to its bit time at the
+ *   programmed rate (400 kHz: 2.5 us a bit, 9 a byte); simavr = simavr's own;
  *   --imu: the chips' imperfections (imu_models.h; default published), --seed
  *   their draw; --mag-hard/--mag-soft board iron (body frame, uT), on top;
  *   --nack: that chip does not acknowledge from T0 to T1 s (simulated time);
@@ -209,6 +211,7 @@ int main(int argc, char **argv)
     double duration = -1, reset_at = -1;
     int quiet = 0, i, k, absent[3] = {0, 0, 0}, stuck = 0, have_hard = 0, have_soft = 0;
     const char *preset = "published";
+    int real_timing = 1;
     unsigned long long seed = 1;
     double hard[3], soft[9], nack[3][2] = {{-1, -1}, {-1, -1}, {-1, -1}};
     imu_imperf im;
@@ -257,6 +260,14 @@ int main(int argc, char **argv)
             preset = argv[++i];
         else if (!strcmp(argv[i], "--seed") && i + 1 < argc)
             seed = strtoull(argv[++i], NULL, 10);
+        else if (!strcmp(argv[i], "--bus-timing") && i + 1 < argc) {
+            const char *w = argv[++i];
+            if (strcmp(w, "real") && strcmp(w, "simavr")) {
+                usage();
+                return 2;
+            }
+            real_timing = !strcmp(w, "real");
+        }
         else if (!strcmp(argv[i], "--stuck-bus") && i + 1 < argc)
             stuck = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--mag-hard") && i + 3 < argc) {
@@ -324,14 +335,25 @@ int main(int argc, char **argv)
         bus.chips[i].nack_t0 = nack[i][0];
         bus.chips[i].nack_t1 = nack[i][1];
     }
+    bus.real_timing = real_timing;
     if (stuck)
         imu_bus_stick(&bus, stuck);
 
     end = (avr_cycle_count_t)(duration * F_CPU);
     uint16_t sp_min = 0xFFFF;
     uint32_t pc_min = 0;
+    avr_cycle_count_t awake = 0, awake_from = 0;
     while (avr->cycle < end) {
+        avr_cycle_count_t c_before = avr->cycle;
+        int running = avr->state == cpu_Running;
         int st = avr_run(avr);
+        /* CPU time (not asleep), from the first second on: the loop's whole
+         * per-sample cost, bus waits and interrupts included */
+        if (running && c_before >= F_CPU) {
+            if (!awake_from)
+                awake_from = c_before;
+            awake += avr->cycle - c_before;
+        }
         uint16_t sp = (uint16_t)(avr->data[R_SPL] | (avr->data[R_SPH] << 8));
         imu_bus_poll(&bus);
         if (sp < sp_min) { /* stack high-water mark, and where */
@@ -380,10 +402,13 @@ int main(int argc, char **argv)
         /* the bus at its real 400 kHz (2.5 us a bit, 9 a byte) against
          * simavr's TWI, which moves a byte in a few cycles */
         fprintf(stderr, "hil_sim: I2C %llu transfers, %llu bytes, %llu bit times = %.1f ms at 400 kHz "
-                        "(simavr took %.1f ms); imu %s seed %llu; stuck bus %s\n",
+                        "(simulated %.1f ms, %s timing, CPU held %.1f ms); imu %s seed %llu; stuck bus %s\n",
                 (unsigned long long)bus.transfers, (unsigned long long)bus.bytes,
                 (unsigned long long)bus.bits, bus.bits * 2.5e-3, bus.sim_cycles * 1e3 / F_CPU,
-                preset, seed, !stuck ? "none" : (bus.stuck ? "NEVER cleared" : "cleared"));
+                real_timing ? "real" : "simavr", bus.held_cycles * 1e3 / F_CPU, preset, seed, !stuck ? "none" : (bus.stuck ? "NEVER cleared" : "cleared"));
+        if (awake_from && avr->cycle > awake_from)
+            fprintf(stderr, "hil_sim: CPU awake %.2f %% of the time after the first second\n",
+                    100.0 * (double)awake / (double)(avr->cycle - awake_from));
         if (stuck && !bus.stuck && bus.stuck_cleared_cycle)
             fprintf(stderr, "hil_sim: stuck bus cleared at %.6f s\n",
                     (double)bus.stuck_cleared_cycle / F_CPU);

@@ -398,6 +398,20 @@ static void hmc_wrote(imu_chip *c, imu_bus *bus, uint8_t reg, double t)
 
 /* ---- bus --------------------------------------------------------------- */
 
+/* SCL period in CPU cycles: f_SCL = F_CPU / (16 + 2 TWBR 4^TWPS) */
+static uint64_t bit_cycles(avr_t *avr)
+{
+    return 16u + 2u * (uint64_t)avr->data[0xB8] * (1u << (2 * (avr->data[0xB9] & 3)));
+}
+
+static void hold_until(imu_bus *bus, uint64_t end)
+{
+    if (bus->avr->cycle < end) {
+        bus->held_cycles += end - bus->avr->cycle;
+        bus->avr->cycle = end;
+    }
+}
+
 static int answers(imu_bus *bus, imu_chip *c, double now)
 {
     if (c->absent || bus->stuck)
@@ -417,6 +431,15 @@ static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param)
     int i;
     (void)irq;
     v.u.v = value;
+    /* the master issues each step by a TWCR write, which is where we are:
+     * hold the CPU for the step's bits (a polling master waits as long for
+     * TWINT; simavr adds its own few cycles on top) */
+    if (bus->real_timing)
+        hold_until(bus, bus->avr->cycle +
+                            bit_cycles(bus->avr) *
+                                ((v.u.twi.msg & TWI_COND_START ? 10 : 0) +
+                                 (v.u.twi.msg & (TWI_COND_WRITE | TWI_COND_READ) ? 9 : 0) +
+                                 (v.u.twi.msg & TWI_COND_STOP ? 1 : 0)));
     if (v.u.twi.msg & TWI_COND_STOP) {
         bus->bits++;
         if (bus->in_transfer)
@@ -574,6 +597,7 @@ void imu_bus_init(imu_bus *bus, avr_t *avr, traj_t *tr, const imu_imperf *im)
     avr_connect_irq(bus->irq + TWI_IRQ_INPUT, avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT));
     avr_connect_irq(avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT),
                     bus->irq + TWI_IRQ_OUTPUT);
+    bus->real_timing = 1;
     /* the stick's pull-ups: SDA (PC4) and SCL (PC5) high when released */
     bus->sda_pin = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('C'), 4);
     avr_raise_irq(bus->sda_pin, 1);

@@ -84,8 +84,14 @@ typedef struct imu_bus {
      * START/STOP) against what simavr took */
     uint64_t bits;
     uint64_t bytes, transfers;
-    uint64_t sim_cycles, start_cycle; /* simavr's time from START to STOP */
+    uint64_t sim_cycles, start_cycle; /* simulated time from START to STOP */
     int in_transfer;
+    /* real bus timing: simavr 1.6 completes a TWI step within a few cycles
+     * whatever the bit rate; with real_timing each step also takes its bits
+     * at the TWBR/TWPS bit rate (the CPU is held, as a polling master waits
+     * for TWINT): START + address 10 bits, a byte 9, STOP 1 */
+    int real_timing;
+    uint64_t held_cycles;
 } imu_bus;
 
 void imu_bus_init(imu_bus *bus, avr_t *avr, traj_t *tr, const imu_imperf *im);

@@ -162,3 +162,20 @@ def test_reset_in_the_middle_of_a_read_leaves_the_bus_stuck_and_it_recovers(tmp_
     assert 0 < cleared - reset < 0.1
     assert dec.resets == 1
     assert conv.hello["chips"] == 7  # the restarted firmware found all three chips
+
+
+def test_bus_takes_its_real_time_at_400khz(tmp_path, built):
+    """simavr's TWI finishes a byte in a few cycles; the harness holds the CPU for each
+    step's bits at the programmed rate (TWBR = 12: 400 kHz, 2.5 us a bit), so the loop's
+    CPU time includes the real bus time: three 6-byte burst reads a sample = 252 bits =
+    0.63 ms at 50 Hz = 3.15 % of the period more than with simavr's own timing."""
+    import re
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=3.0)
+    _, _, _, log_real = harness(tmp_path, traj, "--bus-timing", "real")
+    _, _, _, log_sim = harness(tmp_path, traj, "--bus-timing", "simavr")
+    bits = int(re.search(r"(\d+) bit times", log_real).group(1))
+    held = float(re.search(r"CPU held ([\d.]+) ms", log_real).group(1))
+    assert held == pytest.approx(bits * 2.5e-3, rel=0.01)
+    awake = [float(re.search(r"CPU awake ([\d.]+) %", g).group(1)) for g in (log_real, log_sim)]
+    assert awake[0] - awake[1] == pytest.approx(252 * 2.5e-6 / 0.02 * 100, abs=0.3)

@@ -16,6 +16,7 @@
  *   --stuck-bus: at power-on a slave holds SDA low until CLOCKS (1..9) SCL
  *   pulses clock it out; --reset-at during a read burst leaves it so too.
  *   hil_sim --bench BENCH.elf      cycle counts of the bench sections (JSON)
+ *   hil_sim --chip-test            the virtual chips' registers at bus level (JSON)
  */
 #include <fcntl.h>
 #include <stdio.h>
@@ -29,6 +30,7 @@
 #include "sim_elf.h"
 
 #include "bench_ids.h"
+#include "chip_test.h"
 #include "imu_models.h"
 #include "sd_protocol.h"
 
@@ -227,6 +229,13 @@ int main(int argc, char **argv)
     for (i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--bench") && i + 1 < argc)
             return run_bench(argv[++i]);
+        else if (!strcmp(argv[i], "--chip-test")) {
+            avr_t *a = avr_make_mcu_by_name("atmega328p");
+            if (!a)
+                return 2;
+            avr_init(a);
+            return chip_test(a);
+        }
         else if (!strcmp(argv[i], "--firmware") && i + 1 < argc)
             elf = argv[++i];
         else if (!strcmp(argv[i], "--traj") && i + 1 < argc)

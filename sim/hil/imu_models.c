@@ -345,7 +345,7 @@ static void hmc_latch(imu_chip *c, imu_bus *bus, double t)
     static const double gain_tab[8] = {1370, 1090, 820, 660, 440, 390, 330, 230}; /* LSB/G */
     static const double odr_tab[8] = {0.75, 1.5, 3, 7.5, 15, 30, 75, 75};
     static const int order[3] = {0, 2, 1}; /* registers hold X, Z, Y */
-    double s[9], m[3], mb[3], lsb = 100.0 / gain_tab[c->regs[1] >> 5];
+    double s[9], m[3], mb[3], tc, lsb = 100.0 / gain_tab[c->regs[1] >> 5];
     int i;
     if ((c->regs[2] & 3) != 0) /* single (done at once here) or idle: no new data */
         return;
@@ -353,7 +353,11 @@ static void hmc_latch(imu_chip *c, imu_bus *bus, double t)
      * write; until then the data registers hold their reset value and RDY is 0 */
     if (t < c->t_ready)
         return;
-    traj_sample(bus->tr, bus->t0 + odr_tick(t, odr_tab[(c->regs[0] >> 2) & 7]), s);
+    tc = odr_tick(t, odr_tab[(c->regs[0] >> 2) & 7]);
+    if (tc <= c->t_conv) /* no conversion since the last one latched */
+        return;
+    c->t_conv = tc;
+    traj_sample(bus->tr, bus->t0 + tc, s);
     for (i = 0; i < 3; i++) /* board iron, body frame */
         mb[i] = bus->im.mag_soft[i][0] * s[6] + bus->im.mag_soft[i][1] * s[7] +
                 bus->im.mag_soft[i][2] * s[8] + bus->im.mag_hard[i];
@@ -392,8 +396,10 @@ static void hmc_wrote(imu_chip *c, imu_bus *bus, uint8_t reg, double t)
 {
     static const double odr_tab[8] = {0.75, 1.5, 3, 7.5, 15, 30, 75, 75};
     (void)bus;
-    if (reg == 2 && (c->regs[2] & 3) == 0)
+    if (reg == 2 && (c->regs[2] & 3) == 0) {
         c->t_ready = t + 2.0 / odr_tab[(c->regs[0] >> 2) & 7];
+        c->t_conv = -1.0;
+    }
 }
 
 /* ---- bus --------------------------------------------------------------- */
@@ -587,6 +593,7 @@ void imu_bus_init(imu_bus *bus, avr_t *avr, traj_t *tr, const imu_imperf *im)
     c->regs[10] = 'H';
     c->regs[11] = '4';
     c->regs[12] = '3';
+    c->t_conv = -1.0;
     c->latch = hmc_latch;
     c->next_ptr = hmc_next;
     c->read_reg = hmc_read;

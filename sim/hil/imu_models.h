@@ -60,6 +60,7 @@ typedef struct imu_chip {
     uint8_t (*read_reg)(struct imu_chip *c, uint8_t ptr);
     void (*wrote)(struct imu_chip *c, struct imu_bus *bus, uint8_t reg, double t);
     double t_ready;     /* HMC5883L: first conversion of continuous mode */
+    double t_conv;      /* HMC5883L: time of the conversion in the data registers */
     uint32_t saturated;
     int absent;         /* never acknowledges: a missing or dead chip */
     double nack_t0, nack_t1; /* does not acknowledge in [t0, t1) s (a fault) */

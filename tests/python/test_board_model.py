@@ -179,3 +179,36 @@ def test_bus_takes_its_real_time_at_400khz(tmp_path, built):
     assert held == pytest.approx(bits * 2.5e-3, rel=0.01)
     awake = [float(re.search(r"CPU awake ([\d.]+) %", g).group(1)) for g in (log_real, log_sim)]
     assert awake[0] - awake[1] == pytest.approx(252 * 2.5e-6 / 0.02 * 100, abs=0.3)
+
+
+def test_chip_registers_follow_the_datasheets(built):
+    """The virtual chips at bus level (hil_sim --chip-test, no firmware), body-frame
+    input gyro (0.3, -0.5, 0.8) rad/s, acc (1, 2, -9) m/s^2, field (20, -5, 40) uT."""
+    import json
+    out = subprocess.run([str(hil.fw_dir("ekf") / "hil_sim"), "--chip-test"], check=True,
+                         capture_output=True, text=True).stdout
+    r = json.loads(out)
+    # ITG-3200: WHO_AM_I 0x68; TEMP_OUT = -13200 + 280 (T - 35) at 25 degC
+    assert r["itg_who_am_i"] == 0x68
+    assert r["itg_temp_out"] == -13200 + 280 * (25 - 35)
+    # chip axes = (-y, -x, -z) of the body (Razor), 14.375 LSB/(deg/s) at FS_SEL = 3
+    chip = np.degrees([0.5, -0.3, -0.8]) * 14.375
+    assert np.allclose(r["itg_fs3"], chip, atol=0.5)
+    assert r["itg_fs0"] == [0, 0, 0]  # FS_SEL = 0 is reserved: no usable output
+    assert r["itg_sleep_frozen"] == 1 and r["itg_awake_changed"] == 1
+    assert r["itg_reset_dlpf_fs"] == 0  # H_RESET: registers back to their defaults
+    # HMC5883L: nothing before 2 / f_DO after the mode write, then RDY; X, Z, Y order;
+    # chip axes = (x, -y, -z) of the body; 1090 LSB/G = 10.9 LSB/uT
+    assert r["hmc_early"] == [0, 0, 0] and r["hmc_early_rdy"] == 0
+    assert r["hmc_ready_rdy"] == 1 and r["hmc_rdy_after_read"] == 0
+    assert np.allclose(r["hmc_xzy"], np.array([20, -40, 5]) * 10.9, atol=0.5)
+    # plain increment through the map: CRA CRB MODE, data X Z Y, status, 'H' '4' '3',
+    # then invalid addresses read 0
+    f = r["hmc_from_0"]
+    assert f[:3] == [0x18, 0x20, 0x00] and f[10:13] == [ord("H"), ord("4"), ord("3")]
+    assert f[13:] == [0, 0, 0]
+    assert (f[3] << 8 | f[4]) == r["hmc_xzy"][0]
+    # ADXL345: DEVID 0xE5, zeros in standby, chip axes = (-y, -x, -z) of the body
+    assert r["adxl_devid"] == 0xE5 and r["adxl_standby"] == [0, 0, 0]
+    assert np.allclose(r["adxl_xyz"], np.array([-2.0, -1.0, 9.0]) / (0.0039 * G), atol=0.5)
+    assert r["gyr_nack_inside"] == 1 and r["gyr_ack_after"] == 1 and r["stuck_acc_nack"] == 1

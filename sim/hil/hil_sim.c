@@ -14,7 +14,8 @@
  *   their draw; --mag-hard/--mag-soft board iron (body frame, uT), on top;
  *   --nack: that chip does not acknowledge from T0 to T1 s (simulated time);
  *   --stuck-bus: at power-on a slave holds SDA low until CLOCKS (1..9) SCL
- *   pulses clock it out; --reset-at during a read burst leaves it so too.
+ *   pulses clock it out; --reset-at during a read burst leaves it so too,
+ *   --reset-in-read S resets at the first read burst from S s on.
  *   hil_sim --bench BENCH.elf      cycle counts of the bench sections (JSON)
  *   hil_sim --chip-test            the virtual chips' registers at bus level (JSON)
  */
@@ -201,7 +202,7 @@ static int chip_index(const char *w)
 static void usage(void)
 {
     fprintf(stderr, "usage: hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin] "
-                    "[--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S]\n"
+                    "[--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S] [--reset-in-read S]\n"
                     "               [--imu ideal|published|datasheet] [--seed N] [--mag-hard X Y Z]\n"
                     "               [--mag-soft M11..M33] [--nack acc|gyr|mag T0 T1] [--stuck-bus CLOCKS] [--quiet]\n"
                     "       hil_sim --bench BENCH.elf\n");
@@ -213,7 +214,7 @@ int main(int argc, char **argv)
     double duration = -1, reset_at = -1;
     int quiet = 0, i, k, absent[3] = {0, 0, 0}, stuck = 0, have_hard = 0, have_soft = 0;
     const char *preset = "published";
-    int real_timing = 1;
+    int real_timing = 1, reset_in_read = 0;
     unsigned long long seed = 1;
     double hard[3], soft[9], nack[3][2] = {{-1, -1}, {-1, -1}, {-1, -1}};
     imu_imperf im;
@@ -250,6 +251,10 @@ int main(int argc, char **argv)
             quiet = 1;
         else if (!strcmp(argv[i], "--reset-at") && i + 1 < argc)
             reset_at = atof(argv[++i]);
+        else if (!strcmp(argv[i], "--reset-in-read") && i + 1 < argc) {
+            reset_at = atof(argv[++i]);
+            reset_in_read = 1;
+        }
         else if (!strcmp(argv[i], "--absent") && i + 1 < argc) {
             if ((k = chip_index(argv[++i])) < 0) {
                 usage();
@@ -376,7 +381,9 @@ int main(int argc, char **argv)
         }
         /* a reset (the Uno's DTR, a brown-out): RAM and registers go, EEPROM
          * stays; the PC's bytes are not sent again */
-        if (reset_at >= 0 && avr->cycle >= (avr_cycle_count_t)(reset_at * F_CPU)) {
+        if (reset_at >= 0 && avr->cycle >= (avr_cycle_count_t)(reset_at * F_CPU) &&
+            (!reset_in_read || bus.chips[0].reading || bus.chips[1].reading ||
+             bus.chips[2].reading)) {
             avr_reset(avr);
             {
                 const char *held = imu_bus_mcu_reset(&bus);

@@ -146,16 +146,11 @@ def test_stuck_bus_at_power_on_is_cleared(tmp_path, built):
 
 
 def test_reset_in_the_middle_of_a_read_leaves_the_bus_stuck_and_it_recovers(tmp_path, built):
-    """--reset-at while a burst is being read: the chip keeps SDA low across the MCU
-    reset; the restarted firmware clears it and streams again."""
+    """A reset while a burst is being read (--reset-in-read): the chip keeps SDA low
+    across the MCU reset; the restarted firmware clears it and finds every chip."""
     traj = tmp_path / "traj.csv"
     trajectory(traj, seconds=3.0)
-    # scan reset times until one lands inside a read burst (the harness says so)
-    for k in range(60):
-        at = 1.0 + k * 0.000041
-        rows, dec, conv, log = harness(tmp_path, traj, "--reset-at", f"{at:.6f}")
-        if "holds SDA low" in log:
-            break
+    rows, dec, conv, log = harness(tmp_path, traj, "--reset-in-read", "1.0")
     assert "holds SDA low" in log and "stuck bus cleared" in log, log
     reset = float(log.split("reset at ")[1].split()[0])
     cleared = float(log.split("stuck bus cleared at ")[1].split()[0])

@@ -11,7 +11,8 @@ Mutants tried once each (all failed these tests, as they must):
 - harness table swapped: MOUNT_MAG = identity -> the same test fails (mag);
   MOUNT_GYR = identity -> test_gyro_axes_follow_the_body_rates fails;
 - twi_recover() not called in sen10724_begin/read -> test_stuck_bus_at_power_on_is_cleared
-  fails (the bus never clears, no sample)."""
+  fails (the bus never clears, no sample);
+- MOUNT_MAG a reflection, diag(1, 1, -1) -> test_board_table_holds_proper_rotations fails."""
 import subprocess
 
 import numpy as np
@@ -207,3 +208,31 @@ def test_chip_registers_follow_the_datasheets(built):
     assert r["adxl_devid"] == 0xE5 and r["adxl_standby"] == [0, 0, 0]
     assert np.allclose(r["adxl_xyz"], np.array([-2.0, -1.0, 9.0]) / (0.0039 * G), atol=0.5)
     assert r["gyr_nack_inside"] == 1 and r["gyr_ack_after"] == 1 and r["stuck_acc_nack"] == 1
+
+
+def test_board_table_holds_proper_rotations():
+    """Each mounting in sim/hil/sen10724_board.h is a rotation (orthonormal, det +1):
+    a reflection there would be a mirrored board no firmware mapping could match."""
+    import re
+    text = (hil.REPO / "sim/hil/sen10724_board.h").read_text()
+    for name in ("ACC", "GYR", "MAG"):
+        m = re.search(r"MOUNT_%s\[3\]\[3\] = \{(.*?)\};" % name, text)
+        M = np.array([int(v) for v in re.findall(r"-?\d+", m.group(1))], float).reshape(3, 3)
+        assert np.allclose(M @ M.T, np.eye(3)) and np.linalg.det(M) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("opts,msg", [
+    (["--nack", "gyr", "5", "2"], "--nack gyr: needs 0 <= T0 < T1"),
+    (["--nack", "baro", "1", "2"], "--nack: unknown chip"),
+    (["--nack", "gyr", "x", "2"], "must be numbers"),
+    (["--stuck-bus", "0"], "--stuck-bus takes 1..9 clocks"),
+    (["--board-mag-hard", "1", "nan", "0"], "values must be finite"),
+])
+def test_bad_fault_options_are_one_line_errors(tmp_path, built, capsys, opts, msg):
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=1.0)
+    rc = main(["hil", str(traj), "-o", str(tmp_path / "o.csv"), "--mag-ref", *map(str, MAG_REF),
+               "--no-build", *opts])
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1

@@ -41,7 +41,8 @@ def board_run(traj: Path, mode: str, rate: int, work: Path) -> dict:
     dump = work / f"{mode}_{rate}.bin"
     with contextlib.redirect_stdout(_io.StringIO()):
         rc = cli(["hil", str(traj), "-o", str(work / f"{mode}_{rate}.csv"), "--mode", mode,
-                  "--rate", str(rate), "--mag-ref", *PAPER_MAG_REF, "--uart-dump", str(dump)])
+                  "--rate", str(rate), "--mag-ref", *PAPER_MAG_REF, "--uart-dump", str(dump),
+                  "--imu", "ideal"])  # the trajectory's own (paper) noise only
     assert rc == 0
     rows, dec, conv = hil.decode(dump.read_bytes())
     from strapdown import io

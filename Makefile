@@ -22,15 +22,18 @@ CTESTS := $(wildcard tests/c/test_*.c)
 
 .PHONY: all venv install demo test ctest pytest bench clean sysdeps lint format
 
-# Debian/Ubuntu packages `make test` needs: a C toolchain and CMake for the
-# core, the AVR toolchain and simavr for the firmware on the simulated board.
-SYS_PKGS := build-essential cmake pkg-config python3-venv python3-dev gcc-avr avr-libc binutils-avr \
-	simavr libsimavr-dev libsimavr-examples arduino-core-avr arduino-builder libelf-dev
-SYS_STAMP := build/.sysdeps-stamp
+# Debian/Ubuntu packages: the core's build (make demo, make install), then
+# what `make test` adds: the AVR toolchain and simavr for the firmware on the
+# simulated board.
+CORE_PKGS := build-essential cmake pkg-config python3-venv python3-dev
+TEST_PKGS := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libsimavr-examples arduino-core-avr \
+	arduino-builder libelf-dev
+CORE_STAMP := build/.sysdeps-core-stamp
+SYS_STAMP := build/.sysdeps-test-stamp
 
 all: install
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml | $(CORE_STAMP)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q "scikit-build-core>=0.10" "nanobind>=2.0" cmake ninja
@@ -68,17 +71,24 @@ pytest: install
 
 # Installs the missing system packages (apt-get as root, or through sudo);
 # where neither works, one line says what to install.
-$(SYS_STAMP):
-	@missing=""; for p in $(SYS_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+define install_pkgs
+	@missing=""; for p in $(1); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
+	  command -v apt-get >/dev/null || { echo "make: missing system packages:$$missing (no apt-get here: install them with your package manager)" >&2; exit 1; }; \
 	  if [ "$$(id -u)" = 0 ]; then SUDO=""; elif command -v sudo >/dev/null; then SUDO=sudo; \
 	  else echo "make: missing system packages:$$missing (install them as root: apt-get install$$missing)" >&2; exit 1; fi; \
-	  command -v apt-get >/dev/null || { echo "make: missing system packages:$$missing (no apt-get here: install them with your package manager)" >&2; exit 1; }; \
 	  echo "installing system packages:$$missing"; \
 	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get update -q && \
 	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q --no-install-recommends $$missing; \
 	fi
 	@mkdir -p $(dir $@) && touch $@
+endef
+
+$(CORE_STAMP):
+	$(call install_pkgs,$(CORE_PKGS))
+
+$(SYS_STAMP): | $(CORE_STAMP)
+	$(call install_pkgs,$(TEST_PKGS))
 
 sysdeps: $(SYS_STAMP)
 

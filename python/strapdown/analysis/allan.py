@@ -46,6 +46,12 @@ class AllanResult:
     columns: list = field(default_factory=list)
     ci: float = ONE_SIGMA
 
+    def __repr__(self) -> str:
+        # a summary, not every array
+        t = f"{self.tau[0]:.3g} .. {self.tau[-1]:.3g} s" if len(self.tau) else "none"
+        return (f"AllanResult({len(self.columns)} channels {self.columns}, {self.samples} samples "
+                f"at {self.rate:g} Hz, {len(self.tau)} taus {t}, ci {self.ci:.3f})")
+
     @property
     def avar(self) -> np.ndarray:
         return self.adev ** 2
@@ -171,6 +177,9 @@ def plan(channels: int, m: np.ndarray, memory: int = DEFAULT_MEMORY, block: int 
     return m, int(fine[-1]) if fine.size else 0
 
 
+MAX_CHANNELS = 1024  # an IMU log has a few dozen at most; more is a transposed array
+
+
 class AllanStream:
     """Push (n, C) chunks, then `result()`: memory bounded by the longest
     cluster (and `memory`), never by the record length."""
@@ -181,6 +190,9 @@ class AllanStream:
 
         if channels < 1:
             raise InputError("no channels to analyse")
+        if channels > MAX_CHANNELS:
+            raise InputError(f"{channels} channels: more than {MAX_CHANNELS} (rows are samples, "
+                             f"columns channels: is the data transposed?)")
         self.rate = float(rate)
         self.channels = int(channels)
         self.columns = list(columns) if columns is not None else [f"ch{i}" for i in range(channels)]
@@ -269,6 +281,10 @@ def allan_deviation(data, rate, taus="octave", max_tau=None, *, columns=None, ci
         x = x[:, None]
     if x.ndim != 2 or x.shape[1] < 1:
         raise InputError(f"data must be (N,) or (N, C), got shape {np.shape(data)}")
+    if x.shape[1] > x.shape[0]:
+        # (channels, samples) is the usual slip: refused before any allocation
+        raise InputError(f"data has shape {x.shape}: more channels than samples; rows are "
+                         f"samples, columns channels (pass data.T)")
     s = AllanStream(x.shape[1], rate, taus, max_tau, n=x.shape[0], columns=columns, memory=memory,
                     threads=threads)
     step = 1 << 20

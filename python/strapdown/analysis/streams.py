@@ -124,6 +124,7 @@ class Source:
     timing: TimeCheck = field(default_factory=TimeCheck)
     select_idx: list | None = None
     notes: list = field(default_factory=list)  # warnings known from the file itself
+    si: bool = False  # columns named from the data's own labels, in SI units (not raw counts)
 
     def select(self, names) -> "Source":
         """Keep some columns: names, groups ('gyr', 'acc', 'mag') or indices."""
@@ -149,7 +150,7 @@ class Source:
         base = self.select_idx if self.select_idx is not None else list(range(len(self.columns)))
         return Source(self.name, [self.columns[i] for i in idx], self.rate, self.total, self._chunks,
                       None if self.scale is None else self.scale[idx], self.timing,
-                      [base[i] for i in idx], list(self.notes))
+                      [base[i] for i in idx], list(self.notes), self.si)
 
     def chunks(self) -> Iterator[np.ndarray]:
         for x, t in self._chunks():
@@ -167,6 +168,22 @@ def _sensor_names(names: list[str], given) -> list[str]:
     if len(given) != len(names):
         raise InputError(f"--names: {len(given)} names for {len(names)} channels")
     return given
+
+
+def _bad_line(name, lines, row0, delim, usecols, err) -> str:
+    """The same words as the CSV reader's (io/csvfile.py): the file's line number,
+    the 1-based column, the text that is not a number."""
+    for r, line in enumerate(lines):
+        fields = line.rstrip("\r\n").split(delim) if delim else line.split()
+        if len(fields) <= max(usecols):
+            return f"{name}: row {row0 + r + 1} has {len(fields)} fields, expected {max(usecols) + 1}"
+        for c in usecols:
+            text = fields[c].strip()
+            try:
+                float(text)
+            except ValueError:
+                return f"{name}: row {row0 + r + 1}, column {c + 1}: not a number: {text[:30]!r}"
+    return f"{name}: unreadable rows {row0 + 1}-{row0 + len(lines)}: {str(err).splitlines()[0]}"
 
 
 def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
@@ -221,8 +238,7 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
                 try:
                     a = np.loadtxt(lines, delimiter=delim, usecols=usecols, ndmin=2, dtype=float)
                 except ValueError as e:
-                    raise InputError(f"{path.name}: unreadable row near line {row0 + 1}: "
-                                     f"{str(e).splitlines()[0]}")
+                    raise InputError(_bad_line(path.name, lines, row0, delim, usecols, e)) from None
                 row0 += len(lines)
                 if tcol is not None:
                     yield a[:, 1:] * fac, a[:, 0] * tfac
@@ -233,7 +249,7 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
     total = None
     if second.strip():
         total = max(int(size / max(len(second), 1)), 1)  # estimate for the progress bar
-    src = Source(path.name, names, rate, total, gen)
+    src = Source(path.name, names, rate, total, gen, si=has_header)
     _unit_hint(src, path, has_header, delim, cols, names, factors)
     if tcol is not None and rate is None:
         # nominal rate from the head of the file (the grid needs it up front)
@@ -367,7 +383,7 @@ def _open_recording(path: Path, columns=None) -> Source:
             yield x[i:i + CHUNK_ROWS], t[i:i + CHUNK_ROWS]
 
     rate = float(rec.meta.get("rate") or rec.rate)
-    src = Source(path.name, names, rate, len(t), gen)
+    src = Source(path.name, names, rate, len(t), gen, si=True)
     if rec.movement is not None and np.any(rec.movement):
         src.notes.append(f"{100 * np.mean(rec.movement):.0f}% of the samples are marked as moving: "
                          f"the noise model assumes a static recording")
@@ -424,6 +440,46 @@ def open_source(path, fmt: str = "auto", channels: int | None = None, rate: floa
     return src
 
 
+class MotionCheck:
+    """Is the log static? An Allan analysis needs one: a log that moves gives the
+    motion's spectrum, not the sensor's. Running std of the gyro channels (named
+    gyr_*, in rad/s): a static MEMS gyro's std at IMU rates is ~0.001-0.01 rad/s
+    whatever its offset; hand-held motion gives 0.1-1 rad/s."""
+
+    LIMIT = 0.05  # rad/s
+
+    def __init__(self, columns):
+        self.idx = [i for i, c in enumerate(columns) if str(c).startswith("gyr")]
+        self.n = 0
+        self.s1 = np.zeros(len(self.idx))
+        self.s2 = np.zeros(len(self.idx))
+        self.ref = None
+
+    def add(self, x) -> None:
+        if not self.idx:
+            return
+        g = np.asarray(x, float)[:, self.idx]
+        if self.ref is None and len(g):
+            self.ref = g[0].copy()  # shifted sums: no cancellation with a large offset
+        d = g - self.ref
+        self.n += len(d)
+        self.s1 += d.sum(axis=0)
+        self.s2 += (d * d).sum(axis=0)
+
+    def warning(self, scale=None):
+        if self.n < 2:
+            return None
+        var = np.maximum(self.s2 / self.n - (self.s1 / self.n) ** 2, 0.0)
+        std = np.sqrt(var)
+        if scale is not None:
+            std = std * np.abs(np.asarray(scale, float)[self.idx])
+        worst = float(std.max())
+        if worst > self.LIMIT:
+            return (f"the gyroscope moves (std {np.degrees(worst):.3g} deg/s): an Allan analysis "
+                    f"needs a static recording (the result describes the motion, not the sensor)")
+        return None
+
+
 def allan_from_source(src: Source, taus="octave", max_tau=None, *, rate_given: bool = False,
                       progress: bool = True, memory: int | None = None, threads: int = 1):
     """Streams a Source through the Allan engine. Returns (AllanResult, warnings).
@@ -443,15 +499,20 @@ def allan_from_source(src: Source, taus="octave", max_tau=None, *, rate_given: b
                        transient=True)
         bar.start()
         task = bar.add_task(src.name, total=src.total)
+    motion = MotionCheck(src.columns if src.si else [])
     try:
         for x in src.chunks():
             stream.push(x)
+            motion.add(x)
             if bar is not None:
                 bar.update(task, advance=x.shape[0])
     finally:
         if bar is not None:
             bar.stop()
     warnings = list(src.notes)
+    moving = motion.warning(src.scale)
+    if moving:
+        warnings.append(moving)
     if src.timing.n:
         w = src.timing.check()
         if w:

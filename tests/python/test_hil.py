@@ -366,7 +366,12 @@ def test_recorder_killed_mid_run_leaves_a_valid_file(tmp_path, built):
     proc = subprocess.Popen([sys.executable, "-m", "strapdown.cli.main", "record", "--port",
                              os.ttyname(slave), "-o", str(out), "--quiet"])
     try:
-        time.sleep(1.5)  # interpreter start-up, port open
+        # interpreter start-up (slow on a loaded machine): the recorder creates its CSV,
+        # then opens the port (which flushes its input); write only after that
+        deadline = time.time() + 30
+        while time.time() < deadline and not out.exists():
+            time.sleep(0.05)
+        time.sleep(0.5)
         for k in range(0, len(data) // 2, 100):
             os.write(master, data[k:k + 100])
             time.sleep(0.005)

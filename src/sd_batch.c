@@ -1,4 +1,5 @@
 #include "sd_batch.h"
+#include "sd_kf.h"
 #include "sd_quat.h"
 
 static void put_nan(sd_real *q, int k)
@@ -22,6 +23,11 @@ static sd_real step_dt(const sd_real *t, size_t k)
     return k == 0 ? SD_C(0.0) : t[k] - t[k - 1];
 }
 
+static const sd_real *row(const sd_real *v, size_t k)
+{
+    return v ? v + 3 * k : 0;
+}
+
 void sd_batch_triad(const sd_triad_ref *ref, size_t n, const sd_real *acc, const sd_real *mag,
                     sd_real *q, unsigned char *flags)
 {
@@ -31,9 +37,13 @@ void sd_batch_triad(const sd_triad_ref *ref, size_t n, const sd_real *acc, const
     for (k = 0; k < n; k++) {
         sd_real z[4];
         unsigned char fl = 0;
-        if (sd_triad(ref, acc + 3 * k, mag + 3 * k, z) == SD_OK) {
+        if (mag && sd_triad(ref, acc + 3 * k, mag + 3 * k, z) == SD_OK) {
             put(last, z, 4);
             have = 1;
+        } else if (sd_triad_tilt(ref, acc + 3 * k, have ? last : 0, z) == SD_OK) {
+            put(last, z, 4);
+            have = 1;
+            fl = SD_FLAG_NO_MAG;
         } else {
             fl = SD_FLAG_NO_MEAS;
         }
@@ -62,8 +72,11 @@ void sd_batch_gyro(const sd_triad_ref *ref, const sd_real *q0, size_t n, const s
         unsigned char fl = 0;
         if (!g.initialized) {
             sd_real z[4];
-            if (sd_triad(ref, acc + 3 * k, mag + 3 * k, z) == SD_OK)
+            if (mag ? sd_triad(ref, acc + 3 * k, mag + 3 * k, z) == SD_OK
+                    : sd_triad_tilt(ref, acc + 3 * k, 0, z) == SD_OK) {
                 sd_gyro_set(&g, z);
+                fl = mag ? 0 : SD_FLAG_NO_MAG;
+            }
         } else if (k == 0) {
             /* the initial condition holds at the first sample: nothing to integrate */
         } else if (!(SD_FINITE(w[0]) && SD_FINITE(w[1]) && SD_FINITE(w[2]))) {
@@ -83,36 +96,37 @@ void sd_batch_gyro(const sd_triad_ref *ref, const sd_real *q0, size_t n, const s
     }
 }
 
-void sd_batch_ekf(sd_ekf *f, const sd_triad_ref *ref, size_t n, const sd_real *t, const sd_real *gyr,
-                  const sd_real *acc, const sd_real *mag, sd_real *q, unsigned char *flags)
+/* the one loop of both EKFs (sd_kf.h): n_x = 4 or 7 */
+static void batch_kf(int n_x, sd_real *x, sd_real *P, const sd_kf_model *m, int *initialized,
+                     const sd_triad_ref *ref, size_t n, const sd_real *t, const sd_real *gyr,
+                     const sd_real *acc, const sd_real *mag, sd_real *q, sd_real *bias,
+                     unsigned char *flags)
 {
     size_t k;
     for (k = 0; k < n; k++) {
-        flags[k] = (unsigned char)sd_ekf_step(f, ref, gyr + 3 * k, acc + 3 * k, mag + 3 * k,
-                                              step_dt(t, k));
-        if (f->initialized)
-            put(q + 4 * k, f->q, 4);
-        else
-            put_nan(q + 4 * k, 4);
-    }
-}
-
-void sd_batch_ekf_rw(sd_ekf_rw *f, const sd_triad_ref *ref, size_t n, const sd_real *t,
-                     const sd_real *gyr, const sd_real *acc, const sd_real *mag, sd_real *q,
-                     sd_real *bias, unsigned char *flags)
-{
-    size_t k;
-    for (k = 0; k < n; k++) {
-        flags[k] = (unsigned char)sd_ekf_rw_step(f, ref, gyr + 3 * k, acc + 3 * k, mag + 3 * k,
-                                                 step_dt(t, k));
-        if (f->initialized) {
-            put(q + 4 * k, f->x, 4);
+        flags[k] = (unsigned char)sd_kf_step(n_x, x, P, m, initialized, ref, gyr + 3 * k,
+                                             acc + 3 * k, row(mag, k), step_dt(t, k));
+        if (*initialized) {
+            put(q + 4 * k, x, 4);
             if (bias)
-                put(bias + 3 * k, f->x + 4, 3);
+                put(bias + 3 * k, x + 4, 3);
         } else {
             put_nan(q + 4 * k, 4);
             if (bias)
                 put_nan(bias + 3 * k, 3);
         }
     }
+}
+
+void sd_batch_ekf(sd_ekf *f, const sd_triad_ref *ref, size_t n, const sd_real *t, const sd_real *gyr,
+                  const sd_real *acc, const sd_real *mag, sd_real *q, unsigned char *flags)
+{
+    batch_kf(4, f->q, f->P, &f->m, &f->initialized, ref, n, t, gyr, acc, mag, q, 0, flags);
+}
+
+void sd_batch_ekf_rw(sd_ekf_rw *f, const sd_triad_ref *ref, size_t n, const sd_real *t,
+                     const sd_real *gyr, const sd_real *acc, const sd_real *mag, sd_real *q,
+                     sd_real *bias, unsigned char *flags)
+{
+    batch_kf(7, f->x, f->P, &f->m, &f->initialized, ref, n, t, gyr, acc, mag, q, bias, flags);
 }

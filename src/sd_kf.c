@@ -175,19 +175,13 @@ SD_HOT_INLINE int quat_update(const int n, sd_real *SD_RESTRICT x, sd_real *SD_R
     return 0;
 }
 
-int sd_kf_meas_var_ok(const sd_real r[4])
+int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const sd_real *r)
 {
-    /* r = inf is allowed: that component is ignored */
-    return r[0] > SD_C(0.0) && r[1] > SD_C(0.0) && r[2] > SD_C(0.0) && r[3] > SD_C(0.0);
-}
-
-int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const sd_real r[4])
-{
+    if (!r)
+        return SD_FLAG_REJECTED;
     if (n == 4)
         return quat_update(4, x, P, z, r);
-    if (n == 7)
-        return quat_update(7, x, P, z, r);
-    return -1;
+    return quat_update(7, x, P, z, r);
 }
 
 void sd_kf_paper_cov(int n, const sd_real *x, const sd_real *P, sd_real *Pp)
@@ -225,15 +219,6 @@ void sd_kf_paper_cov(int n, const sd_real *x, const sd_real *P, sd_real *Pp)
         }
 }
 
-int sd_kf_input_flags(const sd_real gyr[3], sd_real dt)
-{
-    if (!(SD_FINITE(gyr[0]) && SD_FINITE(gyr[1]) && SD_FINITE(gyr[2])))
-        return SD_FLAG_BAD_GYRO;
-    if (!(dt > SD_C(0.0)) || !SD_FINITE(dt))
-        return SD_FLAG_BAD_DT;
-    return 0;
-}
-
 /* Bounds on the variances after a prediction: an attitude variance past
  * SD_KF_VAR_MAX ("unknown about that axis") or a bias variance past
  * SD_KF_BIAS_VAR_MAX is brought to its bound. A bias variance by a
@@ -264,55 +249,154 @@ static void cap_cov(int n, sd_real *P)
     }
 }
 
-int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
+int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_kf_model *m, const sd_real gyr[3],
                   sd_real dt, int alone)
 {
-    sd_real th[3], qd[SD_KF_MAX_N - 1] = {SD_C(0.0)}, d[4];
-    int i;
-    for (i = 0; i < 3; i++)
-        th[i] = (n == 7 ? gyr[i] - x[4 + i] : gyr[i]) * dt;
+    sd_real th[3], qd[SD_KF_MAX_N - 1], d[4];
+    int i, gap = !(SD_FINITE(gyr[0]) && SD_FINITE(gyr[1]) && SD_FINITE(gyr[2]));
+    if (!(dt > SD_C(0.0)) || !SD_FINITE(dt))
+        return SD_FLAG_BAD_DT | (gap ? SD_FLAG_BAD_GYRO : 0);
+    if (!gap) {
+        for (i = 0; i < 3; i++)
+            th[i] = (n == 7 ? gyr[i] - x[4 + i] : gyr[i]) * dt;
+        sd_kin_delta(th, d);
+        gap = !SD_FINITE(d[0]); /* |w dt| overflowed: finite but absurd input */
+    }
+    /* a missing gyro sample: the attitude is held, and the rotation the
+     * filter cannot see is noise of density gap_noise (no bias coupling:
+     * nothing is integrated); the bias keeps its random walk */
     for (i = 0; i < n - 1; i++)
-        qd[i] = qd_rate[i] * dt;
-    sd_kin_delta(th, d);
-    if (!SD_FINITE(d[0])) /* |w dt| overflowed: finite but absurd input */
-        return SD_FLAG_BAD_GYRO;
+        qd[i] = (gap && i < 3 ? m->qgap : m->qd[i]) * dt;
     /* the noise and the bias coupling through R of the prior q, as the
      * paper's G = Xi(q)/2 (and off the critical path of q (x) d); the bias
      * error turns the attitude by -dt/2 R (the paper's -Xi(q)/2) */
-    predict_cov_n(n, P, x, n == 7 ? SD_C(0.5) * dt : SD_C(0.0), qd);
-    sd_quat_mul(x, d, x);
+    predict_cov_n(n, P, x, n == 7 && !gap ? SD_C(0.5) * dt : SD_C(0.0), qd);
+    if (!gap)
+        sd_quat_mul(x, d, x);
     cap_cov(n, P);
     if (alone) { /* no update follows (it would mirror and renormalise) */
         mirror(n, P);
         sd_quat_normalize(x);
     }
-    return 0;
+    return gap ? SD_FLAG_BAD_GYRO : 0;
 }
 
-int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real *r,
-               const sd_real *z, const sd_real gyr[3], sd_real dt)
+void sd_kf_default_params(sd_ekf_params *p)
 {
-    int flags = sd_kf_input_flags(gyr, dt);
-    if (!flags)
-        flags = sd_kf_predict(n, x, P, qd_rate, gyr, dt, !z || !r);
-    if (!z) {
-        flags |= SD_FLAG_NO_MEAS;
-    } else if (!r) {
-        flags |= SD_FLAG_REJECTED;
-    } else {
-        /* attitude unknown about every axis (after a long outage, see
-         * cap_cov; half the ceiling, clear of its round-off) and measured
-         * better than that about every axis (r below it: not an ignored
-         * axis, r = inf or 1e6): start again from the measurement, bias and
-         * P kept */
+    /* density N = sigma_wn / sqrt(rate); K = sigma_rw * sqrt(rate) */
+    const sd_real rs = SD_PAPER_SQRT_RATE;
+    int i;
+    p->gyr_noise[0] = SD_PAPER_GYR_WN_X / rs;
+    p->gyr_noise[1] = SD_PAPER_GYR_WN_Y / rs;
+    p->gyr_noise[2] = SD_PAPER_GYR_WN_Z / rs;
+    p->bias_rw[0] = SD_PAPER_GYR_RW_X * rs;
+    p->bias_rw[1] = SD_PAPER_GYR_RW_Y * rs;
+    p->bias_rw[2] = SD_PAPER_GYR_RW_Z * rs;
+    for (i = 0; i < 4; i++)
+        p->meas_var[i] = SD_PAPER_MEAS_VAR;
+    p->p0 = SD_PAPER_MEAS_VAR;
+    p->p0_bias = SD_C(4e-4); /* 0.02 rad/s (~1 deg/s): a MEMS gyro out of the box */
+    /* a hand-held motion's unseen rotation as a random walk: RMS rate ~1
+     * rad/s, correlation time ~0.5 s, density sqrt(2 tau) w_rms ~ 1 */
+    p->gap_noise = SD_C(1.0);
+}
+
+/* a finite number >= 0 (> 0 when positive is set) */
+static int in_range(sd_real v, int positive)
+{
+    return SD_FINITE(v) && (positive ? v > SD_C(0.0) : v >= SD_C(0.0));
+}
+
+int sd_kf_init(int n, sd_real *x, sd_real *P, sd_kf_model *m, int *initialized,
+               const sd_ekf_params *p)
+{
+    int i, ok = in_range(p->p0, 1) && in_range(p->gap_noise, 0);
+    *initialized = 0;
+    for (i = 0; i < 3; i++) {
+        ok = ok && in_range(p->gyr_noise[i], 0);
+        m->qd[i] = SD_C(0.25) * p->gyr_noise[i] * p->gyr_noise[i];
+        m->qd[3 + i] = p->bias_rw[i] * p->bias_rw[i];
+        if (n == 7)
+            ok = ok && in_range(p->bias_rw[i], 0);
+    }
+    for (i = 0; i < 4; i++) {
+        ok = ok && p->meas_var[i] > SD_C(0.0); /* inf: that component ignored */
+        m->r[i] = p->meas_var[i];
+    }
+    if (n == 7)
+        ok = ok && in_range(p->p0_bias, 1);
+    m->qgap = SD_C(0.25) * p->gap_noise * p->gap_noise;
+    m->p0 = p->p0;
+    m->p0_bias = p->p0_bias;
+    m->ok = (unsigned char)(ok && (n == 4 || n == 7));
+    sd_quat_identity(x);
+    for (i = 4; i < n; i++)
+        x[i] = SD_C(0.0);
+    for (i = 0; i < n * n; i++)
+        P[i] = SD_C(0.0);
+    return m->ok ? SD_OK : SD_ERR_ARG;
+}
+
+void sd_kf_reset(int n, sd_real *x, sd_real *P, const sd_kf_model *m, const sd_real q0[4],
+                 int heading_known)
+{
+    int i;
+    for (i = 0; i < 4; i++)
+        x[i] = q0[i];
+    sd_quat_normalize(x);
+    for (i = 4; i < n; i++)
+        x[i] = SD_C(0.0);
+    /* p0 I is the same in every orthonormal frame */
+    for (i = 0; i < n * n; i++)
+        P[i] = SD_C(0.0);
+    for (i = 0; i < n; i++)
+        P[i * n + i] = i < 4 ? m->p0 : m->p0_bias;
+    if (!heading_known) /* navigation z: the heading, from no measurement */
+        P[3 * n + 3] = SD_KF_VAR_MAX;
+}
+
+int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_kf_model *m, int *initialized,
+               const sd_triad_ref *ref, const sd_real gyr[3], const sd_real acc[3],
+               const sd_real *mag, sd_real dt)
+{
+    sd_real z[4];
+    int flags, st = mag ? sd_triad(ref, acc, mag, z) : SD_ERR_ZERO_MAG;
+    if (!m->ok)
+        return SD_FLAG_NOT_INIT | SD_FLAG_REJECTED;
+    if (!*initialized) {
+        /* the first attitude: TRIAD, else the tilt from gravity at yaw 0
+         * with the heading unknown */
+        int tilt = st != SD_OK && sd_triad_tilt(ref, acc, 0, z) == SD_OK;
+        if (st != SD_OK && !tilt)
+            return SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
+        sd_kf_reset(n, x, P, m, z, !tilt);
+        *initialized = 1;
+        return tilt ? SD_FLAG_NO_MAG : 0;
+    }
+    flags = sd_kf_predict(n, x, P, m, gyr, dt, 0);
+    if (st == SD_OK) {
+        /* heading unknown (a long outage of the field, or a start without
+         * it: its variance at the bound, cap_cov; half of it, clear of its
+         * round-off) and measured better than that (r_z below it: not an
+         * ignored axis, r = inf or 1e6): start again from the measurement,
+         * bias and P kept */
         const sd_real unknown = SD_C(0.5) * SD_KF_VAR_MAX;
-        if (P[n + 1] >= unknown && P[2 * n + 2] >= unknown && P[3 * n + 3] >= unknown &&
-            r[1] < unknown && r[2] < unknown && r[3] < unknown) {
+        if (P[3 * n + 3] >= unknown && m->r[3] < unknown) {
             int i;
             for (i = 0; i < 4; i++)
                 x[i] = z[i];
         }
+        sd_kf_quat_update(n, x, P, z, m->r);
+    } else if (sd_triad_tilt(ref, acc, x, z) == SD_OK) {
+        /* no usable magnetometer: z has the prediction's heading, and the
+         * heading (navigation z) is ignored, its variance left to grow */
+        const sd_real r[4] = {m->r[0], m->r[1], m->r[2], (sd_real)INFINITY};
         sd_kf_quat_update(n, x, P, z, r);
+        flags |= SD_FLAG_NO_MAG;
+    } else {
+        mirror(n, P);
+        sd_quat_normalize(x);
+        flags |= SD_FLAG_NO_MEAS;
     }
     return flags;
 }

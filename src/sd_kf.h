@@ -1,4 +1,5 @@
-/* Kalman-filter building blocks shared by the quaternion-state EKFs.
+/* The one implementation of the paper's two EKFs (internal: the public
+ * façades are sd_ekf.h and sd_ekf_rw.h, n = 4 and 7).
  *
  * The state's first four entries are the attitude quaternion q (body ->
  * navigation); the augmented filter appends three gyro-bias states. The
@@ -14,13 +15,24 @@
 #ifndef SD_KF_H
 #define SD_KF_H
 
-#include "sd_real.h"
+#include "sd_ekf.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
 #define SD_KF_MAX_N 7
+
+/* n = 4 (quaternion) or 7 (+ gyro bias in x[4..6]) throughout. */
+
+/* Checks p (SD_ERR_ARG: see sd_ekf_init), derives m, zeroes x and P and
+ * leaves the filter uninitialised. */
+int sd_kf_init(int n, sd_real *x, sd_real *P, sd_kf_model *m, int *initialized,
+               const sd_ekf_params *p);
+/* x = [q0 normalised, 0], P = diag(p0, bias p0_bias); heading_known 0: the
+ * heading variance (navigation z) is set to its bound (unknown). */
+void sd_kf_reset(int n, sd_real *x, sd_real *P, const sd_kf_model *m, const sd_real q0[4],
+                 int heading_known);
 
 /* Measurement update with a measured attitude quaternion z (TRIAD): the
  * innovation is the error quaternion z (x) q^* (z put on q's hemisphere by
@@ -29,43 +41,39 @@ extern "C" {
  * updates (no matrix inverse), on the upper triangle and mirrored, so P stays
  * exactly symmetric; diagonals are floored so it stays positive.
  * q <- (1 + correction) (x) q, renormalised; the bias states take their
- * additive correction. r must pass sd_kf_meas_var_ok (the filters check it
- * once, at init). Returns 0, or -1 for an n other than 4 or 7. */
-int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const sd_real r[4]);
-/* 1 when every r is > 0 (inf allowed: that component is ignored), else 0. */
-int sd_kf_meas_var_ok(const sd_real r[4]);
+ * additive correction. r: every entry > 0 (inf: that component ignored), or
+ * NULL: nothing done, SD_FLAG_REJECTED returned; else 0. */
+int sd_kf_quat_update(int n, sd_real *x, sd_real *P, const sd_real z[4], const sd_real *r);
 
 /* The covariance in the paper's form (the quaternion's own components in the
- * navigation basis): Pp = T P T^T, T = blockdiag(Q(q), I). n = 4 or 7. */
+ * navigation basis): Pp = T P T^T, T = blockdiag(Q(q), I). */
 void sd_kf_paper_cov(int n, const sd_real *x, const sd_real *P, sd_real *Pp);
 
-/* SD_FLAG_BAD_GYRO / SD_FLAG_BAD_DT when this sample cannot be propagated
- * (non-finite rate, dt <= 0 or non-finite), else 0: predict. */
-int sd_kf_input_flags(const sd_real gyr[3], sd_real dt);
-
-/* One prediction of the quaternion EKFs (n = 4, or 7 with the bias in
- * x[4..6]): eq. 7 exactly, q <- q (x) exp([0, th / 2]), th = (w - b) dt, and
- * eq. 8 in the navigation frame (P <- F P F^T + noise, predict_cov in
- * sd_kf.c), the process noise being qd_rate (n - 1 variances per second)
- * times dt. The variances are then
+/* One prediction: eq. 7 exactly, q <- q (x) exp([0, th / 2]), th = (w - b)
+ * dt, and eq. 8 in the navigation frame (P <- F P F^T + noise, predict_cov
+ * in sd_kf.c), the process noise being m->qd times dt. A gyro sample that is
+ * not finite (or whose |w dt| overflows) holds the attitude and grows its
+ * variance by m->qgap dt per axis instead (SD_FLAG_BAD_GYRO); a dt <= 0 or
+ * not finite changes nothing (SD_FLAG_BAD_DT). The variances are then
  * bounded (attitude 1: |e_v| <= 1; bias 1 (rad/s)^2): one past its bound
  * is brought to it, a bias variance by scaling its row and column (its
  * correlations kept, so the bias stays learnable), an attitude variance, or
  * one that is not a finite positive number, by zeroing them; so a long
  * outage, an ignored axis (r = inf) or an absurd dt can neither grow P past
  * meaning nor overflow it. alone: no update follows, so q is renormalised
- * and P mirrored here. Returns 0, or SD_FLAG_BAD_GYRO (nothing changed) when
- * |w dt| overflows. */
-int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real gyr[3],
+ * and P mirrored here. Returns SD_FLAG_* bits. */
+int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_kf_model *m, const sd_real gyr[3],
                   sd_real dt, int alone);
 
-/* The part of a sample both EKFs share once initialised: predict (unless
- * the gyro sample or dt is unusable), then update with z (NULL: no
- * measurement) when r is not NULL (NULL: rejected); with every attitude
- * variance at half its bound or more and r[1..3] below that (no ignored
- * axis), the attitude first restarts from z. Returns SD_FLAG_* bits. */
-int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_real *qd_rate, const sd_real *r,
-               const sd_real *z, const sd_real gyr[3], sd_real dt);
+/* One sample: predict, then the measurement: TRIAD (acc, mag), or the tilt
+ * from gravity alone (sd_triad_tilt, heading ignored: r_z = inf) when mag is
+ * NULL or unusable (SD_FLAG_NO_MAG), or none (SD_FLAG_NO_MEAS). The first
+ * usable measurement initialises. With an attitude variance at half its
+ * bound or more about an axis the measurement sees (r below that), the
+ * attitude first restarts from the measurement. Returns SD_FLAG_* bits. */
+int sd_kf_step(int n, sd_real *x, sd_real *P, const sd_kf_model *m, int *initialized,
+               const sd_triad_ref *ref, const sd_real gyr[3], const sd_real acc[3],
+               const sd_real *mag, sd_real dt);
 
 #ifdef __cplusplus
 }

@@ -107,8 +107,12 @@ int sd_triad_ref_init(sd_triad_ref *ref, const sd_real acc_ref[3], const sd_real
     ref->method = method;
     ref->min_sin = SD_C(1e-3); /* ~0.06 deg between the observations */
     st = make_triad(acc_ref, mag_ref, method, ref->min_sin, ref->M);
-    if (st == SD_OK)
+    if (st == SD_OK) {
+        int i;
+        for (i = 0; i < 3; i++)
+            ref->a[i] = acc_ref[i];
         sd_dcm_to_quat(ref->M, ref->qM);
+    }
     return st;
 }
 
@@ -139,5 +143,83 @@ int sd_triad(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3]
     sd_quat_conj(qB, qB);
     sd_quat_mul(ref->qM, qB, q);
     sd_quat_positive(q); /* w >= 0, as sd_dcm_to_quat */
+    return SD_OK;
+}
+
+/* out = R(q) v = v + w t + q_v x t, t = 2 q_v x v (unit q): two cross
+ * products, less flash than sd_quat_rotate's matrix */
+static void rotate(const sd_real q[4], const sd_real v[3], sd_real out[3])
+{
+    sd_real t[3], u[3];
+    int i;
+    cross(q + 1, v, t);
+    for (i = 0; i < 3; i++)
+        t[i] += t[i];
+    cross(q + 1, t, u);
+    for (i = 0; i < 3; i++)
+        out[i] = v[i] + q[0] * t[i] + u[i];
+}
+
+/* q = the smallest rotation turning unit u onto unit v, [1 + u.v, u x v]
+ * normalised; for u = -v (no smallest one) the half turn about `axis` (a
+ * unit vector perpendicular to v) */
+static void rot_between(const sd_real u[3], const sd_real v[3], const sd_real axis[3], sd_real q[4])
+{
+    int i;
+    cross(u, v, q + 1);
+    q[0] = SD_C(1.0) + u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+    if (!(q[0] > SD_EPS)) {
+        q[0] = SD_C(0.0);
+        for (i = 0; i < 3; i++)
+            q[1 + i] = axis[i];
+    }
+    sd_quat_normalize(q);
+}
+
+/* o = v / |v|; 0 when v is not finite or has no length */
+SD_AVR_NOINLINE int unit(const sd_real v[3], sd_real o[3])
+{
+    sd_real n = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+    int i;
+    if (!(n > SD_EPS * SD_EPS) || !SD_FINITE(n))
+        return 0;
+    n = SD_C(1.0) / SD_SQRT(n);
+    for (i = 0; i < 3; i++)
+        o[i] = v[i] * n;
+    return 1;
+}
+
+int sd_triad_tilt(const sd_triad_ref *ref, const sd_real acc[3], const sd_real *q_prior,
+                  sd_real q[4])
+{
+    static const sd_real ex[3] = {SD_C(1.0), SD_C(0.0), SD_C(0.0)};
+    sd_real u[3], a[3], w[3], d[4];
+    int i;
+    for (i = 0; i < 3; i++)
+        if (!SD_FINITE(acc[i]))
+            return SD_ERR_NAN;
+    if (!unit(acc, u))
+        return SD_ERR_ZERO_ACC;
+    if (!q_prior) {
+        /* yaw 0: the classic TRIAD with the body x axis as the second
+         * observation and the navigation x axis as its reference (the
+         * body x axis's horizontal part then lies along it) */
+        sd_real B[9], M[9];
+        int st = make_triad(acc, ex, SD_TRIAD_GRAVITY_FIRST, ref->min_sin, B);
+        if (st != SD_OK) /* looking straight up or down: no yaw */
+            return st;
+        make_triad(ref->a, ex, SD_TRIAD_GRAVITY_FIRST, ref->min_sin, M);
+        sd_dcm_to_quat_raw(M, q);
+        sd_dcm_to_quat_raw(B, d);
+        sd_quat_conj(d, d);
+        sd_quat_mul(q, d, q);
+        sd_quat_positive(q);
+        return SD_OK;
+    }
+    unit(ref->a, a);
+    rotate(q_prior, u, w);
+    rot_between(w, a, ex, d);
+    sd_quat_mul(d, q_prior, q);
+    sd_quat_normalize(q);
     return SD_OK;
 }

@@ -22,6 +22,7 @@ typedef enum { SD_FRAME_NED = 0, SD_FRAME_ENU = 1 } sd_frame;
 typedef struct {
     sd_real M[9];  /* reference triad as columns (row-major 3x3) */
     sd_real qM[4]; /* the same as a quaternion */
+    sd_real a[3];  /* acc_ref: "up" for the tilt from gravity alone */
     sd_triad_method method;
     sd_real min_sin; /* |b1 x b2| below this is degenerate */
 } sd_triad_ref;
@@ -42,6 +43,19 @@ int sd_triad_ref_init(sd_triad_ref *ref, const sd_real acc_ref[3], const sd_real
  * or an error code when the measurement is unusable; q is then left
  * untouched (never NaN). */
 int sd_triad(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3], sd_real q[4]);
+
+/* Tilt from gravity alone (no magnetometer). With q_prior: q = d (x)
+ * q_prior, d the smallest rotation (about a horizontal axis) that turns the
+ * measured specific force, seen through q_prior, onto the reference a: the
+ * tilt measured, the heading q_prior's (d has no vertical component). With
+ * q_prior NULL: the tilt with yaw 0 (the body x axis, projected on the
+ * horizontal, along the navigation x axis: ZYX yaw = 0; SD_ERR_PARALLEL
+ * looking straight up or down, where yaw is undefined). The heading is only
+ * meaningful for a reference along the navigation z axis (NED, ENU: as
+ * sd_frame_acc_ref gives). Returns SD_OK, or SD_ERR_NAN / SD_ERR_ZERO_ACC /
+ * SD_ERR_PARALLEL (q untouched). */
+int sd_triad_tilt(const sd_triad_ref *ref, const sd_real acc[3], const sd_real *q_prior,
+                  sd_real q[4]);
 
 /* The same with the rotation matrix (body -> navigation). */
 int sd_triad_dcm(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3], sd_real R[9]);

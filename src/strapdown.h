@@ -9,7 +9,6 @@
 #include "sd_quat.h"
 #include "sd_kinematics.h"
 #include "sd_triad.h"
-#include "sd_kf.h"
 #include "sd_ekf.h"
 #include "sd_ekf_rw.h"
 #include "sd_mekf.h"

@@ -447,9 +447,9 @@ static void test_long_spin_without_mag(int augmented)
         sd_real acc[3], mag[3];
         int fl;
         sensors(&s, ZERO3, ZERO3, acc, acc, mag);
-        mag[0] = mag[1] = mag[2] = zero / zero; /* predict only */
+        mag[0] = mag[1] = mag[2] = zero / zero; /* tilt only */
         fl = filters_step(&b, augmented, w0, acc, mag, SD_C(3e21));
-        CHECK(fl & SD_FLAG_NO_MEAS);
+        CHECK(fl & SD_FLAG_NO_MAG);
         fl = filters_step(&b, augmented, gyr_big, acc, mag, big);
         CHECK(fl & SD_FLAG_BAD_GYRO);
         CHECK(all_finite(x, n));

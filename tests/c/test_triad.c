@@ -216,32 +216,122 @@ static void test_ref_init(void)
     }
 }
 
-/* Batch: bad samples hold the last attitude (flagged); before the first good
- * one the output is NaN with NOT_INIT. */
+/* Batch: a sample without a usable magnetometer gives the tilt from gravity
+ * with the last heading (yaw 0 before any: SD_FLAG_NO_MAG); one without a
+ * usable accelerometer holds the last attitude (SD_FLAG_NO_MEAS); before the
+ * first attitude the output is NaN with NOT_INIT. mag NULL: 6-axis data. */
 static void test_batch(void)
 {
     enum { N = 5 };
     sd_triad_ref ref;
-    sd_real acc[N * 3], mag[N * 3], q[N * 4];
-    unsigned char fl[N];
+    sd_real acc[N * 3], mag[N * 3], q[N * 4], q6[N * 4];
+    unsigned char fl[N], fl6[N];
     volatile sd_real zero = 0;
     int k;
     truth_level_samples(&ref, N, acc, mag);
-    mag[0] = zero / zero;            /* 0: bad, nothing before */
-    mag[3 * 2] = 0, mag[3 * 2 + 2] = 0; /* 2: zero mag */
-    acc[3 * 3 + 2] = 0;              /* 3: zero acc */
+    mag[0] = zero / zero;               /* 0: no mag: tilt at yaw 0 */
+    mag[3 * 2] = 0, mag[3 * 2 + 2] = 0; /* 2: zero mag: tilt, heading of 1 */
+    acc[3 * 3 + 2] = 0;                 /* 3: zero acc: held */
+    acc[3 * 1] = SD_C(1.0);             /* 1: tilted a little (and turned by TRIAD) */
     sd_batch_triad(&ref, N, acc, mag, q, fl);
-    CHECK_EQ_INT(fl[0], SD_FLAG_NO_MEAS | SD_FLAG_NOT_INIT);
-    CHECK(q[0] != q[0] && q[3] != q[3]);
+    CHECK_EQ_INT(fl[0], SD_FLAG_NO_MAG);
+    CHECK_NEAR(q[0], 1.0, TOL(1e-12, 1e-6));
     CHECK_EQ_INT(fl[1], 0);
-    CHECK_NEAR(q[4], 1.0, TOL(1e-12, 1e-6));
-    CHECK_EQ_INT(fl[2], SD_FLAG_NO_MEAS);
+    CHECK_EQ_INT(fl[2], SD_FLAG_NO_MAG);
     CHECK_EQ_INT(fl[3], SD_FLAG_NO_MEAS);
-    for (k = 0; k < 4; k++) {
-        CHECK(q[8 + k] == q[4 + k]);
-        CHECK(q[12 + k] == q[4 + k]);
+    {
+        /* 2: level again, with sample 1's heading (yaw of 1, roll = pitch = 0) */
+        sd_real r1, p1, y1, r2, p2, y2;
+        sd_quat_to_euler(q + 4, &r1, &p1, &y1);
+        sd_quat_to_euler(q + 8, &r2, &p2, &y2);
+        CHECK(SD_FABS(p1) > SD_C(0.05));
+        CHECK_NEAR(r2, 0.0, TOL(1e-9, 1e-5));
+        CHECK_NEAR(p2, 0.0, TOL(1e-9, 1e-5));
+        CHECK_NEAR(y2, y1, TOL(1e-9, 1e-5));
     }
+    for (k = 0; k < 4; k++)
+        CHECK(q[12 + k] == q[8 + k]);
     CHECK_EQ_INT(fl[4], 0);
+    /* no magnetometer at all: every sample tilt-only, the first at yaw 0 */
+    sd_batch_triad(&ref, N, acc, 0, q6, fl6);
+    for (k = 0; k < N; k++)
+        CHECK_EQ_INT(fl6[k], k == 3 ? SD_FLAG_NO_MEAS : SD_FLAG_NO_MAG);
+    for (k = 0; k < N * 4; k++)
+        CHECK(isfinite((double)q6[k]));
+    acc[3 * 3 + 2] = zero / zero; /* and nothing before the first usable acc */
+    acc[2] = zero / zero;
+    sd_batch_triad(&ref, 1, acc, 0, q6, fl6);
+    CHECK_EQ_INT(fl6[0], SD_FLAG_NO_MEAS | SD_FLAG_NOT_INIT);
+    CHECK(q6[0] != q6[0]);
+}
+
+/* body "up" direction R(q)^T a */
+static void body_up(const sd_real q[4], const sd_real a[3], sd_real out[3])
+{
+    sd_real c[4];
+    sd_quat_conj(q, c);
+    sd_quat_rotate(c, a, out);
+}
+
+/* The tilt from gravity alone: the measured up direction exactly, and
+ * (a) with a prior, the prior's heading (the correction d = q (x) prior^*
+ * turns about a horizontal axis: no vertical component); (b) without one,
+ * ZYX yaw 0; upside down (the smallest rotation undefined) still finite.
+ * Unusable acc: an error, q untouched. In NED and ENU. */
+static void test_tilt(sd_frame frame)
+{
+    sd_triad_ref ref;
+    sd_real a[3], m[3] = {20, 0, 45};
+    int k, i;
+    sd_frame_acc_ref(frame, a);
+    CHECK_EQ_INT(sd_triad_ref_init(&ref, a, m, SD_TRIAD_BALANCED), SD_OK);
+    for (k = 0; k < 2000; k++) {
+        sd_real qt[4], prior[4], acc[3], up[3], z[4], d[4], pc[4], r, p, y;
+        const double av[3] = {a[0], a[1], a[2]};
+        rand_quat(qt);
+        rand_quat(prior);
+        to_body(qt, av, 9.81, acc);
+        CHECK_EQ_INT(sd_triad_tilt(&ref, acc, prior, z), SD_OK);
+        body_up(z, a, up);
+        for (i = 0; i < 3; i++)
+            CHECK_NEAR(up[i], acc[i] / 9.81, TOL(1e-9, 2e-5));
+        sd_quat_conj(prior, pc);
+        sd_quat_mul(z, pc, d);
+        CHECK_NEAR(d[3], 0.0, TOL(1e-9, 2e-5));
+        if (sd_triad_tilt(&ref, acc, 0, z) == SD_ERR_PARALLEL) {
+            /* only looking straight up or down (acc along the body x axis) */
+            CHECK(SD_FABS(acc[1]) + SD_FABS(acc[2]) < SD_C(0.03));
+            continue;
+        }
+        body_up(z, a, up);
+        for (i = 0; i < 3; i++)
+            CHECK_NEAR(up[i], acc[i] / 9.81, TOL(1e-9, 2e-5));
+        sd_quat_to_euler(z, &r, &p, &y);
+        CHECK_NEAR(y, 0.0, TOL(1e-7, 2e-4));
+        CHECK(z[0] >= 0);
+    }
+    {
+        /* upside down: the specific force along -a in the body */
+        sd_real acc[3], z[4], up[3], prior[4] = {1, 0, 0, 0};
+        volatile sd_real zero = 0;
+        for (i = 0; i < 3; i++)
+            acc[i] = -9.81f * a[i];
+        CHECK_EQ_INT(sd_triad_tilt(&ref, acc, prior, z), SD_OK);
+        body_up(z, a, up);
+        for (i = 0; i < 3; i++)
+            CHECK_NEAR(up[i], -a[i], TOL(1e-9, 1e-5));
+        CHECK_EQ_INT(sd_triad_tilt(&ref, acc, 0, z), SD_OK);
+        CHECK(check_quat_finite(z));
+        body_up(z, a, up);
+        for (i = 0; i < 3; i++)
+            CHECK_NEAR(up[i], -a[i], TOL(1e-9, 1e-5));
+        z[0] = 7;
+        acc[1] = zero / zero;
+        CHECK_EQ_INT(sd_triad_tilt(&ref, acc, prior, z), SD_ERR_NAN);
+        acc[0] = acc[1] = acc[2] = 0;
+        CHECK_EQ_INT(sd_triad_tilt(&ref, acc, 0, z), SD_ERR_ZERO_ACC);
+        CHECK(z[0] == 7);
+    }
 }
 
 /* Units change only the lengths: acc in um/s^2 or g, mag in nT, gauss or
@@ -322,6 +412,8 @@ int main(void)
     test_degenerate(SD_TRIAD_GRAVITY_FIRST);
     test_ref_init();
     test_batch();
+    test_tilt(SD_FRAME_NED);
+    test_tilt(SD_FRAME_ENU);
     test_scales(SD_TRIAD_BALANCED);
     test_scales(SD_TRIAD_GRAVITY_FIRST);
     test_length_ratio(SD_TRIAD_BALANCED);

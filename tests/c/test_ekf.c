@@ -42,6 +42,12 @@ static double err_to_truth(const sd_real q[4], const truth *s)
     return check_quat_angle(q, t);
 }
 
+static sd_real zero_div_nan(void)
+{
+    volatile sd_real zero = 0;
+    return zero / zero;
+}
+
 /* ---- covariance checks ---- */
 static int all_finite(const sd_real *v, int m)
 {
@@ -555,6 +561,189 @@ static void test_absurd_gap_then_measurement(int augmented)
     }
 }
 
+/* ---- faults: gyro outage, no magnetometer, bad parameters ---- */
+
+/* angle between the body "down" of q and of the truth: the tilt error */
+static double tilt_err(const sd_real q[4], const truth *s)
+{
+    const sd_real g[3] = {0, 0, 1};
+    sd_real t[4], c[4], a[3], b[3];
+    double d;
+    int i;
+    for (i = 0; i < 4; i++)
+        t[i] = (sd_real)s->q[i];
+    sd_quat_conj(q, c);
+    sd_quat_rotate(c, g, a);
+    sd_quat_conj(t, c);
+    sd_quat_rotate(c, g, b);
+    d = (double)(a[0] * b[0] + a[1] * b[1] + a[2] * b[2]);
+    return acos(d > 1 ? 1 : d < -1 ? -1 : d);
+}
+
+/* 30 s of motion at 50 Hz, the gyro NaN for 10 s, then 10 s more: held
+ * attitude with P grown by gap_noise, so the filter is not overconfident at
+ * the end of the outage (the error within 3 sigma of its own P) and within
+ * 3 deg of the truth from 5 s after the gyro's return on. gap_noise = 0 (the
+ * old behaviour, P shrinking with no process noise) fails both: the same
+ * run is checked to stay far off, so this test kills that mutant (also tried
+ * in the code: qgap forced to 0 in sd_kf_predict). */
+static double gyro_outage_run(int augmented, sd_real gap_noise, double *sigma_ratio)
+{
+    const sd_real dt = SD_C(0.02);
+    const long N = 50L * 50, gap0 = 50L * 30, gap1 = 50L * 40;
+    sd_ekf_params p;
+    filters b;
+    truth s = {{1, 0, 0, 0}, 0};
+    const sd_real *P, *x;
+    const int n = filters_n(augmented);
+    volatile sd_real zero = 0;
+    double worst = 0;
+    long k;
+    filters_init(&b);
+    sd_ekf_default_params(&p);
+    p.gap_noise = gap_noise;
+    CHECK_EQ_INT(sd_ekf_init(&b.f, &p), SD_OK);
+    CHECK_EQ_INT(sd_ekf_rw_init(&b.g, &p), SD_OK);
+    P = filters_P(&b, augmented), x = filters_x(&b, augmented);
+    for (k = 0; k < N; k++) {
+        double w[3];
+        sd_real gyr[3], acc[3], mag[3];
+        int fl;
+        truth_step(&s, (double)dt, w, truth_rate);
+        sensors(&s, w, ZERO3, gyr, acc, mag);
+        if (k >= gap0 && k < gap1)
+            gyr[0] = gyr[1] = gyr[2] = zero / zero;
+        fl = filters_step(&b, augmented, gyr, acc, mag, dt);
+        if (k >= gap0 && k < gap1)
+            CHECK(fl & SD_FLAG_BAD_GYRO);
+        if (k == gap1 - 1) {
+            /* attitude sigma per axis: 2 sqrt(P_vv) (e_v is half the angle) */
+            const double var = (double)(P[n + 1] + P[2 * n + 2] + P[3 * n + 3]);
+            *sigma_ratio = err_to_truth(x, &s) / (2.0 * sqrt(var / 3.0));
+        }
+        if (k >= gap1 + 50L * 5 && err_to_truth(x, &s) > worst)
+            worst = err_to_truth(x, &s);
+        if (!cov_ok(P, n) || !all_finite(x, n))
+            CHECK(0);
+    }
+    return worst;
+}
+
+static void test_gyro_outage(int augmented)
+{
+    const double deg = 3.14159265358979 / 180;
+    double ratio = 0, ratio0 = 0, worst = gyro_outage_run(augmented, SD_C(1.0), &ratio);
+    double worst0 = gyro_outage_run(augmented, SD_C(0.0), &ratio0);
+    if (!(worst < 3 * deg) || !(ratio < 3))
+        fprintf(stderr, "  %s gyro outage: worst %.2f deg after 5 s, error/sigma %.2f\n",
+                augmented ? "ekf_rw" : "ekf", worst / deg, ratio);
+    CHECK(worst < 3 * deg);
+    CHECK(ratio < 3);
+    /* the mutant: no P growth while the gyro is out */
+    CHECK(worst0 > 3 * deg || ratio0 > 3);
+}
+
+/* No magnetometer from power-on (NULL, or NaN every sample: the same run):
+ * the first sample initialises from gravity at yaw 0, every sample is a
+ * tilt-only update flagged SD_FLAG_NO_MAG, the tilt stays within 1 deg RMS,
+ * nothing is NaN, the heading variance stays at its bound (unknown), and the
+ * filter's heading comes from the gyro alone. A field appearing later then
+ * restarts the heading from TRIAD. A finite r_z in the tilt-only update
+ * (the heading variance then shrinking with nothing measured) fails the
+ * heading-variance check: tried, killed. */
+static void test_no_mag(int augmented)
+{
+    const double deg = 3.14159265358979 / 180;
+    const sd_real dt = SD_C(0.02);
+    const long N = 50L * 60, field_at = 50L * 40;
+    filters b, c;
+    truth s = {{0.9, 0.3, -0.3, 0.1}, 0};
+    const int n = filters_n(augmented);
+    const sd_real *P, *x, *xc;
+    volatile sd_real zero = 0;
+    double sum = 0, nn = 0;
+    long k, cnt = 0;
+    int i;
+    for (i = 0; i < 4; i++)
+        nn += s.q[i] * s.q[i];
+    for (i = 0; i < 4; i++)
+        s.q[i] /= sqrt(nn);
+    filters_init(&b);
+    filters_init(&c);
+    P = filters_P(&b, augmented), x = filters_x(&b, augmented), xc = filters_x(&c, augmented);
+    for (k = 0; k < N; k++) {
+        double w[3];
+        sd_real gyr[3], acc[3], mag[3], nanmag[3];
+        int fl, flc;
+        truth_step(&s, (double)dt, w, truth_rate);
+        sensors(&s, w, ZERO3, gyr, acc, mag);
+        nanmag[0] = nanmag[1] = nanmag[2] = zero / zero;
+        fl = filters_step(&b, augmented, gyr, acc, k < field_at ? 0 : mag, dt);
+        flc = filters_step(&c, augmented, gyr, acc, nanmag, dt);
+        if (k < field_at) {
+            CHECK_EQ_INT(fl, SD_FLAG_NO_MAG);
+            CHECK_EQ_INT(flc, fl);
+            for (i = 0; i < n; i++)
+                CHECK(x[i] == xc[i]);
+            CHECK(P[3 * n + 3] >= SD_C(0.5));
+            sum += tilt_err(x, &s) * tilt_err(x, &s);
+            cnt++;
+        } else {
+            CHECK_EQ_INT(fl, 0);
+        }
+        if (k == 0) {
+            sd_real r, p, y;
+            sd_quat_to_euler(x, &r, &p, &y);
+            CHECK_NEAR(y, 0.0, TOL(1e-6, 1e-4));
+        }
+        CHECK(all_finite(x, n) && cov_ok(P, n));
+    }
+    {
+        const double rms = sqrt(sum / (double)cnt);
+        if (!(rms < 1 * deg))
+            fprintf(stderr, "  %s without mag: tilt RMS %.2f deg\n", augmented ? "ekf_rw" : "ekf",
+                    rms / deg);
+        CHECK(rms < 1 * deg);
+    }
+    /* 20 s after the field appeared: heading restarted from TRIAD */
+    CHECK(err_to_truth(x, &s) < 0.05);
+}
+
+/* Parameters out of range are refused at init (SD_ERR_ARG) and the filter
+ * then never produces an attitude; the defaults and r = inf are accepted. */
+static void test_bad_params(void)
+{
+    const sd_real inf = SD_C(1.0) / (volatile sd_real)0;
+    sd_triad_ref ref;
+    sd_ekf_params p;
+    sd_ekf f;
+    sd_ekf_rw g;
+    const sd_real gyr[3] = {0, 0, 0}, acc[3] = {0, 0, SD_C(-9.81)}, mag[3] = {20, 0, 45};
+    int c;
+    make_ref(&ref);
+    for (c = 0; c < 9; c++) {
+        sd_ekf_default_params(&p);
+        switch (c) {
+        case 1: p.meas_var[0] = p.meas_var[1] = p.meas_var[2] = p.meas_var[3] = 0; break;
+        case 2: p.meas_var[2] = -1; break;
+        case 3: p.p0 = SD_C(-0.01); break;
+        case 4: p.p0 = 0; break;
+        case 5: p.gyr_noise[1] = zero_div_nan(); break;
+        case 6: p.gap_noise = -1; break;
+        case 7: p.p0_bias = -1; break; /* ekf ignores it, ekf_rw refuses */
+        case 8: p.meas_var[3] = inf; break;
+        default: break;
+        }
+        CHECK_EQ_INT(sd_ekf_init(&f, &p), c == 0 || c >= 7 ? SD_OK : SD_ERR_ARG);
+        CHECK_EQ_INT(sd_ekf_rw_init(&g, &p), c == 0 || c == 8 ? SD_OK : SD_ERR_ARG);
+        if (c >= 1 && c <= 6) {
+            CHECK_EQ_INT(sd_ekf_step(&f, &ref, gyr, acc, mag, SD_C(0.02)),
+                         SD_FLAG_NOT_INIT | SD_FLAG_REJECTED);
+            CHECK_EQ_INT(f.initialized, 0);
+        }
+    }
+}
+
 int main(void)
 {
     test_covariance_long(0);
@@ -569,5 +758,10 @@ int main(void)
     test_ignored_axes(1);
     test_absurd_gap_then_measurement(0);
     test_absurd_gap_then_measurement(1);
+    test_gyro_outage(0);
+    test_gyro_outage(1);
+    test_no_mag(0);
+    test_no_mag(1);
+    test_bad_params();
     return check_done("test_ekf");
 }

@@ -87,14 +87,15 @@ def ours(core, dt, t, gyr, acc, mag):
     """name -> zero-argument callable running one batch filter."""
     a = [np.ascontiguousarray(x, dtype=dt) for x in (t, gyr, acc, mag)]
     ar, mr = np.ascontiguousarray(ACC_REF, dt), np.ascontiguousarray(MAG_NED, dt)
-    pe, pr = core.ekf_default_params(), core.ekf_rw_default_params()
+    p = core.kf_default_params()
     v = lambda x: np.ascontiguousarray(x, dt)  # noqa: E731
+    kf = lambda n_x: core.kf(n_x, *a, ar, mr, 0, v(p["gyr_noise"]), v(p["bias_rw"]),  # noqa: E731
+                             v(p["meas_var"]), p["p0"], p["p0_bias"], p["gap_noise"])
     return {
         "triad": lambda: core.triad(a[2], a[3], ar, mr, 0),
         "gyro": lambda: core.gyro(*a, ar, mr, 0, None),
-        "ekf": lambda: core.ekf(*a, ar, mr, 0, v(pe["gyr_noise"]), v(pe["meas_var"]), pe["p0"]),
-        "ekf_rw": lambda: core.ekf_rw(*a, ar, mr, 0, v(pr["gyr_noise"]), v(pr["bias_rw"]),
-                                      v(pr["meas_var"]), pr["p0"], pr["p0_bias"]),
+        "ekf": lambda: kf(4),
+        "ekf_rw": lambda: kf(7),
     }
 
 

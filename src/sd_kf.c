@@ -252,7 +252,7 @@ static void cap_cov(int n, sd_real *P)
 int sd_kf_predict(int n, sd_real *x, sd_real *P, const sd_kf_model *m, const sd_real gyr[3],
                   sd_real dt, int alone)
 {
-    sd_real th[3], qd[SD_KF_MAX_N - 1], d[4];
+    sd_real th[3], qd[SD_KF_MAX_N - 1] = {SD_C(0.0)}, d[4];
     int i, gap = !(SD_FINITE(gyr[0]) && SD_FINITE(gyr[1]) && SD_FINITE(gyr[2]));
     if (!(dt > SD_C(0.0)) || !SD_FINITE(dt))
         return SD_FLAG_BAD_DT | (gap ? SD_FLAG_BAD_GYRO : 0);

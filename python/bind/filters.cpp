@@ -1,6 +1,11 @@
 // Binding of the attitude core: conversions, TRIAD, gyro kinematics, EKFs.
 // Every entry point is a batch loop in C; Python never iterates samples.
+// mag may be None (6-axis data): the C core then takes gravity alone.
 #include "common.h"
+
+extern "C" {
+#include "sd_kf.h"
+}
 
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/optional.h>
@@ -20,13 +25,28 @@ static sd_triad_ref make_ref(const V &acc_ref, const V &mag_ref, int method)
     return ref;
 }
 
-static size_t inputs(const V &t, const M &gyr, const M &acc, const M &mag)
+using OptM = std::optional<M>;
+
+static size_t inputs(const V &t, const M &gyr, const M &acc, const OptM &mag)
 {
     size_t n = t.shape(0);
     check_rows(gyr, n, 3, "gyr");
     check_rows(acc, n, 3, "acc");
-    check_rows(mag, n, 3, "mag");
+    if (mag)
+        check_rows(*mag, n, 3, "mag");
     return n;
+}
+
+static const sd_real *data(const OptM &a)
+{
+    return a ? a->data() : nullptr;
+}
+
+static void copy(sd_real *dst, const V &src, size_t n, const char *name)
+{
+    check_len(src, n, name);
+    for (size_t i = 0; i < n; i++)
+        dst[i] = src.data()[i];
 }
 
 void bind_filters(nb::module_ &m)
@@ -36,6 +56,9 @@ void bind_filters(nb::module_ &m)
     m.attr("FLAG_BAD_GYRO") = SD_FLAG_BAD_GYRO;
     m.attr("FLAG_BAD_DT") = SD_FLAG_BAD_DT;
     m.attr("FLAG_REJECTED") = SD_FLAG_REJECTED;
+    m.attr("FLAG_NO_MAG") = SD_FLAG_NO_MAG;
+    m.attr("FLAG_REST") = SD_FLAG_REST;
+    m.attr("FLAG_MAG_DIST") = SD_FLAG_MAG_DIST;
     m.attr("real_bytes") = (int)sizeof(sd_real);
 
     m.def("quat_to_euler", [](const M &q) {
@@ -95,20 +118,22 @@ void bind_filters(nb::module_ &m)
         return nb::make_tuple(out, st);
     }, "Single TRIAD: returns (q, status); status 0 is OK");
 
-    m.def("triad", [](const M &acc, const M &mag, const V &acc_ref, const V &mag_ref, int method) {
+    m.def("triad", [](const M &acc, const OptM &mag, const V &acc_ref, const V &mag_ref, int method) {
         size_t n = acc.shape(0);
         check_rows(acc, n, 3, "acc");
-        check_rows(mag, n, 3, "mag");
+        if (mag)
+            check_rows(*mag, n, 3, "mag");
         sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
         FilterOut out(n, false);
         {
             nb::gil_scoped_release nogil;
-            sd_batch_triad(&ref, n, acc.data(), mag.data(), out.o, out.fl);
+            sd_batch_triad(&ref, n, acc.data(), data(mag), out.o, out.fl);
         }
         return out.tuple();
-    });
+    }, nb::arg("acc"), nb::arg("mag").none(), nb::arg("acc_ref"), nb::arg("mag_ref"),
+       nb::arg("method"));
 
-    m.def("gyro", [](const V &t, const M &gyr, const M &acc, const M &mag, const V &acc_ref,
+    m.def("gyro", [](const V &t, const M &gyr, const M &acc, const OptM &mag, const V &acc_ref,
                      const V &mag_ref, int method, std::optional<V> q0) {
         size_t n = inputs(t, gyr, acc, mag);
         sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
@@ -118,61 +143,53 @@ void bind_filters(nb::module_ &m)
         const sd_real *q0p = q0 ? q0->data() : nullptr;
         {
             nb::gil_scoped_release nogil;
-            sd_batch_gyro(&ref, q0p, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.fl);
+            sd_batch_gyro(&ref, q0p, n, t.data(), gyr.data(), acc.data(), data(mag), out.o, out.fl);
         }
         return out.tuple();
-    }, nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag"), nb::arg("acc_ref"),
+    }, nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(), nb::arg("acc_ref"),
        nb::arg("mag_ref"), nb::arg("method"), nb::arg("q0").none());
 
-    m.def("ekf", [](const V &t, const M &gyr, const M &acc, const M &mag, const V &acc_ref,
-                    const V &mag_ref, int method, const V &gyr_noise, const V &meas_var, sd_real p0) {
+    // the paper's two EKFs, one entry point: n_x = 4 (ekf) or 7 (ekf_rw,
+    // which also returns the bias; ekf returns None there)
+    m.def("kf", [](int n_x, const V &t, const M &gyr, const M &acc, const OptM &mag,
+                   const V &acc_ref, const V &mag_ref, int method, const V &gyr_noise,
+                   const V &bias_rw, const V &meas_var, sd_real p0, sd_real p0_bias,
+                   sd_real gap_noise) {
+        if (n_x != 4 && n_x != 7)
+            throw std::invalid_argument("n_x: 4 (ekf) or 7 (ekf_rw)");
         size_t n = inputs(t, gyr, acc, mag);
         sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
-        check_len(gyr_noise, 3, "gyr_noise");
-        check_len(meas_var, 4, "meas_var");
         sd_ekf_params par;
-        for (int i = 0; i < 3; i++)
-            par.gyr_noise[i] = gyr_noise.data()[i];
-        for (int i = 0; i < 4; i++)
-            par.meas_var[i] = meas_var.data()[i];
-        par.p0 = p0;
-        sd_ekf f;
-        sd_ekf_init(&f, &par);
-        FilterOut out(n, false);
-        {
-            nb::gil_scoped_release nogil;
-            sd_batch_ekf(&f, &ref, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.fl);
-        }
-        return out.tuple();
-    });
-
-    m.def("ekf_rw", [](const V &t, const M &gyr, const M &acc, const M &mag, const V &acc_ref,
-                       const V &mag_ref, int method, const V &gyr_noise, const V &bias_rw,
-                       const V &meas_var, sd_real p0, sd_real p0_bias) {
-        size_t n = inputs(t, gyr, acc, mag);
-        sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
-        check_len(gyr_noise, 3, "gyr_noise");
-        check_len(bias_rw, 3, "bias_rw");
-        check_len(meas_var, 4, "meas_var");
-        sd_ekf_rw_params par;
-        for (int i = 0; i < 3; i++) {
-            par.gyr_noise[i] = gyr_noise.data()[i];
-            par.bias_rw[i] = bias_rw.data()[i];
-        }
-        for (int i = 0; i < 4; i++)
-            par.meas_var[i] = meas_var.data()[i];
+        copy(par.gyr_noise, gyr_noise, 3, "gyr_noise");
+        copy(par.bias_rw, bias_rw, 3, "bias_rw");
+        copy(par.meas_var, meas_var, 4, "meas_var");
         par.p0 = p0;
         par.p0_bias = p0_bias;
-        sd_ekf_rw f;
-        sd_ekf_rw_init(&f, &par);
-        FilterOut out(n, true);
+        par.gap_noise = gap_noise;
+        sd_ekf f4;
+        sd_ekf_rw f7;
+        int st = n_x == 4 ? sd_ekf_init(&f4, &par) : sd_ekf_rw_init(&f7, &par);
+        if (st != SD_OK)
+            throw std::invalid_argument("parameters out of range: meas_var > 0, p0 > 0, p0_bias > 0, "
+                                        "gyr_noise, bias_rw, gap_noise finite and >= 0");
+        FilterOut out(n, n_x == 7);
         {
             nb::gil_scoped_release nogil;
-            sd_batch_ekf_rw(&f, &ref, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.b,
-                            out.fl);
+            if (n_x == 4)
+                sd_batch_ekf(&f4, &ref, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
+                             out.fl);
+            else
+                sd_batch_ekf_rw(&f7, &ref, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
+                                out.b, out.fl);
         }
-        return out.tuple();
-    });
+        nb::object bias = nb::none();
+        if (n_x == 7)
+            bias = nb::cast(out.bias);
+        return nb::make_tuple(out.q, bias, out.flags);
+    }, nb::arg("n_x"), nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(),
+       nb::arg("acc_ref"), nb::arg("mag_ref"), nb::arg("method"), nb::arg("gyr_noise"),
+       nb::arg("bias_rw"), nb::arg("meas_var"), nb::arg("p0"), nb::arg("p0_bias"),
+       nb::arg("gap_noise"));
 
     // the augmented filter's final state and covariance after a run with the
     // default parameters: its own frame (P) and the paper's (sd_kf_paper_cov)
@@ -199,25 +216,17 @@ void bind_filters(nb::module_ &m)
         return nb::make_tuple(aP, aPp, ax);
     });
 
-    m.def("ekf_default_params", []() {
+    // the parameters of both EKFs (ekf ignores bias_rw and p0_bias)
+    m.def("kf_default_params", []() {
         sd_ekf_params p;
         sd_ekf_default_params(&p);
-        nb::dict d;
-        d["gyr_noise"] = nb::make_tuple(p.gyr_noise[0], p.gyr_noise[1], p.gyr_noise[2]);
-        d["meas_var"] = nb::make_tuple(p.meas_var[0], p.meas_var[1], p.meas_var[2], p.meas_var[3]);
-        d["p0"] = p.p0;
-        return d;
-    });
-
-    m.def("ekf_rw_default_params", []() {
-        sd_ekf_rw_params p;
-        sd_ekf_rw_default_params(&p);
         nb::dict d;
         d["gyr_noise"] = nb::make_tuple(p.gyr_noise[0], p.gyr_noise[1], p.gyr_noise[2]);
         d["bias_rw"] = nb::make_tuple(p.bias_rw[0], p.bias_rw[1], p.bias_rw[2]);
         d["meas_var"] = nb::make_tuple(p.meas_var[0], p.meas_var[1], p.meas_var[2], p.meas_var[3]);
         d["p0"] = p.p0;
         d["p0_bias"] = p.p0_bias;
+        d["gap_noise"] = p.gap_noise;
         return d;
     });
 }

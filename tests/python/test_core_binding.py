@@ -106,12 +106,18 @@ def run(core, name, t, gyr, acc, mag):
         return c.triad(a[2], a[3], *ref)
     if name == "gyro":
         return c.gyro(*a, *ref, None)
-    if name == "ekf":
-        p = c.ekf_default_params()
-        return c.ekf(*a, *ref, f(core, p["gyr_noise"]), f(core, p["meas_var"]), p["p0"])
-    p = c.ekf_rw_default_params()
-    return c.ekf_rw(*a, *ref, f(core, p["gyr_noise"]), f(core, p["bias_rw"]), f(core, p["meas_var"]),
-                    p["p0"], p["p0_bias"])
+    return kf(core, name, *a, *ref)
+
+
+def kf(core, name, t, gyr, acc, mag, acc_ref, mag_ref, method, **over):
+    """The paper's two EKFs through their one entry point: (q, flags) for
+    ekf, (q, bias, flags) for ekf_rw (as the batch loops return them)."""
+    c, _ = CORES[core]
+    p = {**c.kf_default_params(), **over}
+    q, bias, flags = c.kf(4 if name == "ekf" else 7, t, gyr, acc, mag, acc_ref, mag_ref, method,
+                          f(core, p["gyr_noise"]), f(core, p["bias_rw"]), f(core, p["meas_var"]),
+                          p["p0"], p["p0_bias"], p["gap_noise"])
+    return (q, flags) if name == "ekf" else (q, bias, flags)
 
 
 @pytest.mark.parametrize("name", ["triad", "gyro", "ekf", "ekf_rw"])
@@ -157,7 +163,7 @@ def test_unusable_samples_are_flagged_never_nan():
     t, gyr, acc, mag, _ = sim(n=200)
     acc[0] = np.nan  # no attitude yet
     acc[50] = np.nan  # prediction only
-    mag[60] = 0.0
+    mag[60] = 0.0  # tilt from gravity alone
     gyr[70, 1] = np.nan  # attitude held
     t[80] = t[79]  # dt = 0
     c = _core64
@@ -167,7 +173,7 @@ def test_unusable_samples_are_flagged_never_nan():
         assert flags[0] & c.FLAG_NOT_INIT and np.isnan(q[0]).all(), name
         assert np.isfinite(q[1:]).all(), name
         if name != "gyro":
-            assert flags[50] & c.FLAG_NO_MEAS and flags[60] & c.FLAG_NO_MEAS, name
+            assert flags[50] & c.FLAG_NO_MEAS and flags[60] == c.FLAG_NO_MAG, name
         if name in ("gyro", "ekf", "ekf_rw"):
             assert flags[70] & c.FLAG_BAD_GYRO, name
             assert flags[80] & c.FLAG_BAD_DT, name
@@ -183,13 +189,12 @@ def test_empty_input():
 
 
 def test_default_params_are_the_papers():
-    p = _core64.ekf_default_params()
+    p = _core64.kf_default_params()
     np.testing.assert_allclose(p["meas_var"], [1e-2] * 4)
     # Table 2 per-sample white noise at 50 Hz, as a density
     np.testing.assert_allclose(p["gyr_noise"], np.array([1.121e-3, 1.046e-3, 9.539e-4]) / np.sqrt(50))
-    r = _core64.ekf_rw_default_params()
-    np.testing.assert_allclose(r["bias_rw"], np.array([3.873e-5, 8.669e-5, 1.019e-5]) * np.sqrt(50))
-    assert set(r) == {"gyr_noise", "bias_rw", "meas_var", "p0", "p0_bias"}
+    np.testing.assert_allclose(p["bias_rw"], np.array([3.873e-5, 8.669e-5, 1.019e-5]) * np.sqrt(50))
+    assert set(p) == {"gyr_noise", "bias_rw", "meas_var", "p0", "p0_bias", "gap_noise"}
 
 
 def test_bad_shapes_raise_value_error():
@@ -213,9 +218,12 @@ def test_bad_shapes_raise_value_error():
         c.quat_mul(np.zeros((3, 4)), np.zeros((2, 4)))
     with pytest.raises(ValueError):
         c.kin_step(np.zeros((3, 4)), np.zeros((3, 3)), np.zeros(2))
-    p = c.ekf_default_params()
     with pytest.raises(ValueError):
-        c.ekf(t, gyr, acc, mag, ACC_REF, MAG_REF, 0, np.zeros(2), np.array(p["meas_var"]), 0.01)
+        kf("float64", "ekf", t, gyr, acc, mag, ACC_REF, MAG_REF, 0, gyr_noise=np.zeros(2))
+    # values the C init refuses (SD_ERR_ARG): a ValueError, nothing run
+    for bad in ({"meas_var": np.zeros(4)}, {"p0": -0.01}, {"gap_noise": -1.0}):
+        with pytest.raises(ValueError, match="out of range"):
+            kf("float64", "ekf_rw", t, gyr, acc, mag, ACC_REF, MAG_REF, 0, **bad)
     # reference vectors that give no attitude, and an unknown TRIAD method
     with pytest.raises(ValueError):
         c.triad(acc, mag, ACC_REF, np.array([0.0, 0, -5]), 0)

@@ -104,7 +104,7 @@ def test_same_attitude_as_the_textbook_filter(profile, name, bias, gyr_noise):
         t, gyr, acc, mag, mag_ref = rec.t, rec.gyr, rec.acc, rec.mag, rec.meta["mag_ref_ned"]
     z = strapdown.estimate(gyr, acc, mag, t=t, filter="triad", mag_ref=mag_ref)
     c = _core.core("float64")
-    par = dict(c.ekf_rw_default_params() if name == "ekf_rw" else c.ekf_default_params())
+    par = dict(c.kf_default_params())
     if gyr_noise:
         par["gyr_noise"] = gyr_noise
     q = strapdown.estimate(gyr, acc, mag, t=t, filter=name, mag_ref=mag_ref,

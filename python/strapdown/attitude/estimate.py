@@ -7,7 +7,7 @@ import numpy as np
 
 from ..errors import InputError
 from . import core as _core
-from .filters import FILTERS, TRIAD_METHODS
+from .filters import FILTERS, TRIAD_METHODS, check_param_names
 from .reference import acc_ref as _acc_ref
 from .reference import check_frame, mag_ref_from_rest, ned_to_frame
 
@@ -18,19 +18,40 @@ class Inputs:
     t: np.ndarray
     gyr: np.ndarray
     acc: np.ndarray
-    mag: np.ndarray
+    mag: np.ndarray               # all NaN when there is no magnetometer
     acc_ref: np.ndarray
-    mag_ref: np.ndarray
+    mag_ref: np.ndarray           # a placeholder (north) when there is none
     method: int
     precision: str
+    has_mag: bool = True          # False: 6D, heading from the gyro only
 
 
 @dataclass
 class Result:
+    """One filter's output: q, flags and (`bias`, `params`) what else it returns."""
     name: str
     q: np.ndarray                 # (N, 4) float64, NaN where no estimate yet
-    flags: np.ndarray             # (N,) uint8 SD_FLAG_* bits
+    flags: np.ndarray             # (N,) uint8 SD_FLAG_* bits (strapdown.attitude.FLAGS)
     extra: dict = field(default_factory=dict)
+
+    @property
+    def bias(self) -> np.ndarray | None:
+        """(N, 3) estimated gyro bias, rad/s (body frame); None: no bias state."""
+        b = self.extra.get("bias")
+        return None if b is None else np.asarray(b, np.float64)
+
+    @property
+    def params(self) -> dict:
+        """The parameters the filter ran with (defaults merged with the overrides)."""
+        return dict(self.extra.get("params", {}))
+
+    def flag(self, name: str) -> np.ndarray:
+        """(N,) bool: the samples with flag `name` (e.g. "no_mag", "rest"; FLAGS)."""
+        try:
+            bit = FLAGS[name.lower()]
+        except KeyError:
+            raise InputError(f"unknown flag {name!r} (use {', '.join(FLAGS)})") from None
+        return (np.asarray(self.flags) & bit) != 0
 
     @property
     def euler_deg(self) -> np.ndarray:
@@ -38,8 +59,20 @@ class Result:
         return np.degrees(_core.core("float64").quat_to_euler(np.ascontiguousarray(self.q)))
 
 
+# SD_FLAG_* of src/sd_status.h, by name
+FLAGS = {"no_meas": 0x01, "not_init": 0x02, "bad_gyro": 0x04, "bad_dt": 0x08, "rejected": 0x10,
+         "no_mag": 0x20, "rest": 0x40, "mag_dist": 0x80}
+
+# the reference field when there is no magnetometer: any horizontal one (the
+# filters then use gravity alone; heading starts at yaw 0)
+_NO_MAG_REF = np.array([1.0, 0.0, 0.0])
+
+
 def _validate(gyr, acc, mag, rate, t):
-    gyr, acc, mag = (np.asarray(a, float) for a in (gyr, acc, mag))
+    gyr, acc = (np.asarray(a, float) for a in (gyr, acc))
+    if mag is None:
+        mag = np.full(np.shape(gyr), np.nan)
+    mag = np.asarray(mag, float)
     for name, a in (("gyr", gyr), ("acc", acc), ("mag", mag)):
         if a.ndim != 2 or a.shape[1] != 3:
             raise InputError(f"{name} must be an (N, 3) array, got shape {a.shape}")
@@ -66,10 +99,19 @@ def _validate(gyr, acc, mag, rate, t):
 
 def prepare(gyr, acc, mag, rate=None, t=None, frame="ned", mag_ref=None, precision="float64",
             triad="balanced") -> tuple[Inputs, dict]:
+    """Checks and converts the inputs once for `run` (mag None or all NaN: 6D).
+    Returns (inputs, info); info says the frame, the reference field and, in 6D,
+    heading = "gyro only"."""
     frame = check_frame(frame)
     gyr, acc, mag, t = _validate(gyr, acc, mag, rate, t)
     info: dict = {"frame": frame}
-    if mag_ref is None:
+    has_mag = bool(np.isfinite(mag).all(axis=1).any())
+    if not has_mag:
+        # 6D: tilt from gravity, heading from the gyro alone (from yaw 0)
+        info["heading"] = "gyro only"
+        if mag_ref is None:
+            mag_ref = _NO_MAG_REF
+    elif mag_ref is None:
         mag_ref, rest = mag_ref_from_rest(t, acc, mag)
         info["mag_ref_from_data"] = rest
     mag_ref = np.asarray(mag_ref, float).reshape(-1)
@@ -83,7 +125,7 @@ def prepare(gyr, acc, mag, rate=None, t=None, frame="ned", mag_ref=None, precisi
     # time relative to the first sample: float32 cannot hold absolute timestamps
     inp = Inputs(_core.arr(t - t[0], p), _core.arr(gyr, p), _core.arr(acc, p), _core.arr(mag, p),
                  _core.arr(_acc_ref(frame), p), _core.arr(ned_to_frame(mag_ref, frame), p),
-                 TRIAD_METHODS[triad], p)
+                 TRIAD_METHODS[triad], p, has_mag)
     return inp, info
 
 
@@ -108,15 +150,26 @@ def run(inp: Inputs, filters=None, params: dict | None = None) -> dict[str, Resu
     return out
 
 
-def estimate(gyr, acc, mag, rate=None, filter="ekf_rw", frame="ned", mag_ref=None,
-             precision="float64", t=None, triad="balanced", **params) -> np.ndarray:
+def estimate(gyr, acc, mag=None, rate=None, filter="mekf", frame="ned", mag_ref=None,
+             precision="float64", t=None, triad="balanced", return_state=False, **params):
     """(N, 4) quaternions [w, x, y, z], body -> navigation frame.
 
     gyr rad/s, acc m/s^2 (specific force), mag any unit (only its direction is
     used); rate in Hz (or t, per-sample times in s, for non-uniform steps).
-    mag_ref: reference field as north, east, down (any unit); None takes the dip
-    from the first second, assumed at rest (heading then from magnetic north).
-    Extra keyword arguments override the filter's parameters (e.g. meas_var).
+    mag None or all NaN: 6D, the tilt from gravity and the heading from the gyro
+    alone (starting at yaw 0; the flag "no_mag" is set). filter: a name of
+    FILTERS, by default the recommended "mekf"; "ekf" and "ekf_rw" are the
+    paper's two. mag_ref: reference field as north, east, down (any unit); None
+    takes the dip from the first second, assumed at rest (heading then from
+    magnetic north). Extra keyword arguments set the filter's parameters (e.g.
+    meas_var); an unknown name is an error listing the valid ones.
+    return_state: return the Result instead (q, flags, bias where the filter
+    has a gyro-bias state, else None, and params).
     """
+    if filter not in FILTERS:
+        raise InputError(f"unknown filter {filter!r} (available: {', '.join(FILTERS)})")
+    check_param_names(_core.core(precision if precision in _core.PRECISIONS else "float64"),
+                      filter, params)
     inp, _ = prepare(gyr, acc, mag, rate, t, frame, mag_ref, precision, triad)
-    return run(inp, [filter], {filter: params})[filter].q
+    r = run(inp, [filter], {filter: params})[filter]
+    return r if return_state else r.q

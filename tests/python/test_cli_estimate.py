@@ -24,10 +24,19 @@ def sim_csv(tmp_path_factory):
     return path, rec
 
 
+def test_estimate_default_is_the_recommended_filter(sim_csv, tmp_path):
+    path, rec = sim_csv
+    out = tmp_path / "out.csv"
+    code, so, se = cli("estimate", path, "-o", out, "--mag-ref", *rec.meta["mag_ref_ned"])
+    assert code == 0, se
+    header = out.read_text().splitlines()[0].split(",")
+    assert header[:2] == ["t", "mekf_q_w"] and not any(c.startswith("ekf") for c in header)
+
+
 def test_estimate_writes_every_filter(sim_csv, tmp_path):
     path, rec = sim_csv
     out, fig = tmp_path / "out.csv", tmp_path / "fig.png"
-    code, so, se = cli("estimate", path, "-o", out, "--plot", fig, "--mag-ref",
+    code, so, se = cli("estimate", path, "-o", out, "--plot", fig, "--filter", "all", "--mag-ref",
                        *rec.meta["mag_ref_ned"])
     assert code == 0, se
     header = out.read_text().splitlines()[0].split(",")
@@ -115,3 +124,25 @@ def test_gyro_from_zero_as_in_fig3(sim_csv, tmp_path):
     assert code == 0, se
     first = np.loadtxt(out, delimiter=",", skiprows=1)[0]
     assert np.allclose(first[1:5], [1, 0, 0, 0])
+
+
+def test_estimate_six_axis_log(sim_csv, tmp_path):
+    """A log without magnetometer columns: accepted, said to be 6-axis, every
+    filter that can run without the field gives a finite tilt with yaw 0 at
+    the start."""
+    path, rec = sim_csv
+    lines = path.read_text().splitlines()
+    cols = lines[0].split(",")
+    keep = [i for i, c in enumerate(cols) if not c.startswith("mag_")]
+    six = tmp_path / "six.csv"
+    six.write_text("\n".join(",".join(r.split(",")[i] for i in keep) for r in lines) + "\n")
+    out = tmp_path / "o.csv"
+    code, so, se = cli("estimate", six, "-o", out, *sum((["--filter", f] for f in
+                                                          ("triad", "gyro", "ekf", "ekf_rw")), []))
+    assert code == 0, se
+    assert "no magnetometer" in so and "heading from the gyro only" in so
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert np.isfinite(data).all() and data.shape[0] == len(rec)
+    header = out.read_text().splitlines()[0].split(",")
+    for f in ("triad", "gyro", "ekf", "ekf_rw"):
+        assert abs(data[0, header.index(f"{f}_yaw")]) < 1e-6

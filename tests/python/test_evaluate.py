@@ -215,3 +215,25 @@ def test_cli_json_and_errors(tmp_path, capsys):
     assert "no reference quaternion" in err and err.count("\n") == 1
     assert main(["evaluate", str(p), "--baseline", "madgwick"]) == 2
     assert "unknown baseline" in capsys.readouterr().err
+
+
+def test_cli_six_axis_log_says_heading_is_gyro_only(tmp_path, capsys):
+    """A log with truth but no magnetometer columns: evaluated (ours and the
+    baselines, VQF 6D), said to be gyro-only in heading, inclination small."""
+    p = _sim_csv(tmp_path)
+    lines = p.read_text().splitlines()
+    cols = lines[0].split(",")
+    keep = [i for i, c in enumerate(cols) if not c.startswith("mag_")]
+    six = tmp_path / "six.csv"
+    six.write_text("\n".join(",".join(r.split(",")[i] for i in keep) for r in lines) + "\n")
+    out = tmp_path / "ev.json"
+    args = ["evaluate", str(six), "--filter", "ekf_rw", "--json", str(out)]
+    if "vqf" not in E.available_baselines():
+        args.append("--no-baselines")
+    assert main(args) == 0
+    cap = capsys.readouterr()
+    assert "heading is gyro-only" in cap.err and "without a magnetometer" in cap.out
+    d = json.loads(out.read_text())
+    assert d["meta"]["heading_gyro_only"] == ["six"]
+    for m in d["methods"]:
+        assert d["mean"][m]["inclination_rmse_deg"] < 2.0, m

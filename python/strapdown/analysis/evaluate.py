@@ -113,17 +113,27 @@ def _clean(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
+def has_mag(rec) -> bool:
+    """False for 6-axis data (no finite magnetometer sample): heading from the gyro only."""
+    return rec.mag is not None and bool(np.isfinite(rec.mag).all(1).any())
+
+
 def run_vqf(rec) -> np.ndarray:
-    """VQF 9D with its default parameters; its earth frame is ENU."""
+    """VQF 9D with its default parameters (6D without a magnetometer); its earth
+    frame is ENU."""
     import vqf
     ts = 1.0 / rec.rate
     v = vqf.VQF(ts)
+    if not has_mag(rec):
+        out = v.updateBatch(_clean(rec.gyr), _clean(rec.acc))
+        return _frame_from_enu(np.asarray(out["quat6D"], float), rec.frame)
     out = v.updateBatch(_clean(rec.gyr), _clean(rec.acc), _clean(rec.mag))
     return _frame_from_enu(np.asarray(out["quat9D"], float), rec.frame)
 
 
 def run_imufusion(rec) -> np.ndarray:
-    """x-io Fusion AHRS with its default settings (gyro deg/s, acc g)."""
+    """x-io Fusion AHRS with its default settings (gyro deg/s, acc g); without a
+    magnetometer its update_no_magnetometer."""
     import imufusion
     conv = imufusion.CONVENTION_ENU if rec.frame == "enu" else imufusion.CONVENTION_NED
     settings = imufusion.AhrsSettings()
@@ -134,7 +144,8 @@ def run_imufusion(rec) -> np.ndarray:
     ahrs.set_settings(settings)
     gyr = np.degrees(_clean(rec.gyr))
     acc = _clean(rec.acc) / 9.80665
-    mag = _clean(rec.mag)
+    six = not has_mag(rec)
+    mag = None if six else _clean(rec.mag)
     dt = np.diff(rec.t, prepend=rec.t[0] - 1.0 / rec.rate)
     q = np.empty((len(rec), 4))
     last = 1.0 / rec.rate
@@ -142,7 +153,10 @@ def run_imufusion(rec) -> np.ndarray:
         if abs(dt[i] - last) > 1e-9:  # non-uniform steps: tell Fusion each sample's dt
             last = float(dt[i])
             ahrs.set_sample_period(last)
-        ahrs.update(gyr[i], acc[i], mag[i])
+        if six:
+            ahrs.update_no_magnetometer(gyr[i], acc[i])
+        else:
+            ahrs.update(gyr[i], acc[i], mag[i])
         q[i] = ahrs.get_quaternion()
     return q
 

@@ -10,14 +10,20 @@ from ..errors import InputError
 from .common import add_attitude_options, attitude_inputs, write_estimates
 
 
+DEFAULT_FILTER = "mekf"
+
+
 def add_parser(sub) -> None:
     p = sub.add_parser("estimate", help="estimate attitude from an IMU log",
                        description="Runs TRIAD, gyro kinematics and the Kalman filters on a log "
-                       "(canonical CSV, unit-labelled CSV, BROAD .mat/.hdf5, ROS bag, recorder log).")
+                       "(canonical CSV, unit-labelled CSV, BROAD .mat/.hdf5, ROS bag, recorder log). "
+                       "A log without magnetometer columns is 6-axis: tilt from gravity, heading "
+                       "from the gyro only.")
     p.add_argument("input", help="input file")
     p.add_argument("-o", "--output", required=True, help="output CSV")
     p.add_argument("--filter", action="append", dest="filters", metavar="F",
-                   help=f"filter to run (repeatable; default all: {', '.join(attitude.FILTERS)})")
+                   help=f"filter to run (repeatable; default {DEFAULT_FILTER}, the recommended one; "
+                   f"'all': every one of {', '.join(attitude.FILTERS)})")
     p.add_argument("--plot", metavar="PNG", help="roll/pitch/yaw figure (paper Fig. 3 and 4)")
     io.add_input_options(p)
     add_attitude_options(p)
@@ -25,22 +31,31 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    rec = io.load_from_args(args.input, args)
+    rec = io.load_from_args(args.input, args, require_mag=False)
     print(io.summary(rec))
     inp, info, params = attitude_inputs(rec, args)
-    results = attitude.run(inp, args.filters, params)
+    filters = args.filters or [DEFAULT_FILTER]
+    results = attitude.run(inp, None if "all" in filters else filters, params)
     write_estimates(args.output, rec.t, results)
     n = len(rec)
     print(f"{n} samples, {len(results)} filter(s) -> {args.output}")
-    ref = info["mag_ref_ned"]
-    src = "from the first second" if "mag_ref_from_data" in info else "given"
-    print(f"frame {info['frame'].upper()}, reference field N E D = "
-          f"{ref[0]:.4g} {ref[1]:.4g} {ref[2]:.4g} ({src})")
+    if inp.has_mag:
+        ref = info["mag_ref_ned"]
+        src = "from the first second" if "mag_ref_from_data" in info else "given"
+        print(f"frame {info['frame'].upper()}, reference field N E D = "
+              f"{ref[0]:.4g} {ref[1]:.4g} {ref[2]:.4g} ({src})")
+    else:
+        print(f"frame {info['frame'].upper()}, no magnetometer: tilt from gravity, heading "
+              "from the gyro only (yaw 0 at the start)")
+    flags = attitude.FLAGS
     for name, r in results.items():
-        no_meas = int(np.count_nonzero(r.flags & 0x01))
-        no_init = int(np.count_nonzero(r.flags & 0x02))
-        extra = f", {no_meas} prediction-only" if no_meas else ""
-        extra += f", {no_init} before initialisation" if no_init else ""
+        counts = [(int(np.count_nonzero(r.flags & flags[k])), what) for k, what in (
+            ("no_meas", "prediction-only"), ("not_init", "before initialisation"),
+            ("bad_gyro", "gyro unusable (attitude held)"))]
+        no_mag = int(np.count_nonzero(r.flags & flags["no_mag"]))
+        if no_mag and inp.has_mag:
+            counts.append((no_mag, "without the magnetometer (tilt only)"))
+        extra = "".join(f", {c} {what}" for c, what in counts if c)
         print(f"  {name:8s} ok{extra}")
     for g in rec.meta.get("warnings", []):
         print(f"warning: {g}")

@@ -62,14 +62,19 @@ def run(args) -> int:
     if baselines is None:
         baselines = ev_mod.available_baselines()
     ev = ev_mod.Evaluation()
+    six_d = []  # trials without a magnetometer
     for path in expand(args.trials):
-        rec = io.load_from_args(args, path)
+        rec = io.load_from_args(args, path, require_mag=False)
         if args.frame:
             rec.frame = args.frame
         ev_mod.require_truth(rec)
         for w in rec.meta.get("warnings", []):
             print(f"strapdown evaluate: {Path(path).name}: warning: {w}", file=sys.stderr)
         inp, info, params = attitude_inputs(rec, args)
+        if not inp.has_mag:
+            six_d.append(Path(path).stem)
+            print(f"strapdown evaluate: {Path(path).name}: no magnetometer: heading is gyro-only "
+                  "(from yaw 0 at the start, baselines 6D); compare inclination", file=sys.stderr)
         # a given field (not one taken from the data) puts true north in play for the baselines
         given_ref = None if "mag_ref_from_data" in info else info["mag_ref_ned"]
         qs = {k: r.q for k, r in attitude.run(inp, args.filters, params).items()}
@@ -87,8 +92,13 @@ def run(args) -> int:
     ev_mod.finish(ev)
     ev.meta = {"baselines": baselines, "precision": args.precision,
                "versions": _versions(baselines)}
+    if six_d:
+        ev.meta["heading_gyro_only"] = six_d
     print()
     print(table(ev))
+    if six_d:
+        print(f"\n{len(six_d)} trial(s) without a magnetometer: heading is gyro-only there "
+              "(the heading and total figures include its arbitrary start)")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(_jsonable(ev.to_dict()), fh, indent=2)

@@ -301,40 +301,40 @@ void sd_kf_default_params(sd_ekf_params *p)
     p->gap_noise = SD_C(1.0);
 }
 
-/* a finite number >= 0 (> 0 when positive is set) */
-static int in_range(sd_real v, int positive)
+/* 1 when each of the k values is a finite number >= 0 (> 0 when positive) */
+static int in_range(const sd_real *v, int k, int positive)
 {
-    return SD_FINITE(v) && (positive ? v > SD_C(0.0) : v >= SD_C(0.0));
+    for (; k > 0; k--, v++)
+        if (!SD_FINITE(*v) || !(*v > SD_C(0.0) || (!positive && *v == SD_C(0.0))))
+            return 0;
+    return 1;
 }
 
 int sd_kf_init(int n, sd_real *x, sd_real *P, sd_kf_model *m, int *initialized,
                const sd_ekf_params *p)
 {
-    int i, ok = in_range(p->p0, 1) && in_range(p->gap_noise, 0);
+    int i, ok = (n == 4 || n == 7) && in_range(p->gyr_noise, 3, 0) && in_range(&p->p0, 1, 1) &&
+                in_range(&p->gap_noise, 1, 0) &&
+                (n == 4 || (in_range(p->bias_rw, 3, 0) && in_range(&p->p0_bias, 1, 1)));
     *initialized = 0;
     for (i = 0; i < 3; i++) {
-        ok = ok && in_range(p->gyr_noise[i], 0);
         m->qd[i] = SD_C(0.25) * p->gyr_noise[i] * p->gyr_noise[i];
         m->qd[3 + i] = p->bias_rw[i] * p->bias_rw[i];
-        if (n == 7)
-            ok = ok && in_range(p->bias_rw[i], 0);
     }
     for (i = 0; i < 4; i++) {
         ok = ok && p->meas_var[i] > SD_C(0.0); /* inf: that component ignored */
         m->r[i] = p->meas_var[i];
     }
-    if (n == 7)
-        ok = ok && in_range(p->p0_bias, 1);
     m->qgap = SD_C(0.25) * p->gap_noise * p->gap_noise;
     m->p0 = p->p0;
     m->p0_bias = p->p0_bias;
-    m->ok = (unsigned char)(ok && (n == 4 || n == 7));
+    m->ok = (unsigned char)ok;
     sd_quat_identity(x);
     for (i = 4; i < n; i++)
         x[i] = SD_C(0.0);
     for (i = 0; i < n * n; i++)
         P[i] = SD_C(0.0);
-    return m->ok ? SD_OK : SD_ERR_ARG;
+    return ok ? SD_OK : SD_ERR_ARG;
 }
 
 void sd_kf_reset(int n, sd_real *x, sd_real *P, const sd_kf_model *m, const sd_real q0[4],

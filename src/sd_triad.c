@@ -203,18 +203,11 @@ int sd_triad_tilt(const sd_triad_ref *ref, const sd_real acc[3], const sd_real *
     if (!q_prior) {
         /* yaw 0: the classic TRIAD with the body x axis as the second
          * observation and the navigation x axis as its reference (the
-         * body x axis's horizontal part then lies along it) */
-        sd_real B[9], M[9];
-        int st = make_triad(acc, ex, SD_TRIAD_GRAVITY_FIRST, ref->min_sin, B);
-        if (st != SD_OK) /* looking straight up or down: no yaw */
-            return st;
-        make_triad(ref->a, ex, SD_TRIAD_GRAVITY_FIRST, ref->min_sin, M);
-        sd_dcm_to_quat_raw(M, q);
-        sd_dcm_to_quat_raw(B, d);
-        sd_quat_conj(d, d);
-        sd_quat_mul(q, d, q);
-        sd_quat_positive(q);
-        return SD_OK;
+         * body x axis's horizontal part then lies along it); looking
+         * straight up or down: SD_ERR_PARALLEL, no yaw */
+        sd_triad_ref r;
+        sd_triad_ref_init(&r, ref->a, ex, SD_TRIAD_GRAVITY_FIRST);
+        return sd_triad(&r, acc, ex, q);
     }
     unit(ref->a, a);
     rotate(q_prior, u, w);

@@ -227,3 +227,52 @@ def test_long_record_with_large_offset_is_exact():
         d = (P[2 * m:] - 2 * P[m:-m] + P[:-2 * m]).astype(float) / 2.0**20
         ref = np.sqrt(np.sum(d * d) / (2.0 * m * m * len(d)))
         assert r.adev[t, 0] == pytest.approx(ref, rel=1e-12)
+
+
+@pytest.mark.parametrize("threads", [1, 3])
+def test_refused_chunk_changes_no_channel(threads):
+    # a chunk with one bad value is refused whole, in every channel group:
+    # the stream then equals one that never saw it (without the whole-chunk
+    # check, threads=3 kept the chunk in the groups without the NaN)
+    from strapdown.analysis.allan import AllanStream
+    rng = np.random.default_rng(7)
+    a, b, bad = rng.standard_normal((3, 20000, 6))
+    bad[100, 5] = np.nan
+    s = AllanStream(6, FS, max_tau=10.0, threads=threads)
+    ref = AllanStream(6, FS, max_tau=10.0, threads=1)
+    s.push(a)
+    with pytest.raises(InputError, match="ch5 at sample 20100"):
+        s.push(bad)
+    s.push(b)
+    ref.push(a)
+    ref.push(b)
+    assert s.samples == ref.samples == 40000
+    np.testing.assert_array_equal(s.result().adev, ref.result().adev)
+
+
+def test_transposed_array_refused_before_any_allocation(tmp_path, capsys):
+    # (channels, samples) is refused at once (it used 6.4 GB, then failed), through
+    # the API and through the CLI on a .npy file
+    import tracemalloc
+    x = np.zeros((3, 200000))
+    tracemalloc.start()
+    with pytest.raises(InputError, match=r"shape \(3, 200000\).*pass data.T"):
+        allan_deviation(x, FS)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 50e6
+    np.save(tmp_path / "t.npy", x)
+    assert main(["allan", str(tmp_path / "t.npy"), "--rate", "50", "-o", str(tmp_path / "a.json")]) == 2
+    err = capsys.readouterr().err
+    assert "200000 channels" in err and "transposed" in err and err.count("\n") == 1
+
+
+def test_moving_log_warned(tmp_path, capsys):
+    from strapdown.sensors import simulate
+    for profile, moves in (("random", True), ("static", False)):
+        rec = simulate(profile, rate=50.0, duration=120.0, seed=3)
+        f = tmp_path / f"{profile}.csv"
+        write_csv(rec, f)
+        assert main(["allan", str(f), "-o", str(tmp_path / f"{profile}.json")]) == 0
+        err = capsys.readouterr().err
+        assert ("the gyroscope moves" in err) == moves, err

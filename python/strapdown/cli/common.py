@@ -1,12 +1,11 @@
 """Options and output shared by the commands that run the filters."""
 from __future__ import annotations
 
-import csv
-
 import numpy as np
 
 from .. import attitude
 from ..errors import InputError
+from ..io.estimates import write_estimates  # noqa: F401  (the commands' writer)
 
 
 def add_attitude_options(p) -> None:
@@ -18,12 +17,14 @@ def add_attitude_options(p) -> None:
     p.add_argument("--lon", type=float, help="longitude (deg)")
     p.add_argument("--alt", type=float, default=0.0, help="altitude (km), default 0")
     p.add_argument("--date", help="date YYYY-MM-DD for the geomagnetic model (default today)")
-    p.add_argument("--model", choices=["wmm", "igrf"], default="wmm", help="geomagnetic model")
+    p.add_argument("--model", choices=["auto", "wmm", "igrf"], default="auto",
+                   help="geomagnetic model (auto: WMM2025 inside 2025-2030, else IGRF-14)")
     p.add_argument("--mag-cal", metavar="JSON", help="magnetometer calibration from `strapdown magcal`")
     p.add_argument("--noise", metavar="JSON", help="noise parameters from `strapdown allan`")
     p.add_argument("--triad", choices=["balanced", "gravity_first"], default="balanced",
                    help="TRIAD variant for the measurement (default: the paper's balanced TRIAD3)")
-    p.add_argument("--precision", choices=["float64", "float32"], default="float64")
+    p.add_argument("--precision", choices=["float64", "float32"], default="float64",
+                   help="precision of the C core: float64 (default) or float32, the board's")
     p.add_argument("--gyro-start", choices=["triad", "zero"], default="triad",
                    help="initial attitude of the gyro-only estimate: the first TRIAD (default) "
                    "or zero, as in the paper's Fig. 3")
@@ -41,17 +42,6 @@ def _mag_ref(args):
     return None
 
 
-def noise_filter_params(noise: dict, inp, mag, rate: float, frame: str) -> dict:
-    """EKF parameters from identified noise for prepared inputs. The Monte Carlo
-    through TRIAD needs the references in the sensors' units: g for the
-    accelerometer, the measured field strength for the magnetometer."""
-    from ..analysis.noise import filter_params
-    mag_norm = float(np.nanmedian(np.linalg.norm(mag, axis=1)))
-    mag_ref = inp.mag_ref.astype(float)
-    return filter_params(noise, rate, inp.acc_ref.astype(float) * 9.80665,
-                         mag_ref / np.linalg.norm(mag_ref) * mag_norm, frame)
-
-
 def attitude_inputs(rec, args):
     """Prepared inputs, info and per-filter parameters from a Recording and CLI args."""
     mag = rec.mag
@@ -64,20 +54,8 @@ def attitude_inputs(rec, args):
                                  precision=args.precision, triad=args.triad)
     params = {"gyro": {"q0": "zero" if getattr(args, "gyro_start", "triad") == "zero" else None}}
     if args.noise:
-        from ..analysis.noise import load_noise
-        p = noise_filter_params(load_noise(args.noise), inp, mag, rec.rate, frame)
+        from ..analysis.noise import filter_params_for, load_noise
+        p = filter_params_for(load_noise(args.noise), inp, mag, rec.rate, frame)
         params.update({"ekf": p, "ekf_rw": p, "mekf": p})
         info["noise_params"] = p
     return inp, info, params
-
-
-def write_estimates(path, t, results: dict) -> None:
-    """t, then per filter F: F_q_w..F_q_z, F_roll, F_pitch, F_yaw (deg); one row per input."""
-    cols = ["t"]
-    blocks = [np.asarray(t, float)[:, None]]
-    for name, r in results.items():
-        cols += [f"{name}_q_{c}" for c in "wxyz"] + [f"{name}_{a}" for a in ("roll", "pitch", "yaw")]
-        blocks += [r.q, r.euler_deg]
-    with open(path, "w", newline="") as fh:
-        csv.writer(fh).writerow(cols)
-        np.savetxt(fh, np.hstack(blocks), delimiter=",", fmt="%.9g")

@@ -119,7 +119,6 @@ def test_default_filter_is_the_recommended_one():
 
 @pytest.mark.parametrize("filt, kw, valid", [
     ("ekf", {"meas_vr": [1, 1, 1, 1]}, "gyr_noise, meas_var, p0, gap_noise"),
-    ("ekf", {"bias_rw": [0, 0, 0]}, "gyr_noise, meas_var, p0, gap_noise"),
     ("ekf_rw", {"lattency": 5}, "p0_bias"),
     ("triad", {"p0": 1}, "none"),
     ("gyro", {"q00": None}, "q0"),
@@ -129,6 +128,14 @@ def test_unknown_parameter_names_are_errors(paper, filt, kw, valid):
     with pytest.raises(InputError, match="unknown parameter") as e:
         strapdown.estimate(paper.gyr, paper.acc, paper.mag, t=paper.t, filter=filt, **kw)
     assert valid in str(e.value) and "\n" not in str(e.value)
+
+
+def test_parameters_of_another_filter_are_ignored(paper):
+    """One parameter set for every filter (the Allan analysis gives gyr_noise,
+    bias_rw, meas_var): ekf ignores bias_rw and p0_bias, as mekf ignores meas_var."""
+    kw = dict(t=paper.t, mag_ref=paper.meta["mag_ref_ned"], frame=paper.frame, filter="ekf")
+    q = strapdown.estimate(paper.gyr, paper.acc, paper.mag, bias_rw=[1, 1, 1], p0_bias=5.0, **kw)
+    np.testing.assert_array_equal(q, strapdown.estimate(paper.gyr, paper.acc, paper.mag, **kw))
 
 
 @pytest.mark.parametrize("kw, msg", [

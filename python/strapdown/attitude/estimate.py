@@ -162,7 +162,8 @@ def estimate(gyr, acc, mag=None, rate=None, filter="mekf", frame="ned", mag_ref=
     paper's two. mag_ref: reference field as north, east, down (any unit); None
     takes the dip from the first second, assumed at rest (heading then from
     magnetic north). Extra keyword arguments set the filter's parameters (e.g.
-    meas_var); an unknown name is an error listing the valid ones.
+    meas_var); a name no filter knows is an error listing the valid ones (one of
+    another filter is ignored: one Allan-derived set serves every filter).
     return_state: return the Result instead (q, flags, bias where the filter
     has a gyro-bias state, else None, and params).
     """

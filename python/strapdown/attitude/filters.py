@@ -119,11 +119,16 @@ def param_names(c, name: str) -> tuple | None:
 
 
 def check_param_names(c, name: str, params: dict) -> None:
-    """An unknown (e.g. misspelled) parameter is an error listing the valid ones."""
+    """A parameter no filter knows (e.g. misspelled) is an error listing the valid
+    ones of `name`. One of another filter is ignored, so that one set (e.g. the
+    Allan analysis' filter_params: gyr_noise, bias_rw, meas_var) serves them all."""
     valid = param_names(c, name)
     if valid is None:
         return
-    bad = sorted(k for k in params if k not in valid)
+    known = set(valid)
+    for other in FILTERS:
+        known.update(param_names(c, other) or ())
+    bad = sorted(k for k in params if k not in known)
     if bad:
         listing = ", ".join(valid) if valid else "none"
         raise InputError(f"{name}: unknown parameter{'s' * (len(bad) > 1)} {', '.join(bad)} "

@@ -120,7 +120,7 @@ def test_default_filter_is_the_recommended_one():
 @pytest.mark.parametrize("filt, kw, valid", [
     ("ekf", {"meas_vr": [1, 1, 1, 1]}, "gyr_noise, meas_var, p0, gap_noise"),
     ("ekf_rw", {"lattency": 5}, "p0_bias"),
-    ("triad", {"p0": 1}, "none"),
+    ("triad", {"p00": 1}, "none"),
     ("gyro", {"q00": None}, "q0"),
     ("mekf", {"lattency": 5}, "valid: "),
 ])

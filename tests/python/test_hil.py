@@ -221,7 +221,8 @@ def test_mekf_variant_on_the_board(tmp_path, built, capsys):
 
 def test_missing_magnetometer_never_hangs(tmp_path, built, capsys):
     """A chip that never acknowledges: the identity check reports it, the loop keeps its
-    rate (Wire error, no hang), the samples are flagged, NaN, and the filter waits."""
+    rate (bus error, no hang), the samples are flagged, NaN, and the filter gives the tilt
+    from gravity with the heading from the gyro (flag NO_MAG), never NaN."""
     traj = tmp_path / "traj.csv"
     trajectory(traj, seconds=2.0)
     out = tmp_path / "nomag.csv"
@@ -229,12 +230,15 @@ def test_missing_magnetometer_never_hangs(tmp_path, built, capsys):
                "--absent", "mag", "--no-build"])
     assert rc == 0
     text = capsys.readouterr().out
-    assert "identity check failed: HMC5883L" in text and "no on-board estimate" in text
+    assert "identity check failed: HMC5883L" in text and "no on-board estimate" not in text
     head, a = read_csv(out)
     assert len(a) > 90 and a[-1, head.index("missed")] == 0
     assert np.all(np.isnan(a[:, 7:10])) and np.all(np.isfinite(a[:, 1:7]))
     assert np.all(a[:, head.index("status")].astype(int) & sp.ST_MAG_ERR)
-    assert np.all(a[:, head.index("flags")].astype(int) & 0x02)  # not initialised
+    flags = a[:, head.index("flags")].astype(int)
+    assert np.all(flags & 0x20) and not np.any(flags & 0x02)  # tilt-only, initialised
+    q = a[:, [head.index(f"ekf_q_{c}") for c in "wxyz"]]
+    assert q.shape[1] == 4 and np.all(np.isfinite(q))
 
 
 def test_config_saved_in_eeprom_survives_a_reset(tmp_path, built):

@@ -39,8 +39,36 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->rest_time = SD_C(1.5);
     p->max_gap = SD_C(0.5);
     p->latency = SD_C(0.004);   /* s, DLPF group delay of a MEMS gyro at ~90 Hz bandwidth */
-    p->tilt_init = SD_C(0.05);
+    p->sample_delay = SD_C(0.5); /* samples anti-aliased over their step (chip DLPF, averaging) */
+    p->gyr_hold = SD_C(1.0);     /* rad/s: rate unknown while the gyro is missing */
+    p->mag_learn_time = SD_C(10.0);
+    p->tilt_init = SD_C(0.1);
     p->heading_init = SD_C(0.2);
+}
+
+/* every parameter finite and in its range: a NaN or negative noise would
+ * poison P silently */
+static int params_ok(const sd_mekf_params *p)
+{
+    const sd_real pos[] = {p->gyr_noise, p->bias_init, p->gravity, p->acc_noise, p->acc_dist,
+                           p->acc_tau, p->acc_lp_tau, p->acc_lp_zeta, p->mag_dist, p->mag_tau,
+                           p->mag_gate, p->mag_ref_tau, p->mag_new_time, p->rest_tau,
+                           p->rest_gyr, p->rest_acc, p->rest_time, p->max_gap, p->gyr_hold,
+                           p->mag_learn_time, p->tilt_init, p->heading_init};
+    const sd_real nonneg[] = {p->gyr_scale, p->bias_rw, p->mag_new_gyr};
+    size_t i;
+    for (i = 0; i < sizeof pos / sizeof pos[0]; i++)
+        if (!SD_FINITE(pos[i]) || !(pos[i] > SD_C(0.0)))
+            return 0;
+    for (i = 0; i < sizeof nonneg / sizeof nonneg[0]; i++)
+        if (!SD_FINITE(nonneg[i]) || !(nonneg[i] >= SD_C(0.0)))
+            return 0;
+    /* latency may be negative (a sensor ahead of its timestamps), not beyond a gap */
+    if (!SD_FINITE(p->latency) || !(SD_FABS(p->latency) <= p->max_gap))
+        return 0;
+    if (!SD_FINITE(p->sample_delay) || p->sample_delay < SD_C(0.0) || p->sample_delay > SD_C(1.0))
+        return 0;
+    return 1;
 }
 
 /* a in [-2 pi, 2 pi] (a difference of two atan2) -> [-pi, pi]; no loop,
@@ -58,6 +86,8 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
 {
     int i;
     if (up != 1 && up != -1)
+        return SD_ERR_ARG;
+    if (!p || !params_ok(p))
         return SD_ERR_ARG;
     if (!(SD_FINITE(mag_ref[0]) && SD_FINITE(mag_ref[1])) ||
         !(mag_ref[0] * mag_ref[0] + mag_ref[1] * mag_ref[1] > SD_EPS * SD_EPS))
@@ -85,11 +115,14 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
     return SD_OK;
 }
 
-/* Gravity-first attitude: tilt from acc exactly, heading from the
- * horizontal part of mag against head_ref. Returns 0 or -1 (degenerate). */
-static int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[3])
+/* Attitude from one sample: tilt from acc exactly, heading from the
+ * horizontal part of mag against head_ref (gravity-first TRIAD). Without a
+ * usable field (or one parallel to gravity): the shortest rotation taking acc
+ * to up, heading left free (f->head_free) until a field sample sets it.
+ * Returns 0 or -1 (no usable acc). */
+static int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[3], int mag_ok)
 {
-    sd_real ar[3], mr[3], q[4], R[9], mn[3], h, c, s, dq[4];
+    sd_real ar[3], mr[3], q[4], R[9], mn[3], h, c, s, dq[4], n;
     sd_triad_ref ref;
     ar[0] = ar[1] = SD_C(0.0);
     ar[2] = f->up;
@@ -97,24 +130,40 @@ static int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[
     mr[0] = SD_C(1.0);
     mr[1] = SD_C(0.0);
     mr[2] = SD_C(0.0);
-    if (sd_triad_ref_init(&ref, ar, mr, SD_TRIAD_GRAVITY_FIRST) != SD_OK)
+    if (mag_ok && sd_triad_ref_init(&ref, ar, mr, SD_TRIAD_GRAVITY_FIRST) == SD_OK &&
+        sd_triad(&ref, acc, mag, q) == SD_OK) {
+        sd_quat_to_dcm(q, R);
+        mn[0] = R[0] * mag[0] + R[1] * mag[1] + R[2] * mag[2];
+        mn[1] = R[3] * mag[0] + R[4] * mag[1] + R[5] * mag[2];
+        h = SD_ATAN2(mn[1], mn[0]);
+        /* rotate about nav z by head_ref - h */
+        h = SD_C(0.5) * (f->head_ref - h);
+        c = SD_COS(h);
+        s = SD_SIN(h);
+        dq[0] = c;
+        dq[1] = SD_C(0.0);
+        dq[2] = SD_C(0.0);
+        dq[3] = s;
+        sd_quat_mul(dq, q, f->q);
+        sd_quat_normalize(f->q);
+        f->head_free = 0;
+        return 0;
+    }
+    /* q = [1 + a.u, a x u] (normalised) rotates the unit acc a onto u = up e_z */
+    n = SD_SQRT(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
+    if (!(n > SD_EPS))
         return -1;
-    if (sd_triad(&ref, acc, mag, q) != SD_OK)
-        return -1;
-    sd_quat_to_dcm(q, R);
-    mn[0] = R[0] * mag[0] + R[1] * mag[1] + R[2] * mag[2];
-    mn[1] = R[3] * mag[0] + R[4] * mag[1] + R[5] * mag[2];
-    h = SD_ATAN2(mn[1], mn[0]);
-    /* rotate about nav z by head_ref - h */
-    h = SD_C(0.5) * (f->head_ref - h);
-    c = SD_COS(h);
-    s = SD_SIN(h);
-    dq[0] = c;
-    dq[1] = SD_C(0.0);
-    dq[2] = SD_C(0.0);
-    dq[3] = s;
-    sd_quat_mul(dq, q, f->q);
+    f->q[0] = SD_C(1.0) + f->up * acc[2] / n;
+    f->q[1] = f->up * acc[1] / n;
+    f->q[2] = -f->up * acc[0] / n;
+    f->q[3] = SD_C(0.0);
+    if (!(f->q[0] > SD_C(1e-6))) { /* upside down: half a turn about x */
+        f->q[0] = SD_C(0.0);
+        f->q[1] = SD_C(1.0);
+        f->q[2] = SD_C(0.0);
+    }
     sd_quat_normalize(f->q);
+    f->head_free = 1;
     return 0;
 }
 
@@ -141,26 +190,48 @@ static void update_scalar(sd_real P[36], sd_real dx[6], int j, sd_real nu, sd_re
         }
 }
 
-/* Heading update, H = e_3, with a gain on the heading state only
- * (K = e_3 p_3 / s): tilt and bias gains are forced to zero, so the
- * magnetometer can change neither. For such a non-optimal gain the Joseph
- * form P' = (I-KH)P(I-KH)^T + K r K^T is the consistent update; expanded for
- * this K it changes row and column 3 only: P'_3b = P_3b - p_3 p_b / s. */
+/* Heading update, H = e_3, with no gain on the tilt states: the
+ * magnetometer cannot tilt the estimate. Heading and bias get their optimal
+ * gains (the vertical bias component is observable only through heading).
+ * For this masked gain K = M p / s (M = diag(0, 0, 1, 1, 1, 1)) the Joseph
+ * form P' = (I-KH)P(I-KH)^T + K r K^T expands to P'_ab = P_ab - p_a p_b / s
+ * unless both a and b are tilt states (then unchanged). */
 static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
 {
     sd_real p[6], s, k;
-    int b;
+    int a, b;
     for (b = 0; b < 6; b++)
         p[b] = P[IX(2, b)];
     s = p[2] + r;
     if (!(s > SD_C(0.0)))
         return;
-    k = p[2] / s;
-    dx[2] += k * nu;
-    for (b = 0; b < 6; b++) {
-        sd_real v = P[IX(2, b)] - k * p[b];
-        P[IX(2, b)] = v;
-        P[IX(b, 2)] = v;
+    k = SD_C(1.0) / s;
+    for (a = 2; a < 6; a++) {
+        sd_real ka = p[a] * k;
+        dx[a] += ka * nu;
+        for (b = 0; b < 6; b++) {
+            sd_real v;
+            if (b >= 2 && b < a)
+                continue; /* done as (b, a) */
+            v = P[IX(a, b)] - ka * p[b];
+            P[IX(a, b)] = v;
+            P[IX(b, a)] = v;
+        }
+    }
+}
+
+/* Variance of angle state i at most cap: row and column i scaled (D P D
+ * keeps P symmetric positive semi-definite). */
+static void cap_angle(sd_real P[36], int i, sd_real cap)
+{
+    sd_real c;
+    int j;
+    if (!(P[IX(i, i)] > cap))
+        return;
+    c = SD_SQRT(cap / P[IX(i, i)]);
+    for (j = 0; j < 6; j++) {
+        P[IX(i, j)] *= c;
+        P[IX(j, i)] *= c;
     }
 }
 
@@ -214,6 +285,24 @@ static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
         P[IX(i, i)] += qb;
 }
 
+/* No gyro sample: the attitude is held, while the body turns at an unknown
+ * rate of std gyr_hold. A constant unknown rate makes the error grow
+ * linearly, variance (gyr_hold t)^2 after an outage of t: each step adds
+ * gyr_hold^2 ((t)^2 - (t - dt)^2) to every angle variance (capped at pi^2,
+ * where an angle stops being a small error). */
+static void hold(sd_mekf *f, sd_real dt)
+{
+    sd_real g2 = f->par.gyr_hold * f->par.gyr_hold, t, q;
+    int i;
+    f->gyr_out_t += dt;
+    t = f->gyr_out_t;
+    q = g2 * dt * (SD_C(2.0) * t - dt);
+    for (i = 0; i < 3; i++) {
+        f->P[IX(i, i)] += q;
+        cap_angle(f->P, i, SD_PI * SD_PI);
+    }
+}
+
 static void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
 {
     const sd_mekf_params *p = &f->par;
@@ -242,23 +331,28 @@ static void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], 
     }
 }
 
-/* squared distance of (h, v) from (h0, v0); *inside: within gate |(h0, v0)| */
-static sd_real field_dist(sd_real h, sd_real v, sd_real h0, sd_real v0, sd_real gate, int *inside)
+/* squared distance of (h, v) from (h0, v0); *inside: within gate2 |(h0, v0)|^2 */
+static sd_real field_dist(sd_real h, sd_real v, sd_real h0, sd_real v0, sd_real gate2, int *inside)
 {
     sd_real dh = h - h0, dv = v - v0, d2 = dh * dh + dv * dv;
-    *inside = d2 < gate * gate * (h0 * h0 + v0 * v0);
+    *inside = d2 < gate2 * (h0 * h0 + v0 * v0);
     return d2;
 }
 
 /* Magnetic reference bookkeeping on the field's heading-invariant parts
  * (h horizontal, v vertical, in the magnetometer's unit): returns 1 when the
  * field agrees with the learned reference, and sets *d2 to the squared
- * deviation. dt = 0 (re)starts the 50 ms low-pass on this sample. */
+ * deviation. dt = 0 (re)starts the 50 ms low-pass on this sample.
+ * The reference is first learned over mag_learn_time as a mean of all
+ * samples weighted by how well the tilt (which h and v depend on) is known,
+ * 1 / (P_xx + P_yy + mag_dist^2); no sample is gated while learning. Then it
+ * follows consistent samples over mag_ref_tau, and the gate widens by three
+ * tilt standard deviations (a tilt error d moves (h, v) by |B| d). */
 static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
 {
     const sd_mekf_params *p = &f->par;
     sd_real a = dt / (SD_C(0.05) + dt), ar = dt / (p->mag_ref_tau + dt);
-    sd_real gl;
+    sd_real gl, tv = f->P[IX(0, 0)] + f->P[IX(1, 1)], gate2 = p->mag_gate * p->mag_gate;
     int ok, cand;
     if (dt > SD_C(0.0)) {
         f->mh_lp += a * (h - f->mh_lp);
@@ -271,16 +365,34 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
         f->mh_ref = f->mh_cand = f->mh_lp = h;
         f->mv_ref = f->mv_cand = f->mv_lp = v;
         f->cand_t = SD_C(0.0);
+        f->mref_t = SD_C(0.0);
+        f->mref_w = SD_C(0.0);
         f->have_mref = 1;
     }
-    *d2 = field_dist(f->mh_lp, f->mv_lp, f->mh_ref, f->mv_ref, p->mag_gate, &ok);
+    if (f->mref_t < p->mag_learn_time) {
+        sd_real w = dt / (tv + p->mag_dist * p->mag_dist);
+        f->mref_t += dt;
+        f->mref_w += w;
+        if (f->mref_w > SD_C(0.0)) {
+            w /= f->mref_w;
+            f->mh_ref += w * (f->mh_lp - f->mh_ref);
+            f->mv_ref += w * (f->mv_lp - f->mv_ref);
+        }
+        *d2 = field_dist(f->mh_lp, f->mv_lp, f->mh_ref, f->mv_ref, gate2, &ok);
+        f->mh_cand = f->mh_lp;
+        f->mv_cand = f->mv_lp;
+        f->cand_t = SD_C(0.0);
+        f->mag_ok = 1;
+        return 1;
+    }
+    *d2 = field_dist(f->mh_lp, f->mv_lp, f->mh_ref, f->mv_ref, gate2 + SD_C(9.0) * tv, &ok);
     if (ok) {
         f->mh_ref += ar * (f->mh_lp - f->mh_ref);
         f->mv_ref += ar * (f->mv_lp - f->mv_ref);
     }
     /* a new field is adopted once it stayed consistent for mag_new_time of
      * rotation (a body-fixed disturbance would not stay consistent) */
-    field_dist(f->mh_lp, f->mv_lp, f->mh_cand, f->mv_cand, p->mag_gate, &cand);
+    field_dist(f->mh_lp, f->mv_lp, f->mh_cand, f->mv_cand, gate2, &cand);
     if (cand) {
         gl = f->gyr_lp[0] * f->gyr_lp[0] + f->gyr_lp[1] * f->gyr_lp[1] +
              f->gyr_lp[2] * f->gyr_lp[2];
@@ -348,6 +460,8 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
     f->acc_n[2] = f->up * SD_SQRT(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
     for (i = 0; i < 3; i++)
         f->acc_n1[i] = SD_C(0.0);
+    f->acc_t = SD_C(0.0);
+    f->gyr_out_t = SD_C(0.0);
     f->rest_t = SD_C(0.0);
     f->rest = 0;
     f->rest_axis = 0;
@@ -357,20 +471,21 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
     f->initialized = 1;
 }
 
-/* The output attitude: the state propagated over the sensor's latency
- * with the current rate (the gyro and accelerometer samples describe the
- * motion `latency` seconds ago; their internal filters delay them), less
- * the half step by which the prediction is already ahead. */
+/* The output attitude: the state propagated with the current rate over
+ * h = latency + (sample_delay - 1/2) dt. latency is the sensor's own delay
+ * (its internal filters); a sample that is the mean over its step describes
+ * the middle of the step (sample_delay 1/2), while the prediction, which
+ * applies each sample to the whole step ending at it, is dt/2 ahead of the
+ * time the sample describes. */
 static void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
 {
+    const sd_mekf_params *p = &f->par;
     sd_real w[3], h;
     int i;
     for (i = 0; i < 4; i++)
         f->q_out[i] = f->q[i];
-    /* the step applied the rate sampled at its end to the whole step, which
-     * puts the state dt/2 ahead of the sample time */
-    h = f->par.latency - SD_C(0.5) * dt;
-    if (!gyr_ok || !(f->par.latency > SD_C(0.0)))
+    h = p->latency + (p->sample_delay - SD_C(0.5)) * dt;
+    if (!gyr_ok || h == SD_C(0.0))
         return;
     for (i = 0; i < 3; i++)
         w[i] = gyr[i] - f->b[i];
@@ -378,19 +493,47 @@ static void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
 }
 
 /* First sample (or first after a gap): attitude, covariance, filter states
- * and the magnetic reference from this acc + mag pair. Returns 1 if started. */
+ * and the magnetic reference from this acc (+ mag) sample. Returns 1 if started. */
 static int start(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
-                 int meas_ok, int gyr_ok)
+                 int acc_ok, int mag_ok, int gyr_ok)
 {
     sd_real R[9], mn[3], d2;
-    if (!meas_ok || initial_attitude(f, acc, mag) != 0)
+    if (!acc_ok || initial_attitude(f, acc, mag, mag_ok) != 0)
         return 0;
     reset(f, gyr, acc, gyr_ok);
     output(f, gyr, 0, SD_C(0.0));
-    sd_quat_to_dcm(f->q, R);
-    rot(R, mag, mn);
-    mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+    if (!f->head_free) {
+        sd_quat_to_dcm(f->q, R);
+        rot(R, mag, mn);
+        mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+    }
     return 1;
+}
+
+/* First field sample after a start without one: turn the attitude about
+ * the vertical by the full heading innovation nu (no small-angle step), and
+ * the navigation-frame filter states with it. */
+static void set_heading(sd_mekf *f, sd_real nu)
+{
+    sd_real c = SD_COS(SD_C(0.5) * nu), s = SD_SIN(SD_C(0.5) * nu), dq[4], x, y;
+    sd_real c2 = c * c - s * s, s2 = SD_C(2.0) * c * s; /* cos nu, sin nu */
+    int j;
+    dq[0] = c;
+    dq[1] = dq[2] = SD_C(0.0);
+    dq[3] = s;
+    sd_quat_mul(dq, f->q, f->q);
+    sd_quat_normalize(f->q);
+    x = f->acc_n[0], y = f->acc_n[1];
+    f->acc_n[0] = c2 * x - s2 * y;
+    f->acc_n[1] = s2 * x + c2 * y;
+    x = f->acc_n1[0], y = f->acc_n1[1];
+    f->acc_n1[0] = c2 * x - s2 * y;
+    f->acc_n1[1] = s2 * x + c2 * y;
+    /* heading now known to heading_init, uncorrelated with the rest */
+    for (j = 0; j < 6; j++)
+        f->P[IX(2, j)] = f->P[IX(j, 2)] = SD_C(0.0);
+    f->P[IX(2, 2)] = f->par.heading_init * f->par.heading_init;
+    f->head_free = 0;
 }
 
 int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
@@ -401,57 +544,91 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
     sd_real R[9];
     int acc_ok = vec_ok(acc), mag_ok = vec_ok(mag);
     int gyr_ok = SD_FINITE(gyr[0]) && SD_FINITE(gyr[1]) && SD_FINITE(gyr[2]);
-    int flags = 0, i;
+    int flags = mag_ok ? 0 : SD_FLAG_NO_MAG, i;
 
     if (!f->initialized)
-        return start(f, gyr, acc, mag, acc_ok && mag_ok, gyr_ok) ? 0
-                                                                : SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
+        return start(f, gyr, acc, mag, acc_ok, mag_ok, gyr_ok)
+                   ? flags
+                   : flags | SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
     if (!(dt > SD_C(0.0)) || !SD_FINITE(dt))
-        return SD_FLAG_BAD_DT;
+        return flags | SD_FLAG_BAD_DT;
     if (dt > p->max_gap) {
         /* no rate is known over the gap: the attitude is lost, restart it
-         * from this or the next usable accelerometer + magnetometer pair */
+         * from this or the next usable accelerometer sample */
         f->initialized = 0;
         f->restart = 1;
-        return start(f, gyr, acc, mag, acc_ok && mag_ok, gyr_ok)
-                   ? SD_FLAG_BAD_DT
-                   : SD_FLAG_BAD_DT | SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
+        return start(f, gyr, acc, mag, acc_ok, mag_ok, gyr_ok)
+                   ? flags | SD_FLAG_BAD_DT
+                   : flags | SD_FLAG_BAD_DT | SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS;
     }
     if (gyr_ok) {
+        if (f->gyr_out_t > SD_C(0.0)) {
+            /* after an outage: the low-passed specific force was held in a
+             * frame that no longer matches; average it afresh */
+            f->gyr_out_t = SD_C(0.0);
+            f->acc_t = SD_C(0.0);
+            if (acc_ok)
+                for (i = 0; i < 3; i++)
+                    f->acc_lp[i] = acc[i];
+        }
         if (acc_ok)
             rest_detect(f, gyr, acc, dt);
         predict(f, gyr, dt, R);
     } else {
+        /* attitude held; no update from samples that cannot be placed */
         flags |= SD_FLAG_BAD_GYRO;
         f->rest = 0;
         f->rest_t = SD_C(0.0);
-        sd_quat_to_dcm(f->q, R);
+        hold(f, dt);
+        output(f, gyr, 0, dt);
+        return flags | (acc_ok ? 0 : SD_FLAG_NO_MEAS);
     }
-    if (!acc_ok || !mag_ok)
+    if (!acc_ok)
         flags |= SD_FLAG_NO_MEAS;
+    if (f->rest)
+        flags |= SD_FLAG_REST;
 
     if (acc_ok) {
         /* The specific force is low-passed in the navigation frame: motion
          * acceleration integrates to a bounded velocity, so its mean over
          * acc_lp_tau is small while gravity stays. u = a_lp / |a_lp| =
          * up e_z + up e_z x dtheta: u_y = up dth_x, u_x = -up dth_y. */
-        sd_real an[3], n, dev, r, g2dt = p->gravity * p->gravity * dt;
+        sd_real an[3], n, dev, r, sig2, g2dt = p->gravity * p->gravity * dt;
         sd_real w0 = SD_C(1.41421356) / p->acc_lp_tau, c2 = SD_C(2.0) * p->acc_lp_zeta * w0;
         rot(R, acc, an);
-        for (i = 0; i < 3; i++) {
-            /* 2nd-order low-pass x'' = w0^2 (a - x) - 2 zeta w0 x',
-             * semi-implicit Euler (stable while w0 dt < 1) */
-            f->acc_n1[i] += dt * (w0 * w0 * (an[i] - f->acc_n[i]) - c2 * f->acc_n1[i]);
-            f->acc_n[i] += dt * f->acc_n1[i];
-        }
-        /* Restart the low-pass on this sample at rest (what it held from
-         * before the rest was seen with the uncorrected attitude) and after
-         * a gap (its history is stale, one Euler step over it unstable). */
-        if (f->rest || dt > SD_C(0.25) * p->acc_lp_tau)
+        sig2 = p->acc_dist * p->acc_dist;
+        if (f->rest || dt > SD_C(0.25) * p->acc_lp_tau) {
+            /* Restart the low-pass on this sample at rest (what it held from
+             * before the rest was seen with the uncorrected attitude) and
+             * after a long step (one Euler step over it is unstable). */
             for (i = 0; i < 3; i++) {
                 f->acc_n[i] = an[i];
                 f->acc_n1[i] = SD_C(0.0);
             }
+            f->acc_t = p->acc_lp_tau;
+        } else if (f->acc_t < p->acc_lp_tau) {
+            /* For the first acc_lp_tau after a (re)start: the plain mean of
+             * every sample so far (no single sample is trusted); the motion
+             * left in a mean over t is acc_dist acc_lp_tau / t. */
+            sd_real k, a2;
+            f->acc_t += dt;
+            k = dt / f->acc_t;
+            for (i = 0; i < 3; i++) {
+                f->acc_n[i] += k * (an[i] - f->acc_n[i]);
+                f->acc_n1[i] = SD_C(0.0);
+            }
+            a2 = p->acc_lp_tau / f->acc_t;
+            sig2 *= a2 * a2;
+            if (sig2 > p->gravity * p->gravity)
+                sig2 = p->gravity * p->gravity;
+        } else {
+            for (i = 0; i < 3; i++) {
+                /* 2nd-order low-pass x'' = w0^2 (a - x) - 2 zeta w0 x',
+                 * semi-implicit Euler (stable while w0 dt < 1) */
+                f->acc_n1[i] += dt * (w0 * w0 * (an[i] - f->acc_n[i]) - c2 * f->acc_n1[i]);
+                f->acc_n[i] += dt * f->acc_n1[i];
+            }
+        }
         n = SD_SQRT(f->acc_n[0] * f->acc_n[0] + f->acc_n[1] * f->acc_n[1] +
                     f->acc_n[2] * f->acc_n[2]);
         if (f->rest) {
@@ -461,7 +638,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             /* the residual motion acceleration, at least | |a_lp| - g |, as
              * white noise of density 2 acc_tau sigma^2 */
             dev = n - p->gravity;
-            r = SD_C(2.0) * p->acc_tau * (p->acc_dist * p->acc_dist + dev * dev) / g2dt;
+            r = SD_C(2.0) * p->acc_tau * (sig2 + dev * dev) / g2dt;
         }
         if (n > SD_EPS) {
             n = SD_C(1.0) / n;
@@ -474,18 +651,28 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         sd_real mn[3], h2, d2, n2, r;
         rot(R, mag, mn);
         h2 = mn[0] * mn[0] + mn[1] * mn[1];
-        if (mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2) && h2 > SD_EPS) {
+        if (!(h2 > SD_EPS)) {
+            flags |= SD_FLAG_REJECTED; /* field vertical: no heading in it */
+        } else if (f->head_free) {
+            /* first field after a start without one: heading set from it,
+             * the reference learned from here */
+            set_heading(f, wrap_pi(f->head_ref - SD_ATAN2(mn[1], mn[0])));
+            sd_quat_to_dcm(f->q, R);
+            rot(R, mag, mn);
+            f->have_mref = 0;
+            mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+        } else if (mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2)) {
             /* heading of the field: atan2(mn_y, mn_x) = head_ref - dtheta_z */
             sd_real nu = wrap_pi(f->head_ref - SD_ATAN2(mn[1], mn[0])) - dx[2];
             n2 = f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref;
             r = SD_C(2.0) * p->mag_tau * (p->mag_dist * p->mag_dist * n2 + d2) / (h2 * dt);
             update_heading(f->P, dx, nu, r);
         } else {
-            flags |= SD_FLAG_REJECTED;
+            flags |= SD_FLAG_REJECTED | SD_FLAG_MAG_DIST;
         }
     }
 
-    if (f->rest && gyr_ok) {
+    if (f->rest) {
         /* at rest the gyro measures its bias: z = gyr = b + n, r = N^2 / dt.
          * One axis per sample, in turn: a rest lasts hundreds of samples, and
          * one scalar update instead of three keeps the step in the Uno's

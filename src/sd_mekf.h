@@ -59,14 +59,23 @@ typedef struct {
     sd_real rest_gyr;   /* rad/s */
     sd_real rest_acc;   /* m/s^2 */
     sd_real rest_time;  /* s */
-    /* sensor latency (internal low-pass group delay), s: the output is
-     * propagated forward by latency - dt/2 (the prediction applies the rate
-     * sampled at the end of a step to all of it: dt/2 ahead already);
-     * 0 outputs the filter state itself */
+    /* output timing: the state is propagated with the current rate over
+     * latency + (sample_delay - 1/2) dt. latency: the sensor's own delay
+     * (internal low-pass group delay), s; sample_delay: the delay of a sample
+     * within its step, in steps (1/2: the mean over the step, what a chip
+     * low-pass at about half the sample rate or an averaging board gives;
+     * 0: an instantaneous sample at the step's end). Both 0: the state. */
     sd_real latency;
+    sd_real sample_delay;
     /* s: a longer step has no usable rate; the attitude restarts from the
      * next accelerometer + magnetometer pair (bias and field kept) */
     sd_real max_gap;
+    /* rad/s: std of the unknown rate while gyro samples are missing (the
+     * attitude is held, its variance grows as (gyr_hold t)^2) */
+    sd_real gyr_hold;
+    /* s: the reference field's norm and dip are first learned over this
+     * time, weighting each sample by the tilt certainty; no gating meanwhile */
+    sd_real mag_learn_time;
     /* initial attitude standard deviations, rad */
     sd_real tilt_init;
     sd_real heading_init;
@@ -88,7 +97,11 @@ typedef struct {
     /* magnetic reference, as (horizontal, vertical) components */
     sd_real mh_ref, mv_ref, mh_lp, mv_lp;
     sd_real mh_cand, mv_cand, cand_t;
+    sd_real mref_t, mref_w; /* learning time and summed weight of the reference */
     int have_mref, mag_ok; /* mag_ok: the last field sample agreed with the reference */
+    sd_real acc_t;     /* s since the low-pass (re)started, up to acc_lp_tau: plain mean until then */
+    sd_real gyr_out_t; /* s of the current gyro outage */
+    int head_free;     /* no field seen since the start: heading from the gyro only */
     int restart;     /* restarting after a gap: keep bias and field reference */
     int initialized;
 } sd_mekf;
@@ -96,11 +109,14 @@ typedef struct {
 void sd_mekf_default_params(sd_mekf_params *p);
 /* mag_ref: reference field in the navigation frame (only its horizontal
  * direction is used: it defines north; norm and dip are learned). up: +1 for
- * ENU, -1 for NED. Returns SD_OK or SD_ERR_ARG. */
+ * ENU, -1 for NED. Returns SD_OK, or SD_ERR_ARG for a bad reference, up, or
+ * any parameter out of its range (docs/filters.md, settings table). */
 int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], int up);
 /* One sample: predict with gyr over dt, then the updates whose inputs are
  * usable. Returns SD_FLAG_* bits. Uninitialised until the first usable
- * acc+mag pair (gravity-first TRIAD). */
+ * accelerometer sample (gravity-first TRIAD with the field; without one,
+ * tilt only and SD_FLAG_NO_MAG: heading from the gyro until a field
+ * sample arrives). mag may be NaN (or zero) in any sample: a 6D step. */
 int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
                  sd_real dt);
 

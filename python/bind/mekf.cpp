@@ -17,7 +17,8 @@ using M = In2<sd_real>;
 #define SD_MEKF_FIELDS(X)                                                                         \
     X(gyr_noise) X(gyr_scale) X(bias_rw) X(bias_init) X(gravity) X(acc_noise) X(acc_dist)         \
     X(acc_tau) X(acc_lp_tau) X(acc_lp_zeta) X(mag_dist) X(mag_tau) X(mag_gate) X(mag_ref_tau) X(mag_new_time) X(mag_new_gyr)   \
-    X(rest_tau) X(rest_gyr) X(rest_acc) X(rest_time) X(latency) X(max_gap) X(tilt_init) X(heading_init)
+    X(rest_tau) X(rest_gyr) X(rest_acc) X(rest_time) X(latency) X(sample_delay) X(max_gap)          \
+    X(gyr_hold) X(mag_learn_time) X(tilt_init) X(heading_init)
 
 static nb::dict params_to_dict(const sd_mekf_params &p)
 {
@@ -64,11 +65,16 @@ void bind_mekf(nb::module_ &m)
         check_rows(acc, n, 3, "acc");
         check_rows(mag, n, 3, "mag");
         check_len(mag_ref, 3, "mag_ref");
-        sd_mekf_params par = params_from_dict(params);
+        sd_mekf_params par = params_from_dict(params), def;
         sd_mekf f;
-        if (sd_mekf_init(&f, &par, mag_ref.data(), up) != SD_OK)
+        sd_mekf_default_params(&def);
+        if (sd_mekf_init(&f, &def, mag_ref.data(), up) != SD_OK)
             throw std::invalid_argument(
                 "mekf: the reference field needs a horizontal part (and up must be +1 or -1)");
+        if (sd_mekf_init(&f, &par, mag_ref.data(), up) != SD_OK)
+            throw std::invalid_argument(
+                "mekf: a parameter is out of its range (finite; noises, times and thresholds > 0; "
+                "sample_delay in [0, 1]; |latency| <= max_gap)");
         FilterOut out(n, true);
         {
             nb::gil_scoped_release nogil;

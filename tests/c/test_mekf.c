@@ -234,7 +234,8 @@ int main(void)
         o = run(&sc);
         CHECK(o.finite);
         CHECK(o.nan_acc_flags & SD_FLAG_NO_MEAS);
-        CHECK(o.nan_mag_flags & SD_FLAG_NO_MEAS);
+        CHECK(o.nan_mag_flags & SD_FLAG_NO_MAG);
+        CHECK(!(o.nan_mag_flags & SD_FLAG_NO_MEAS)); /* the tilt update still ran */
         CHECK(o.nan_gyr_flags & SD_FLAG_BAD_GYRO);
         CHECK(o.bad_dt_flags & SD_FLAG_BAD_DT);
         CHECK(o.rms_last < 0.5 * DEG);

@@ -30,6 +30,7 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->mag_dist = SD_C(0.05);    /* indoor field inhomogeneity, 5 % */
     p->mag_tau = SD_C(10.0);     /* s */
     p->mag_gate = SD_C(0.1);
+    p->mag_gate_dip = SD_C(0.17); /* 10 deg */
     p->mag_ref_tau = SD_C(20.0);
     p->mag_new_time = SD_C(20.0);
     p->mag_new_gyr = SD_C(0.35); /* 20 deg/s */
@@ -42,6 +43,8 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->sample_delay = SD_C(0.5); /* samples anti-aliased over their step (chip DLPF, averaging) */
     p->gyr_hold = SD_C(1.0);     /* rad/s: rate unknown while the gyro is missing */
     p->mag_learn_time = SD_C(10.0);
+    p->mag_bias = SD_C(1.0);
+    p->head_rw = SD_C(0.0);
     p->tilt_init = SD_C(0.1);
     p->heading_init = SD_C(0.2);
 }
@@ -52,7 +55,7 @@ static int params_ok(const sd_mekf_params *p)
 {
     const sd_real pos[] = {p->gyr_noise, p->bias_init, p->gravity, p->acc_noise, p->acc_dist,
                            p->acc_tau, p->acc_lp_tau, p->acc_lp_zeta, p->mag_dist, p->mag_tau,
-                           p->mag_gate, p->mag_ref_tau, p->mag_new_time, p->rest_tau,
+                           p->mag_gate, p->mag_gate_dip, p->mag_ref_tau, p->mag_new_time, p->rest_tau,
                            p->rest_gyr, p->rest_acc, p->rest_time, p->max_gap, p->gyr_hold,
                            p->mag_learn_time, p->tilt_init, p->heading_init};
     const sd_real nonneg[] = {p->gyr_scale, p->bias_rw, p->mag_new_gyr};
@@ -196,7 +199,7 @@ static void update_scalar(sd_real P[36], sd_real dx[6], int j, sd_real nu, sd_re
  * For this masked gain K = M p / s (M = diag(0, 0, 1, 1, 1, 1)) the Joseph
  * form P' = (I-KH)P(I-KH)^T + K r K^T expands to P'_ab = P_ab - p_a p_b / s
  * unless both a and b are tilt states (then unchanged). */
-static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
+static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r, int hi)
 {
     sd_real p[6], s, k;
     int a, b;
@@ -206,7 +209,7 @@ static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
     if (!(s > SD_C(0.0)))
         return;
     k = SD_C(1.0) / s;
-    for (a = 2; a < 6; a++) {
+    for (a = 2; a < hi; a++) {
         sd_real ka = p[a] * k;
         dx[a] += ka * nu;
         for (b = 0; b < 6; b++) {
@@ -271,7 +274,7 @@ static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
                 s += A[i * 3 + k] * R[j * 3 + k];
             s = P[IX(i, j)] - dt * (C[i * 3 + j] + C[j * 3 + i]) + dt * dt * s;
             if (i == j)
-                s += qt;
+                s += i == 2 ? qt + f->par.head_rw * f->par.head_rw * dt : qt;
             P[IX(i, j)] = s;
             P[IX(j, i)] = s;
         }
@@ -331,12 +334,16 @@ static void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], 
     }
 }
 
-/* squared distance of (h, v) from (h0, v0); *inside: within gate2 |(h0, v0)|^2 */
-static sd_real field_dist(sd_real h, sd_real v, sd_real h0, sd_real v0, sd_real gate2, int *inside)
+/* Squared distance of the field (h, v) from (h0, v0); *inside: its norm
+ * within gate |(h0, v0)| of the reference's and its dip within dip_tol
+ * (as a sine: |h0 v - v0 h| = |B| |B0| |sin(dip - dip0)|, no atan2). The
+ * norm does not depend on the tilt estimate, the dip does. */
+static sd_real field_dist(sd_real h, sd_real v, sd_real h0, sd_real v0, sd_real gate,
+                          sd_real dip_tol, int *inside)
 {
-    sd_real dh = h - h0, dv = v - v0, d2 = dh * dh + dv * dv;
-    *inside = d2 < gate2 * (h0 * h0 + v0 * v0);
-    return d2;
+    sd_real dh = h - h0, dv = v - v0, n = SD_SQRT(h * h + v * v), n0 = SD_SQRT(h0 * h0 + v0 * v0);
+    *inside = SD_FABS(n - n0) < gate * n0 && SD_FABS(h0 * v - v0 * h) < dip_tol * n * n0;
+    return dh * dh + dv * dv;
 }
 
 /* Magnetic reference bookkeeping on the field's heading-invariant parts
@@ -346,13 +353,13 @@ static sd_real field_dist(sd_real h, sd_real v, sd_real h0, sd_real v0, sd_real 
  * The reference is first learned over mag_learn_time as a mean of all
  * samples weighted by how well the tilt (which h and v depend on) is known,
  * 1 / (P_xx + P_yy + mag_dist^2); no sample is gated while learning. Then it
- * follows consistent samples over mag_ref_tau, and the gate widens by three
- * tilt standard deviations (a tilt error d moves (h, v) by |B| d). */
+ * follows consistent samples over mag_ref_tau; the dip gate widens by three
+ * tilt standard deviations (a tilt error moves the dip by as much). */
 static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
 {
     const sd_mekf_params *p = &f->par;
     sd_real a = dt / (SD_C(0.05) + dt), ar = dt / (p->mag_ref_tau + dt);
-    sd_real gl, tv = f->P[IX(0, 0)] + f->P[IX(1, 1)], gate2 = p->mag_gate * p->mag_gate;
+    sd_real gl, tv = f->P[IX(0, 0)] + f->P[IX(1, 1)];
     int ok, cand;
     if (dt > SD_C(0.0)) {
         f->mh_lp += a * (h - f->mh_lp);
@@ -378,21 +385,22 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
             f->mh_ref += w * (f->mh_lp - f->mh_ref);
             f->mv_ref += w * (f->mv_lp - f->mv_ref);
         }
-        *d2 = field_dist(f->mh_lp, f->mv_lp, f->mh_ref, f->mv_ref, gate2, &ok);
+        *d2 = field_dist(f->mh_lp, f->mv_lp, f->mh_ref, f->mv_ref, p->mag_gate, p->mag_gate_dip, &ok);
         f->mh_cand = f->mh_lp;
         f->mv_cand = f->mv_lp;
         f->cand_t = SD_C(0.0);
         f->mag_ok = 1;
         return 1;
     }
-    *d2 = field_dist(f->mh_lp, f->mv_lp, f->mh_ref, f->mv_ref, gate2 + SD_C(9.0) * tv, &ok);
+    *d2 = field_dist(f->mh_lp, f->mv_lp, f->mh_ref, f->mv_ref, p->mag_gate,
+                     p->mag_gate_dip + SD_C(3.0) * SD_SQRT(tv), &ok);
     if (ok) {
         f->mh_ref += ar * (f->mh_lp - f->mh_ref);
         f->mv_ref += ar * (f->mv_lp - f->mv_ref);
     }
     /* a new field is adopted once it stayed consistent for mag_new_time of
      * rotation (a body-fixed disturbance would not stay consistent) */
-    field_dist(f->mh_lp, f->mv_lp, f->mh_cand, f->mv_cand, gate2, &cand);
+    field_dist(f->mh_lp, f->mv_lp, f->mh_cand, f->mv_cand, p->mag_gate, p->mag_gate_dip, &cand);
     if (cand) {
         gl = f->gyr_lp[0] * f->gyr_lp[0] + f->gyr_lp[1] * f->gyr_lp[1] +
              f->gyr_lp[2] * f->gyr_lp[2];
@@ -661,12 +669,20 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             rot(R, mag, mn);
             f->have_mref = 0;
             mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+        } else if (f->acc_t < p->acc_lp_tau) {
+            /* while the tilt is still being averaged from the start (no
+             * rest yet), the heading measured through it is uncertain by
+             * tan(dip) times the tilt error: the heading follows the field
+             * with a gain dt / t, the mean over the start (the first sample
+             * sets it), and is given heading_init when the start ends */
+            mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2);
+            set_heading(f, wrap_pi(f->head_ref - SD_ATAN2(mn[1], mn[0])) * dt / f->acc_t);
         } else if (mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2)) {
             /* heading of the field: atan2(mn_y, mn_x) = head_ref - dtheta_z */
             sd_real nu = wrap_pi(f->head_ref - SD_ATAN2(mn[1], mn[0])) - dx[2];
             n2 = f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref;
             r = SD_C(2.0) * p->mag_tau * (p->mag_dist * p->mag_dist * n2 + d2) / (h2 * dt);
-            update_heading(f->P, dx, nu, r);
+            update_heading(f->P, dx, nu, r, p->mag_bias > SD_C(0.5) ? 6 : 3);
         } else {
             flags |= SD_FLAG_REJECTED | SD_FLAG_MAG_DIST;
         }

@@ -50,7 +50,8 @@ typedef struct {
      * (fraction of the field) with correlation time mag_tau */
     sd_real mag_dist;   /* fraction of |B| */
     sd_real mag_tau;    /* s */
-    sd_real mag_gate;   /* reject when the field deviates by more than this fraction */
+    sd_real mag_gate;   /* reject when the field's norm deviates by more than this fraction */
+    sd_real mag_gate_dip; /* rad, or its dip by more than this (plus 3 tilt std) */
     sd_real mag_ref_tau;  /* s, learning time of the reference field (undisturbed) */
     sd_real mag_new_time; /* s of a consistent new field, while rotating, to adopt it */
     sd_real mag_new_gyr;  /* rad/s, rotation needed to count towards mag_new_time */
@@ -76,6 +77,8 @@ typedef struct {
     /* s: the reference field's norm and dip are first learned over this
      * time, weighting each sample by the tilt certainty; no gating meanwhile */
     sd_real mag_learn_time;
+    sd_real mag_bias;
+    sd_real head_rw;
     /* initial attitude standard deviations, rad */
     sd_real tilt_init;
     sd_real heading_init;

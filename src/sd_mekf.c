@@ -58,7 +58,7 @@ static int params_ok(const sd_mekf_params *p)
                            p->mag_gate, p->mag_gate_dip, p->mag_ref_tau, p->mag_new_time, p->rest_tau,
                            p->rest_gyr, p->rest_acc, p->rest_time, p->max_gap, p->gyr_hold,
                            p->mag_learn_time, p->tilt_init, p->heading_init};
-    const sd_real nonneg[] = {p->gyr_scale, p->bias_rw, p->mag_new_gyr};
+    const sd_real nonneg[] = {p->gyr_scale, p->bias_rw, p->mag_new_gyr, p->head_rw, p->mag_bias};
     size_t i;
     for (i = 0; i < sizeof pos / sizeof pos[0]; i++)
         if (!SD_FINITE(pos[i]) || !(pos[i] > SD_C(0.0)))
@@ -191,6 +191,35 @@ static void update_scalar(sd_real P[36], sd_real dx[6], int j, sd_real nu, sd_re
             P[IX(a, b)] = v;
             P[IX(b, a)] = v;
         }
+}
+
+/* Tilt update from the low-passed specific force: it measures the tilt error
+ * as it was over the low-pass window, i.e. dtheta_j + m . db, where m (row j
+ * of f->lag) is how far a unit bias error has moved the tilt since then.
+ * H = e_j + [0 0 0 m]; optimal gain; P -= ph ph^T / s. Without the bias
+ * term the bias would hardly be observable in motion: the window lags the
+ * state by ~2 s. */
+static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real m[3], sd_real z,
+                        sd_real r)
+{
+    sd_real ph[6], s, k, nu;
+    int a, b;
+    for (a = 0; a < 6; a++)
+        ph[a] = P[IX(a, j)] + P[IX(a, 3)] * m[0] + P[IX(a, 4)] * m[1] + P[IX(a, 5)] * m[2];
+    s = ph[j] + m[0] * ph[3] + m[1] * ph[4] + m[2] * ph[5] + r;
+    if (!(s > SD_C(0.0)))
+        return;
+    nu = z - dx[j] - m[0] * dx[3] - m[1] * dx[4] - m[2] * dx[5];
+    k = SD_C(1.0) / s;
+    for (a = 0; a < 6; a++) {
+        sd_real ka = ph[a] * k;
+        dx[a] += ka * nu;
+        for (b = a; b < 6; b++) {
+            sd_real v = P[IX(a, b)] - ka * ph[b];
+            P[IX(a, b)] = v;
+            P[IX(b, a)] = v;
+        }
+    }
 }
 
 /* Heading update, H = e_3, with no gain on the tilt states: the
@@ -468,6 +497,8 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
     f->acc_n[2] = f->up * SD_SQRT(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
     for (i = 0; i < 3; i++)
         f->acc_n1[i] = SD_C(0.0);
+    for (i = 0; i < 6; i++)
+        f->lag[i] = f->lag1[i] = SD_C(0.0);
     f->acc_t = SD_C(0.0);
     f->gyr_out_t = SD_C(0.0);
     f->rest_t = SD_C(0.0);
@@ -537,6 +568,14 @@ static void set_heading(sd_mekf *f, sd_real nu)
     x = f->acc_n1[0], y = f->acc_n1[1];
     f->acc_n1[0] = c2 * x - s2 * y;
     f->acc_n1[1] = s2 * x + c2 * y;
+    for (j = 0; j < 3; j++) {
+        x = f->lag[j], y = f->lag[3 + j];
+        f->lag[j] = c2 * x - s2 * y;
+        f->lag[3 + j] = s2 * x + c2 * y;
+        x = f->lag1[j], y = f->lag1[3 + j];
+        f->lag1[j] = c2 * x - s2 * y;
+        f->lag1[3 + j] = s2 * x + c2 * y;
+    }
     /* heading now known to heading_init, uncorrelated with the rest */
     for (j = 0; j < 6; j++)
         f->P[IX(2, j)] = f->P[IX(j, 2)] = SD_C(0.0);
@@ -613,6 +652,8 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
                 f->acc_n[i] = an[i];
                 f->acc_n1[i] = SD_C(0.0);
             }
+            for (i = 0; i < 6; i++)
+                f->lag[i] = f->lag1[i] = SD_C(0.0);
             f->acc_t = p->acc_lp_tau;
         } else if (f->acc_t < p->acc_lp_tau) {
             /* For the first acc_lp_tau after a (re)start: the plain mean of
@@ -625,6 +666,11 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
                 f->acc_n[i] += k * (an[i] - f->acc_n[i]);
                 f->acc_n1[i] = SD_C(0.0);
             }
+            /* lag of a plain mean: E = S - mean(S), S = integral of R */
+            for (i = 0; i < 6; i++) {
+                f->lag[i] = (SD_C(1.0) - k) * (f->lag[i] + R[i] * dt);
+                f->lag1[i] = SD_C(0.0);
+            }
             a2 = p->acc_lp_tau / f->acc_t;
             sig2 *= a2 * a2;
             if (sig2 > p->gravity * p->gravity)
@@ -635,6 +681,12 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
                  * semi-implicit Euler (stable while w0 dt < 1) */
                 f->acc_n1[i] += dt * (w0 * w0 * (an[i] - f->acc_n[i]) - c2 * f->acc_n1[i]);
                 f->acc_n[i] += dt * f->acc_n1[i];
+            }
+            /* its lag per unit bias error, rows x, y: E = S - LP(S) with
+             * S' = R, the same low-pass: E' = R - Y, Y' = w0^2 E - c2 Y */
+            for (i = 0; i < 6; i++) {
+                f->lag1[i] += dt * (w0 * w0 * f->lag[i] - c2 * f->lag1[i]);
+                f->lag[i] += dt * (R[i] - f->lag1[i]);
             }
         }
         n = SD_SQRT(f->acc_n[0] * f->acc_n[0] + f->acc_n[1] * f->acc_n[1] +
@@ -650,8 +702,8 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         }
         if (n > SD_EPS) {
             n = SD_C(1.0) / n;
-            update_scalar(f->P, dx, 0, f->up * f->acc_n[1] * n - dx[0], r);
-            update_scalar(f->P, dx, 1, -f->up * f->acc_n[0] * n - dx[1], r);
+            update_tilt(f->P, dx, 0, f->lag, f->up * f->acc_n[1] * n, r);
+            update_tilt(f->P, dx, 1, f->lag + 3, -f->up * f->acc_n[0] * n, r);
         }
     }
 
@@ -710,9 +762,12 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         sd_quat_normalize(f->q);
         for (i = 0; i < 3; i++)
             f->b[i] += dx[3 + i];
-        /* the filtered specific force follows the corrected frame */
-        cross_add(dx, f->acc_n);
+        /* the filtered specific force follows the corrected frame, and the
+         * tilt the corrected bias had added to it over the window (lag db) */
         cross_add(dx, f->acc_n1);
+        for (i = 0; i < 2; i++)
+            dx[i] += f->lag[3 * i] * dx[3] + f->lag[3 * i + 1] * dx[4] + f->lag[3 * i + 2] * dx[5];
+        cross_add(dx, f->acc_n);
     }
     output(f, gyr, gyr_ok, dt);
     return flags;

@@ -95,6 +95,9 @@ typedef struct {
     /* rest detection */
     sd_real gyr_lp[3], acc_lp[3];
     sd_real acc_n1[3], acc_n[3]; /* specific force low-passed twice, navigation frame */
+    /* rows x, y of E = S - LP(S), S the integral of R, and of LP(S)': the
+     * tilt a unit bias error has added since the low-pass window (s) */
+    sd_real lag[6], lag1[6];
     sd_real rest_t;
     int rest, rest_axis;
     /* magnetic reference, as (horizontal, vertical) components */

@@ -19,7 +19,7 @@ void sd_mekf_default_params(sd_mekf_params *p)
      * reasons for each value in docs/filters.md. */
     p->gyr_noise = SD_C(1e-4);   /* 0.006 deg/s/sqrt(Hz) */
     p->gyr_scale = SD_C(0.01);   /* 1 % scale factor / 0.6 deg misalignment */
-    p->bias_rw = SD_C(1e-5);     /* rad/s/sqrt(s) */
+    p->bias_rw = SD_C(1e-4);     /* rad/s/sqrt(s), chosen leave-one-group-out (bench/tune_mekf.py) */
     p->bias_init = SD_C(0.01);   /* 0.6 deg/s */
     p->gravity = SD_C(9.81);
     p->acc_noise = SD_C(0.004);  /* m/s^2/sqrt(Hz) */
@@ -43,8 +43,7 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->sample_delay = SD_C(0.5); /* samples anti-aliased over their step (chip DLPF, averaging) */
     p->gyr_hold = SD_C(1.0);     /* rad/s: rate unknown while the gyro is missing */
     p->mag_learn_time = SD_C(10.0);
-    p->mag_bias = SD_C(1.0);
-    p->head_rw = SD_C(0.0);
+    p->head_rw = SD_C(0.01);     /* rad/sqrt(s), chosen leave-one-group-out */
     p->tilt_init = SD_C(0.1);
     p->heading_init = SD_C(0.2);
 }
@@ -58,7 +57,7 @@ static int params_ok(const sd_mekf_params *p)
                            p->mag_gate, p->mag_gate_dip, p->mag_ref_tau, p->mag_new_time, p->rest_tau,
                            p->rest_gyr, p->rest_acc, p->rest_time, p->max_gap, p->gyr_hold,
                            p->mag_learn_time, p->tilt_init, p->heading_init};
-    const sd_real nonneg[] = {p->gyr_scale, p->bias_rw, p->mag_new_gyr, p->head_rw, p->mag_bias};
+    const sd_real nonneg[] = {p->gyr_scale, p->bias_rw, p->mag_new_gyr, p->head_rw};
     size_t i;
     for (i = 0; i < sizeof pos / sizeof pos[0]; i++)
         if (!SD_FINITE(pos[i]) || !(pos[i] > SD_C(0.0)))
@@ -228,7 +227,7 @@ static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real m[3],
  * For this masked gain K = M p / s (M = diag(0, 0, 1, 1, 1, 1)) the Joseph
  * form P' = (I-KH)P(I-KH)^T + K r K^T expands to P'_ab = P_ab - p_a p_b / s
  * unless both a and b are tilt states (then unchanged). */
-static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r, int hi)
+static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
 {
     sd_real p[6], s, k;
     int a, b;
@@ -238,7 +237,7 @@ static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r, 
     if (!(s > SD_C(0.0)))
         return;
     k = SD_C(1.0) / s;
-    for (a = 2; a < hi; a++) {
+    for (a = 2; a < 6; a++) {
         sd_real ka = p[a] * k;
         dx[a] += ka * nu;
         for (b = 0; b < 6; b++) {
@@ -734,7 +733,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             sd_real nu = wrap_pi(f->head_ref - SD_ATAN2(mn[1], mn[0])) - dx[2];
             n2 = f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref;
             r = SD_C(2.0) * p->mag_tau * (p->mag_dist * p->mag_dist * n2 + d2) / (h2 * dt);
-            update_heading(f->P, dx, nu, r, p->mag_bias > SD_C(0.5) ? 6 : 3);
+            update_heading(f->P, dx, nu, r);
         } else {
             flags |= SD_FLAG_REJECTED | SD_FLAG_MAG_DIST;
         }

@@ -5,17 +5,19 @@
  * true q = exp(dtheta/2) (x) q. In the navigation frame dtheta_x, dtheta_y
  * are tilt and dtheta_z is heading, so the two measurements are decoupled:
  *   - accelerometer: the specific force low-passed in the navigation frame
- *     (motion acceleration averages out, gravity stays), two scalar tilt
- *     updates (H = e1, e2);
- *   - magnetometer: one scalar heading update (H = e3) whose gain is on the
- *     heading state only, so a disturbed field can change neither tilt nor
- *     bias (Joseph form keeps P consistent for that gain);
+ *     (motion acceleration averages out, gravity stays; a plain mean over the
+ *     first acc_lp_tau), two scalar tilt updates whose H includes the
+ *     low-pass lag per unit bias error, so the bias is observable in motion;
+ *   - magnetometer: one scalar heading update (H = e3) with no gain on tilt,
+ *     so a disturbed field cannot tilt the estimate (Joseph form keeps P
+ *     consistent for that gain); heading and bias get their optimal gains;
  *   - at rest: a scalar bias update from the raw gyro (H = e4..e6, one axis
  *     per sample).
  * Measurement variances adapt: | |a_lp| - g | inflates the tilt variance;
- * the magnetic field's deviation from a learned reference (horizontal and
- * vertical components, i.e. norm and dip) inflates the heading variance or
- * rejects the sample. The output is propagated over the sensor latency.
+ * the field's norm and dip, learned from the data (a tilt-weighted mean at
+ * first), gate or inflate the heading update. No magnetometer (NaN or zero):
+ * tilt only, heading from the gyro (SD_FLAG_NO_MAG). No gyro: attitude held,
+ * P grown by gyr_hold. The output is propagated over the sample timing.
  * Every update is scalar: no matrix inverse (cheap on the ATmega328P). */
 #ifndef SD_MEKF_H
 #define SD_MEKF_H
@@ -77,7 +79,8 @@ typedef struct {
     /* s: the reference field's norm and dip are first learned over this
      * time, weighting each sample by the tilt certainty; no gating meanwhile */
     sd_real mag_learn_time;
-    sd_real mag_bias;
+    /* rad/sqrt(s): heading random walk beyond the gyro model (drift about
+     * the vertical the bias model does not explain) */
     sd_real head_rw;
     /* initial attitude standard deviations, rad */
     sd_real tilt_init;

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from .core import arr
 from .filters import register
+
+# keys of the registry's other filters beyond their C parameter sets (one params dict
+# may serve several filters in strapdown.attitude.run): ignored here, not an error
+_OTHER_FILTERS_KEYS = {"q0"}
 
 
 def default_params(precision: str = "float64") -> dict:
@@ -13,26 +18,61 @@ def default_params(precision: str = "float64") -> dict:
     return dict(core(precision).mekf_default_params())
 
 
-def _scalar(v) -> float:
+def _scalar(name, v) -> float:
     """The filter's noise model is isotropic: a per-axis value (e.g. gyr_noise or
     bias_rw from the Allan analysis, strapdown.analysis.noise.filter_params) is
     turned into its root mean square over the axes."""
-    a = np.asarray(v, dtype=float).ravel()
+    try:
+        a = np.asarray(v, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"mekf: parameter {name} must be a number, got {v!r}") from None
     if a.size == 0:
-        raise ValueError("mekf: empty parameter value")
+        raise InputError(f"mekf: parameter {name} is empty")
     return float(a[0]) if a.size == 1 else float(np.sqrt(np.mean(a * a)))
+
+
+def check_params(params: dict, defaults: dict, foreign=()) -> dict:
+    """mekf's overrides from params: None keeps the default, keys of the other
+    filters (foreign) are ignored, any other unknown name is an InputError
+    listing the valid ones."""
+    unknown = sorted(k for k in params if k not in defaults and k not in foreign
+                     and k not in _OTHER_FILTERS_KEYS)
+    if unknown:
+        raise InputError(f"mekf: unknown parameter(s) {', '.join(unknown)}; valid: "
+                         f"{', '.join(sorted(defaults))}")
+    return {k: _scalar(k, v) for k, v in params.items() if k in defaults and v is not None}
+
+
+def _foreign_keys(c) -> set:
+    keys = set()
+    for name in ("ekf_default_params", "ekf_rw_default_params"):
+        if hasattr(c, name):
+            keys |= set(getattr(c, name)())
+    return keys
 
 
 def _mekf(c, inp, params):
     defaults = c.mekf_default_params()
-    # like the other wrappers: keys of other filters are ignored, None keeps the default
-    p = {k: _scalar(v) for k, v in params.items() if k in defaults and v is not None}
+    p = check_params(params, defaults, _foreign_keys(c))
     up = 1 if float(np.asarray(inp.acc_ref)[2]) > 0 else -1
-    q, bias, flags = c.mekf(inp.t, inp.gyr, inp.acc, inp.mag, arr(inp.mag_ref, inp.precision), up, p)
+    n = len(inp.t)
+    mag = inp.mag
+    if mag is None:  # 6D: no magnetometer (the same as an all-NaN one)
+        mag = np.full((n, 3), np.nan)
+    mag = arr(mag, inp.precision)
+    mag_ref = np.asarray(inp.mag_ref, float) if inp.mag_ref is not None else np.full(3, np.nan)
+    if not (np.isfinite(mag_ref[:2]).all() and np.hypot(mag_ref[0], mag_ref[1]) > 0):
+        # no field to define north (6D): any horizontal reference; heading then starts at 0
+        mag_ref = np.array([1.0, 0.0, 0.0])
+    try:
+        q, bias, flags = c.mekf(inp.t, inp.gyr, inp.acc, mag, arr(mag_ref, inp.precision), up, p)
+    except ValueError as e:  # out-of-range value: one line, no traceback
+        raise InputError(f"{e} (given: {p})") from None
     merged = dict(defaults)
     merged.update(p)
     return {"q": q, "flags": flags, "bias": bias, "params": merged}
 
 
 register("mekf", _mekf, "multiplicative EKF: nav-frame attitude error + gyro bias, decoupled "
-         "tilt/heading updates, rest and magnetic-disturbance handling (recommended)")
+         "tilt/heading updates, rest and magnetic-disturbance handling, 6D without a "
+         "magnetometer (recommended)")

@@ -49,28 +49,27 @@ void sd_mekf_default_params(sd_mekf_params *p)
 }
 
 /* every parameter finite and in its range: a NaN or negative noise would
- * poison P silently */
+ * poison P silently. All fields are sd_real: walked as an array (a loop is
+ * far smaller on the AVR than a list of the fields). */
 static int params_ok(const sd_mekf_params *p)
 {
-    const sd_real pos[] = {p->gyr_noise, p->bias_init, p->gravity, p->acc_noise, p->acc_dist,
-                           p->acc_tau, p->acc_lp_tau, p->acc_lp_zeta, p->mag_dist, p->mag_tau,
-                           p->mag_gate, p->mag_gate_dip, p->mag_ref_tau, p->mag_new_time, p->rest_tau,
-                           p->rest_gyr, p->rest_acc, p->rest_time, p->max_gap, p->gyr_hold,
-                           p->mag_learn_time, p->tilt_init, p->heading_init};
-    const sd_real nonneg[] = {p->gyr_scale, p->bias_rw, p->mag_new_gyr, p->head_rw};
-    size_t i;
-    for (i = 0; i < sizeof pos / sizeof pos[0]; i++)
-        if (!SD_FINITE(pos[i]) || !(pos[i] > SD_C(0.0)))
+    const sd_real *v = (const sd_real *)p;
+    size_t i, n = sizeof *p / sizeof(sd_real);
+    for (i = 0; i < n; i++) {
+        const sd_real *x = v + i;
+        if (!SD_FINITE(*x))
             return 0;
-    for (i = 0; i < sizeof nonneg / sizeof nonneg[0]; i++)
-        if (!SD_FINITE(nonneg[i]) || !(nonneg[i] >= SD_C(0.0)))
+        if (x == &p->latency) /* may be negative (a sensor ahead of its timestamps) */
+            continue;
+        if (x == &p->gyr_scale || x == &p->bias_rw || x == &p->mag_new_gyr ||
+            x == &p->head_rw || x == &p->sample_delay) {
+            if (*x < SD_C(0.0))
+                return 0;
+        } else if (!(*x > SD_C(0.0))) {
             return 0;
-    /* latency may be negative (a sensor ahead of its timestamps), not beyond a gap */
-    if (!SD_FINITE(p->latency) || !(SD_FABS(p->latency) <= p->max_gap))
-        return 0;
-    if (!SD_FINITE(p->sample_delay) || p->sample_delay < SD_C(0.0) || p->sample_delay > SD_C(1.0))
-        return 0;
-    return 1;
+        }
+    }
+    return SD_FABS(p->latency) <= p->max_gap && p->sample_delay <= SD_C(1.0);
 }
 
 /* a in [-2 pi, 2 pi] (a difference of two atan2) -> [-pi, pi]; no loop,
@@ -548,12 +547,20 @@ static int start(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
     return 1;
 }
 
+/* (x, y) <- rotation by the angle of (cos, sin) = (c, s) */
+static void rot2(sd_real *x, sd_real *y, sd_real c, sd_real s)
+{
+    sd_real a = *x;
+    *x = c * a - s * *y;
+    *y = s * a + c * *y;
+}
+
 /* First field sample after a start without one: turn the attitude about
  * the vertical by the full heading innovation nu (no small-angle step), and
  * the navigation-frame filter states with it. */
 static void set_heading(sd_mekf *f, sd_real nu)
 {
-    sd_real c = SD_COS(SD_C(0.5) * nu), s = SD_SIN(SD_C(0.5) * nu), dq[4], x, y;
+    sd_real c = SD_COS(SD_C(0.5) * nu), s = SD_SIN(SD_C(0.5) * nu), dq[4];
     sd_real c2 = c * c - s * s, s2 = SD_C(2.0) * c * s; /* cos nu, sin nu */
     int j;
     dq[0] = c;
@@ -561,19 +568,11 @@ static void set_heading(sd_mekf *f, sd_real nu)
     dq[3] = s;
     sd_quat_mul(dq, f->q, f->q);
     sd_quat_normalize(f->q);
-    x = f->acc_n[0], y = f->acc_n[1];
-    f->acc_n[0] = c2 * x - s2 * y;
-    f->acc_n[1] = s2 * x + c2 * y;
-    x = f->acc_n1[0], y = f->acc_n1[1];
-    f->acc_n1[0] = c2 * x - s2 * y;
-    f->acc_n1[1] = s2 * x + c2 * y;
+    rot2(&f->acc_n[0], &f->acc_n[1], c2, s2);
+    rot2(&f->acc_n1[0], &f->acc_n1[1], c2, s2);
     for (j = 0; j < 3; j++) {
-        x = f->lag[j], y = f->lag[3 + j];
-        f->lag[j] = c2 * x - s2 * y;
-        f->lag[3 + j] = s2 * x + c2 * y;
-        x = f->lag1[j], y = f->lag1[3 + j];
-        f->lag1[j] = c2 * x - s2 * y;
-        f->lag1[3 + j] = s2 * x + c2 * y;
+        rot2(&f->lag[j], &f->lag[3 + j], c2, s2);
+        rot2(&f->lag1[j], &f->lag1[3 + j], c2, s2);
     }
     /* heading now known to heading_init, uncorrelated with the rest */
     for (j = 0; j < 6; j++)

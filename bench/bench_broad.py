@@ -6,8 +6,8 @@ Strapdown's filters and the installed baselines, all in the same run.
 
 Methods: mekf (recommended, C defaults), mekf with latency 0, the paper's ekf
 and ekf_rw, VQF (default parameters), VQF with its output propagated like mekf's
-(latency 4 ms - dt/2, through the core's kinematics, for a like-for-like
-comparison), x-io Fusion (imufusion, default settings). Metrics and readers are
+(over mekf's default output time, latency + (sample_delay - 1/2) dt = 4 ms,
+through the core's kinematics, for a like-for-like comparison), x-io Fusion (imufusion, default settings). Metrics and readers are
 strapdown.analysis.evaluate and strapdown.io (one implementation)."""
 from __future__ import annotations
 
@@ -33,15 +33,15 @@ LATENCY = 0.004  # s, mekf's default (docs/filters.md)
 
 
 def vqf_with_latency(rec, latency: float) -> np.ndarray:
-    """VQF 9D (default parameters) propagated over latency - dt/2 with its own
-    bias estimate: the output prediction mekf applies (VQF's prediction is the
-    same zero-order hold), so both are compared alike."""
+    """VQF 9D (default parameters) propagated over `latency` with its own bias
+    estimate: mekf's default output prediction (sample_delay 1/2 cancels the
+    half step), so both are compared alike."""
     import vqf
     out = vqf.VQF(1.0 / rec.rate).updateBatch(ev._clean(rec.gyr), ev._clean(rec.acc),
                                               ev._clean(rec.mag))
     q = np.ascontiguousarray(out["quat9D"], float)
     w = np.ascontiguousarray(ev._clean(rec.gyr) - out["bias"])
-    h = latency - 0.5 / rec.rate
+    h = latency
     return np.asarray(_core.core("float64").kin_step(q, w, np.full(len(q), h)))
 
 
@@ -106,8 +106,8 @@ def main(argv=None) -> int:
              f"`../shared/data/broad`, float64 core, one run, {time.time() - t0:.0f} s). Metrics of "
              "Laidig et al. 2021 (`strapdown.analysis.evaluate`): RMSE over the `movement` samples, "
              "NaN reference ignored; every method with its default parameters, the same for all "
-             "trials. `mekf` propagates its output over the sensor latency (4 ms by default, "
-             "less the half step its prediction is ahead; docs/filters.md); `vqf + latency` "
+             "trials. `mekf` propagates its output over the sample timing (4 ms by default: "
+             "latency + (sample_delay - 1/2) dt; docs/filters.md); `vqf + latency` "
              "applies the same propagation to VQF's output, "
              "`mekf (latency 0)` switches it off, so the filters can be compared like for like.\n\n")
     text = intro + tables(r)

@@ -1,9 +1,12 @@
 """Accuracy of the recommended filter (mekf) on the shared BROAD trials, pinned
 with a margin so that a regression fails CI (figures: docs/benchmarks.md,
 'Accuracy on BROAD'). VQF (default parameters) runs in the same test as the
-reference. Measured at commit time (8 trials, float64): mekf 1.64 / 1.55 / 0.49
-deg total / heading / inclination, VQF 3.14 / 3.06 / 0.64."""
+reference. Measured at commit time (8 trials, float64): mekf 1.72 / 1.62 / 0.54
+deg total / heading / inclination, VQF 3.14 / 3.06 / 0.64. Three of the
+conditions of bench/bench_conditions.py are pinned too (block means at 50 Hz,
+magnetometer missing for the middle third, 6D)."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -49,10 +52,10 @@ def test_mekf_beats_vqf_on_total_and_inclination(results):
 
 
 def test_mekf_accuracy_pinned(results):
-    # measured 1.64 / 1.55 / 0.49; about 12 % headroom
-    assert mean(results, "float64", "total") < 1.85
-    assert mean(results, "float64", "heading") < 1.75
-    assert mean(results, "float64", "inclination") < 0.56
+    # measured 1.72 / 1.62 / 0.54; about 10 % headroom
+    assert mean(results, "float64", "total") < 1.9
+    assert mean(results, "float64", "heading") < 1.8
+    assert mean(results, "float64", "inclination") < 0.6
 
 
 def test_without_latency_tilt_at_least_on_par_with_vqf(results):
@@ -83,7 +86,7 @@ def test_float32_agrees_with_float64(results):
         dot = np.abs(np.sum(a[ok] * b[ok], axis=1) / np.linalg.norm(a[ok], axis=1)
                      / np.linalg.norm(b[ok], axis=1))
         worst = np.degrees(2 * np.arccos(np.clip(dot.min(), 0, 1)))
-        assert worst < 0.2, (n, worst)
+        assert worst < 0.05, (n, worst)  # measured worst 0.0074 deg (06 fast rotation)
         assert abs(r["rmse"]["float32"]["total_rmse_deg"]
                    - r["rmse"]["float64"]["total_rmse_deg"]) < 0.02, n
 
@@ -100,3 +103,51 @@ def test_parameters_from_the_allan_analysis_are_accepted(broad_dir):
                            frame="enu")
     assert np.isfinite(q).all()
     assert np.degrees(2 * np.arccos(min(1.0, abs(float(np.sum(q[-1] * q0[-1])))))) < 0.5
+
+
+@pytest.fixture(scope="module")
+def conditions(broad_dir):
+    """mekf and VQF per trial under three bench conditions (the bench's own code)."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    import bench_conditions as bc
+    out = {}
+    for f in sorted(broad_dir.glob("*.mat")):
+        rec = io.load(f)
+        inp, _ = attitude.prepare(rec.gyr, rec.acc, rec.mag, t=rec.t, frame=rec.frame)
+        for cond in ("block 50 Hz", "mag missing middle 1/3", "6D"):
+            t, g, a, m, q_ref, mv = bc.apply(rec, cond)
+            q = bc.run_mekf(t, g, a, m, np.asarray(inp.mag_ref), 1, {})
+            qv = bc.run_vqf(t, g, a, m, cond == "6D")
+            out.setdefault(cond, []).append(
+                (ev.rmse(q, q_ref, mv), ev.rmse(qv, q_ref, mv), np.isfinite(q).all()))
+    return out
+
+
+def _cmean(rows, which, metric):
+    return float(np.mean([r[which][f"{metric}_rmse_deg"] for r in rows]))
+
+
+def test_block_means_at_50_hz(conditions):
+    # measured 2.05 / 1.85 / 0.80 vs VQF 3.56 / 3.35 / 1.08 (the output timing for averaged
+    # samples; with sample_delay 0 the inclination was 1.83)
+    rows = conditions["block 50 Hz"]
+    assert _cmean(rows, 0, "total") < 0.7 * _cmean(rows, 1, "total")
+    assert _cmean(rows, 0, "inclination") < 0.9 * _cmean(rows, 1, "inclination")
+    assert _cmean(rows, 0, "total") < 2.3
+
+
+def test_magnetometer_missing_for_the_middle_third(conditions):
+    # measured 2.38 vs VQF 2.80 total; never NaN
+    rows = conditions["mag missing middle 1/3"]
+    assert all(r[2] for r in rows)
+    assert _cmean(rows, 0, "total") < _cmean(rows, 1, "total")
+    assert _cmean(rows, 0, "total") < 2.7
+
+
+def test_6d_inclination_beats_vqf_6d(conditions):
+    # measured 0.54 vs VQF 6D 0.64; the 6D start is from gravity alone, never NaN
+    rows = conditions["6D"]
+    assert all(r[2] for r in rows)
+    assert _cmean(rows, 0, "inclination") < 0.95 * _cmean(rows, 1, "inclination")
+    assert _cmean(rows, 0, "inclination") < 0.6

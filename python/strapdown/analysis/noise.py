@@ -32,6 +32,9 @@ import numpy as np
 from scipy.optimize import nnls
 
 from ..errors import InputError
+from ..constants import DEFAULT_MAG_REF_NED_UT, G0
+from ..frames import ned_to_frame
+from ..io.atomic import atomic_path, write_text
 from .allan import AllanResult, edf_simple
 
 TERMS = ("Q", "N", "B", "K", "R")
@@ -253,7 +256,7 @@ def _clean(v):
 
 
 def save_noise(noise: dict, path) -> None:
-    Path(path).write_text(json.dumps(_clean(noise), indent=1) + "\n")
+    write_text(path, json.dumps(_clean(noise), indent=1) + "\n")
 
 
 def load_noise(path) -> dict:
@@ -302,7 +305,7 @@ def kalibr_yaml(noise: dict, path, inflate: float = 1.0, rostopic: str = "/imu0"
            "gyroscope_random_walk": worst("gyr", "K"),
            "rostopic": rostopic,
            "update_rate": float(noise["rate"])}
-    Path(path).write_text(yaml.safe_dump(doc, sort_keys=False))
+    write_text(path, yaml.safe_dump(doc, sort_keys=False))
 
 
 # --- filter parameters -----------------------------------------------------------------
@@ -338,9 +341,9 @@ def filter_params(noise: dict, rate: float, acc_ref=None, mag_ref=None, frame: s
     gyr_noise = vec(g, "N")
     bias_rw = vec(g, "K")
     up = 1.0 if frame == "ned" else -1.0
-    acc_ref = np.array([0.0, 0.0, -9.80665 * up]) if acc_ref is None else np.asarray(acc_ref, float)
+    acc_ref = np.array([0.0, 0.0, -G0 * up]) if acc_ref is None else np.asarray(acc_ref, float)
     if mag_ref is None:
-        mag_ref = np.array([20.0, 0.0, 45.0]) if frame == "ned" else np.array([0.0, 20.0, -45.0])
+        mag_ref = ned_to_frame(DEFAULT_MAG_REF_NED_UT, frame)
     mag_ref = np.asarray(mag_ref, float)
     s_acc = vec(noise.get("acc") or {}, "N") * math.sqrt(rate)
     s_mag = vec(noise.get("mag") or {}, "N") * math.sqrt(rate)
@@ -406,7 +409,8 @@ def plot(res: AllanResult, noise: dict, path, seed: int = 0) -> None:
         lab += ["fitted terms", "simulated from fit"]
         ax.legend(h, lab, fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
 
 
@@ -431,3 +435,13 @@ def table(noise: dict) -> str:
             row = [d["sigma_wn"][a], d["sigma_rw"][a], d["N"][a], d["K"][a], d["B"][a], d["Q"][a], d["R"][a]]
             lines.append(f"  {ax:<5}" + "".join(f"{fmt(v):>12}" for v in row))
     return "\n".join(lines)
+
+
+def filter_params_for(noise: dict, inp, mag, rate: float, frame: str) -> dict:
+    """filter_params for prepared attitude inputs (strapdown.attitude.prepare). The
+    Monte Carlo through TRIAD needs the references in the sensors' units: g for the
+    accelerometer, the measured field strength for the magnetometer."""
+    mag_norm = float(np.nanmedian(np.linalg.norm(mag, axis=1)))
+    mag_ref = inp.mag_ref.astype(float)
+    return filter_params(noise, rate, inp.acc_ref.astype(float) * G0,
+                         mag_ref / np.linalg.norm(mag_ref) * mag_norm, frame)

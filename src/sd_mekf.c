@@ -168,46 +168,29 @@ static int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[
     return 0;
 }
 
-/* Scalar update with H = e_j, optimal gain: dx += K nu, P -= p p^T / s. */
-static void update_scalar(sd_real P[36], sd_real dx[6], int j, sd_real nu, sd_real r)
-{
-    sd_real p[6], pk[6], s, k;
-    int a, b;
-    for (a = 0; a < 6; a++)
-        p[a] = P[IX(a, j)];
-    s = p[j] + r;
-    if (!(s > SD_C(0.0)))
-        return;
-    k = SD_C(1.0) / s;
-    for (a = 0; a < 6; a++) {
-        pk[a] = p[a] * k; /* the gain */
-        dx[a] += pk[a] * nu;
-    }
-    for (a = 0; a < 6; a++)
-        for (b = a; b < 6; b++) {
-            sd_real v = P[IX(a, b)] - pk[a] * p[b];
-            P[IX(a, b)] = v;
-            P[IX(b, a)] = v;
-        }
-}
-
 /* Tilt update from the low-passed specific force: it measures the tilt error
  * as it was over the low-pass window, i.e. dtheta_j + m . db, where m (row j
  * of f->lag) is how far a unit bias error has moved the tilt since then.
- * H = e_j + [0 0 0 m]; optimal gain; P -= ph ph^T / s. Without the bias
+ * H = e_j + [0 0 0 m] (m NULL: H = e_j); optimal gain; P -= ph ph^T / s. Without the bias
  * term the bias would hardly be observable in motion: the window lags the
  * state by ~2 s. */
-static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real m[3], sd_real z,
+static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real *m, sd_real z,
                         sd_real r)
 {
-    sd_real ph[6], s, k, nu;
+    sd_real ph[6], s, k, nu = z - dx[j];
     int a, b;
-    for (a = 0; a < 6; a++)
-        ph[a] = P[IX(a, j)] + P[IX(a, 3)] * m[0] + P[IX(a, 4)] * m[1] + P[IX(a, 5)] * m[2];
-    s = ph[j] + m[0] * ph[3] + m[1] * ph[4] + m[2] * ph[5] + r;
+    for (a = 0; a < 6; a++) {
+        ph[a] = P[IX(a, j)];
+        if (m) /* NULL: H = e_j (the rest bias update) */
+            ph[a] += P[IX(a, 3)] * m[0] + P[IX(a, 4)] * m[1] + P[IX(a, 5)] * m[2];
+    }
+    s = ph[j] + r;
+    if (m) {
+        s += m[0] * ph[3] + m[1] * ph[4] + m[2] * ph[5];
+        nu -= m[0] * dx[3] + m[1] * dx[4] + m[2] * dx[5];
+    }
     if (!(s > SD_C(0.0)))
         return;
-    nu = z - dx[j] - m[0] * dx[3] - m[1] * dx[4] - m[2] * dx[5];
     k = SD_C(1.0) / s;
     for (a = 0; a < 6; a++) {
         sd_real ka = ph[a] * k;
@@ -745,7 +728,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
          * cycle budget. */
         sd_real r = p->gyr_noise * p->gyr_noise / dt;
         i = f->rest_axis;
-        update_scalar(f->P, dx, 3 + i, gyr[i] - f->b[i] - dx[3 + i], r);
+        update_tilt(f->P, dx, 3 + i, NULL, gyr[i] - f->b[i], r);
         f->rest_axis = i == 2 ? 0 : i + 1;
     }
 

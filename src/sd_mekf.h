@@ -5,17 +5,19 @@
  * true q = exp(dtheta/2) (x) q. In the navigation frame dtheta_x, dtheta_y
  * are tilt and dtheta_z is heading, so the two measurements are decoupled:
  *   - accelerometer: the specific force low-passed in the navigation frame
- *     (motion acceleration averages out, gravity stays), two scalar tilt
- *     updates (H = e1, e2);
- *   - magnetometer: one scalar heading update (H = e3) whose gain is on the
- *     heading state only, so a disturbed field can change neither tilt nor
- *     bias (Joseph form keeps P consistent for that gain);
+ *     (motion acceleration averages out, gravity stays; a plain mean over the
+ *     first acc_lp_tau), two scalar tilt updates whose H includes the
+ *     low-pass lag per unit bias error, so the bias is observable in motion;
+ *   - magnetometer: one scalar heading update (H = e3) with no gain on tilt,
+ *     so a disturbed field cannot tilt the estimate (Joseph form keeps P
+ *     consistent for that gain); heading and bias get their optimal gains;
  *   - at rest: a scalar bias update from the raw gyro (H = e4..e6, one axis
  *     per sample).
  * Measurement variances adapt: | |a_lp| - g | inflates the tilt variance;
- * the magnetic field's deviation from a learned reference (horizontal and
- * vertical components, i.e. norm and dip) inflates the heading variance or
- * rejects the sample. The output is propagated over the sensor latency.
+ * the field's norm and dip, learned from the data (a tilt-weighted mean at
+ * first), gate or inflate the heading update. No magnetometer (NaN or zero):
+ * tilt only, heading from the gyro (SD_FLAG_NO_MAG). No gyro: attitude held,
+ * P grown by gyr_hold. The output is propagated over the sample timing.
  * Every update is scalar: no matrix inverse (cheap on the ATmega328P). */
 #ifndef SD_MEKF_H
 #define SD_MEKF_H
@@ -50,7 +52,8 @@ typedef struct {
      * (fraction of the field) with correlation time mag_tau */
     sd_real mag_dist;   /* fraction of |B| */
     sd_real mag_tau;    /* s */
-    sd_real mag_gate;   /* reject when the field deviates by more than this fraction */
+    sd_real mag_gate;   /* reject when the field's norm deviates by more than this fraction */
+    sd_real mag_gate_dip; /* rad, or its dip by more than this (plus 3 tilt std) */
     sd_real mag_ref_tau;  /* s, learning time of the reference field (undisturbed) */
     sd_real mag_new_time; /* s of a consistent new field, while rotating, to adopt it */
     sd_real mag_new_gyr;  /* rad/s, rotation needed to count towards mag_new_time */
@@ -59,14 +62,26 @@ typedef struct {
     sd_real rest_gyr;   /* rad/s */
     sd_real rest_acc;   /* m/s^2 */
     sd_real rest_time;  /* s */
-    /* sensor latency (internal low-pass group delay), s: the output is
-     * propagated forward by latency - dt/2 (the prediction applies the rate
-     * sampled at the end of a step to all of it: dt/2 ahead already);
-     * 0 outputs the filter state itself */
+    /* output timing: the state is propagated with the current rate over
+     * latency + (sample_delay - 1/2) dt. latency: the sensor's own delay
+     * (internal low-pass group delay), s; sample_delay: the delay of a sample
+     * within its step, in steps (1/2: the mean over the step, what a chip
+     * low-pass at about half the sample rate or an averaging board gives;
+     * 0: an instantaneous sample at the step's end). Both 0: the state. */
     sd_real latency;
+    sd_real sample_delay;
     /* s: a longer step has no usable rate; the attitude restarts from the
      * next accelerometer + magnetometer pair (bias and field kept) */
     sd_real max_gap;
+    /* rad/s: std of the unknown rate while gyro samples are missing (the
+     * attitude is held, its variance grows as (gyr_hold t)^2) */
+    sd_real gyr_hold;
+    /* s: the reference field's norm and dip are first learned over this
+     * time, weighting each sample by the tilt certainty; no gating meanwhile */
+    sd_real mag_learn_time;
+    /* rad/sqrt(s): heading random walk beyond the gyro model (drift about
+     * the vertical the bias model does not explain) */
+    sd_real head_rw;
     /* initial attitude standard deviations, rad */
     sd_real tilt_init;
     sd_real heading_init;
@@ -83,12 +98,19 @@ typedef struct {
     /* rest detection */
     sd_real gyr_lp[3], acc_lp[3];
     sd_real acc_n1[3], acc_n[3]; /* specific force low-passed twice, navigation frame */
+    /* rows x, y of E = S - LP(S), S the integral of R, and of LP(S)': the
+     * tilt a unit bias error has added since the low-pass window (s) */
+    sd_real lag[6], lag1[6];
     sd_real rest_t;
     int rest, rest_axis;
     /* magnetic reference, as (horizontal, vertical) components */
     sd_real mh_ref, mv_ref, mh_lp, mv_lp;
     sd_real mh_cand, mv_cand, cand_t;
+    sd_real mref_t, mref_w; /* learning time and summed weight of the reference */
     int have_mref, mag_ok; /* mag_ok: the last field sample agreed with the reference */
+    sd_real acc_t;     /* s since the low-pass (re)started, up to acc_lp_tau: plain mean until then */
+    sd_real gyr_out_t; /* s of the current gyro outage */
+    int head_free;     /* no field seen since the start: heading from the gyro only */
     int restart;     /* restarting after a gap: keep bias and field reference */
     int initialized;
 } sd_mekf;
@@ -96,11 +118,14 @@ typedef struct {
 void sd_mekf_default_params(sd_mekf_params *p);
 /* mag_ref: reference field in the navigation frame (only its horizontal
  * direction is used: it defines north; norm and dip are learned). up: +1 for
- * ENU, -1 for NED. Returns SD_OK or SD_ERR_ARG. */
+ * ENU, -1 for NED. Returns SD_OK, or SD_ERR_ARG for a bad reference, up, or
+ * any parameter out of its range (docs/filters.md, settings table). */
 int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], int up);
 /* One sample: predict with gyr over dt, then the updates whose inputs are
  * usable. Returns SD_FLAG_* bits. Uninitialised until the first usable
- * acc+mag pair (gravity-first TRIAD). */
+ * accelerometer sample (gravity-first TRIAD with the field; without one,
+ * tilt only and SD_FLAG_NO_MAG: heading from the gyro until a field
+ * sample arrives). mag may be NaN (or zero) in any sample: a 6D step. */
 int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
                  sd_real dt);
 

@@ -89,17 +89,10 @@ int sd_allan_init(sd_allan *a, const sd_allan_config *cfg, double *mem, size_t m
 
 #define SD_ALLAN_LANES 32
 
-/* Runtime dispatch: fine_range gets an x86-64-v3 (AVX2, FMA, BMI2) clone
- * picked by CPU features. "arch=haswell" would be picked by CPU model
- * (__builtin_cpu_is), so never on AMD: the baseline SSE2 code ran there.
- * The kernels are inlined into fine_range so that the clone compiles them
- * for AVX2 too: called, they would stay baseline code. */
-#if defined(SD_DISPATCH) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
-    defined(__linux__) && __GNUC__ >= 12
-#define SD_ALLAN_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
-#else
+/* Runtime dispatch (sd_real.h): fine_range gets an x86-64-v3 clone. The
+ * kernels are inlined into fine_range so that the clone compiles them for
+ * AVX2 too: called, they would stay baseline code. */
 #define SD_ALLAN_CLONES SD_DISPATCH_CLONES
-#endif
 #if defined(__GNUC__)
 #define SD_ALLAN_KERNEL static inline __attribute__((always_inline))
 #else

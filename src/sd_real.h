@@ -56,11 +56,13 @@ typedef float sd_real;
 
 /* Runtime CPU dispatch for the host's long loops (the Allan kernels): the
  * build stays portable (baseline x86-64) while a CPU with AVX2 + FMA runs a
- * clone compiled for it. GCC on x86-64 Linux only (ifunc); a no-op elsewhere,
- * the AVR included. Enabled by the host build (-DSD_DISPATCH). */
+ * clone compiled for x86-64-v3, picked by CPU features ("arch=haswell" would
+ * be picked by CPU model, so never on AMD). GCC >= 12 on x86-64 Linux only
+ * (ifunc); a no-op elsewhere, the AVR included. Enabled by the host build
+ * (-DSD_DISPATCH). */
 #if defined(SD_DISPATCH) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
-    defined(__linux__)
-#define SD_DISPATCH_CLONES __attribute__((target_clones("arch=haswell", "default")))
+    defined(__linux__) && __GNUC__ >= 12
+#define SD_DISPATCH_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
 #else
 #define SD_DISPATCH_CLONES
 #endif

@@ -10,7 +10,9 @@ from .filters import register
 
 # keys of the registry's other filters beyond their C parameter sets (one params dict
 # may serve several filters in strapdown.attitude.run): ignored here, not an error
-_OTHER_FILTERS_KEYS = {"q0"}
+# keys of the other filters (one parameter set can be given to every filter:
+# strapdown.estimate checks the names against all of them)
+_OTHER_FILTERS_KEYS = {"q0", "meas_var", "p0", "p0_bias", "gap_noise"}
 
 
 def default_params(precision: str = "float64") -> dict:

@@ -59,6 +59,18 @@ def _one_line(text: str) -> str:
     return " | ".join(part.strip() for part in text.splitlines() if part.strip())
 
 
+def _interrupted(e: BaseException) -> bool:
+    """An ImportError that is a Ctrl-C in disguise (numpy re-raises whatever stopped
+    its import as ImportError)."""
+    seen = 0
+    while e is not None and seen < 10:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        e = e.__cause__ or e.__context__
+        seen += 1
+    return False
+
+
 def _load(name: str):
     return importlib.import_module(f"strapdown.cli.{COMMANDS[name]}")
 
@@ -75,7 +87,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
             continue
         try:
             mod = _load(name)
-        except ImportError:
+        except ImportError as e:
+            if _interrupted(e):
+                raise KeyboardInterrupt from None
             continue  # command not available in this build
         mod.add_parser(sub)
     return parser

@@ -65,6 +65,14 @@ int sd_proto_payload_len(uint8_t type)
         return SD_PL_CONFIG;
     case SD_PT_CONFIG_ACK:
         return SD_PL_CONFIG_ACK;
+    case SD_PT_CALIB:
+        return SD_PL_CALIB;
+    case SD_PT_CALIB_ACK:
+        return SD_PL_CALIB_ACK;
+    case SD_PT_CMD:
+        return SD_PL_CMD;
+    case SD_PT_STATUS:
+        return SD_PL_STATUS;
     case SD_PT_RAW:
         return SD_PL_RAW;
     case SD_PT_EST:
@@ -150,14 +158,13 @@ int sd_proto_feed(sd_proto_parser *p, uint8_t byte)
 void sd_proto_config_defaults(sd_proto_config *c)
 {
     memset(c, 0, sizeof(*c));
-    c->mode = SD_MODE_EKF;
+    c->mode = SD_MODE_MEKF; /* the recommended filter; an image without it uses its own first mode */
     c->triad_method = 0;
     c->rate_hz = 50;
     /* a mid-latitude field (uT, NED); the PC should send the local one */
     c->mag_ref[0] = 20.0f;
     c->mag_ref[1] = 0.0f;
     c->mag_ref[2] = 45.0f;
-    c->mag_soft[0] = c->mag_soft[4] = c->mag_soft[8] = 1.0f;
 }
 
 static void put_fv(uint8_t **p, const float *v, int n)
@@ -190,8 +197,6 @@ void sd_proto_config_pack(const sd_proto_config *c, uint8_t out[SD_PL_CONFIG])
     out[4] = c->save;
     out[5] = c->frame;
     put_fv(&p, c->mag_ref, 3);
-    put_fv(&p, c->mag_offset, 3);
-    put_fv(&p, c->mag_soft, 9);
     put_fv(&p, c->gyr_noise, 3);
     put_fv(&p, c->bias_rw, 3);
     put_fv(&p, &c->meas_var, 1);
@@ -211,15 +216,12 @@ int sd_proto_config_unpack(sd_proto_config *c, const uint8_t *in, size_t len)
     c->save = in[4];
     c->frame = in[5];
     bad |= get_fv(&p, c->mag_ref, 3);
-    bad |= get_fv(&p, c->mag_offset, 3);
-    bad |= get_fv(&p, c->mag_soft, 9);
     bad |= get_fv(&p, c->gyr_noise, 3);
     bad |= get_fv(&p, c->bias_rw, 3);
     bad |= get_fv(&p, &c->meas_var, 1);
     bad |= get_fv(&p, &c->p0, 1);
     bad |= get_fv(&p, &c->p0_bias, 1);
-    if (bad || c->mode > 15 || c->triad_method > 1 || c->frame > 1 || c->rate_hz < 1 ||
-        c->rate_hz > 500)
+    if (bad || c->mode > 15 || c->triad_method > 1 || c->frame > 1)
         return -1;
     return 0;
 }
@@ -234,6 +236,9 @@ void sd_proto_hello_pack(const sd_proto_hello *h, uint8_t out[SD_PL_HELLO])
     sd_proto_put_f32(out + 8, h->acc_lsb);
     sd_proto_put_f32(out + 12, h->gyr_lsb);
     sd_proto_put_f32(out + 16, h->mag_lsb);
+    out[20] = h->reset;
+    out[21] = h->fw_flags;
+    sd_proto_put_u16(out + 22, h->wdt_resets);
 }
 
 int sd_proto_hello_unpack(sd_proto_hello *h, const uint8_t *in, size_t len)
@@ -248,5 +253,97 @@ int sd_proto_hello_unpack(sd_proto_hello *h, const uint8_t *in, size_t len)
     h->acc_lsb = sd_proto_get_f32(in + 8);
     h->gyr_lsb = sd_proto_get_f32(in + 12);
     h->mag_lsb = sd_proto_get_f32(in + 16);
+    h->reset = in[20];
+    h->fw_flags = in[21];
+    h->wdt_resets = sd_proto_get_u16(in + 22);
     return 0;
+}
+
+int sd_proto_rate_ok(uint16_t rate_hz, uint32_t f_cpu)
+{
+    /* the firmware's choice: prescaler 8 while the top fits 16 bits, else 64;
+     * top = round(f / rate); error = |f / top - rate| / rate */
+    uint32_t f, top, made_num;
+    if (rate_hz < 4 || rate_hz > 500)
+        return 0;
+    f = f_cpu / 8u;
+    if ((f + rate_hz / 2u) / rate_hz > 65536UL)
+        f = f_cpu / 64u;
+    top = (f + rate_hz / 2u) / rate_hz;
+    if (top < 2 || top > 65536UL)
+        return 0;
+    /* |f - top * rate| / (top * rate) <= 1e-4, in integers */
+    made_num = top * (uint32_t)rate_hz;
+    return (uint32_t)(made_num > f ? made_num - f : f - made_num) * 10000UL <= made_num;
+}
+
+void sd_proto_calib_defaults(sd_proto_calib *c)
+{
+    memset(c, 0, sizeof(*c));
+    c->acc_matrix[0] = c->acc_matrix[4] = c->acc_matrix[8] = 1.0f;
+    c->mag_matrix[0] = c->mag_matrix[4] = c->mag_matrix[8] = 1.0f;
+}
+
+void sd_proto_calib_pack(const sd_proto_calib *c, uint8_t out[SD_CAL_BYTES])
+{
+    uint8_t *p = out;
+    put_fv(&p, c->gyr_offset, 3);
+    put_fv(&p, c->acc_offset, 3);
+    put_fv(&p, c->acc_matrix, 9);
+    put_fv(&p, c->mag_offset, 3);
+    put_fv(&p, c->mag_matrix, 9);
+}
+
+static int det_ok(const float *m)
+{
+    float d = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) +
+              m[2] * (m[3] * m[7] - m[4] * m[6]);
+    if (d < 0.0f)
+        d = -d;
+    return d >= 0.1f && d <= 10.0f;
+}
+
+int sd_proto_calib_unpack(sd_proto_calib *c, const uint8_t *in, size_t len)
+{
+    sd_proto_calib t;
+    const uint8_t *p = in;
+    int bad = 0;
+    if (len != SD_CAL_BYTES)
+        return SD_RES_BAD;
+    bad |= get_fv(&p, t.gyr_offset, 3);
+    bad |= get_fv(&p, t.acc_offset, 3);
+    bad |= get_fv(&p, t.acc_matrix, 9);
+    bad |= get_fv(&p, t.mag_offset, 3);
+    bad |= get_fv(&p, t.mag_matrix, 9);
+    if (bad)
+        return SD_RES_BAD;
+    if (!det_ok(t.acc_matrix) || !det_ok(t.mag_matrix))
+        return SD_RES_SINGULAR;
+    *c = t;
+    return SD_RES_OK;
+}
+
+uint16_t sd_proto_calib_hash(const sd_proto_calib *c)
+{
+    uint8_t b[SD_CAL_BYTES];
+    sd_proto_calib_pack(c, b);
+    return sd_proto_crc16(0xFFFFu, b, SD_CAL_BYTES);
+}
+
+void sd_proto_status_pack(const sd_proto_status *s, uint8_t out[SD_PL_STATUS])
+{
+    out[0] = s->cfg_src;
+    out[1] = s->cal_src;
+    sd_proto_put_u16(out + 2, s->cal_hash);
+    out[4] = s->gyr_cal;
+    out[5] = s->reset;
+    sd_proto_put_u16(out + 6, s->wdt_resets);
+    sd_proto_put_u16(out + 8, s->late);
+    sd_proto_put_u16(out + 10, s->skipped);
+    sd_proto_put_u16(out + 12, s->rx_crc);
+    sd_proto_put_u16(out + 14, s->rx_bad);
+    sd_proto_put_u16(out + 16, s->i2c_err);
+    sd_proto_put_u16(out + 18, s->bus_recoveries);
+    out[20] = s->chunk;
+    memcpy(out + 21, s->data, SD_CAL_CHUNK);
 }

@@ -86,16 +86,17 @@ static int mekf_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[3]
 #endif
 
 /* FW_NO_EKF / FW_NO_EKF_RW (e.g. make firmware FW_DEFS=-DFW_NO_EKF_RW) leave a
- * filter out of a flash-tight build; the HELLO's mode mask tells the PC. */
+ * filter out of a flash-tight build, FW_WITH_MEKF puts mekf in (first: the
+ * default mode); the HELLO's mode mask tells the PC. */
 const fw_mode fw_modes[] = {
+#ifdef FW_WITH_MEKF
+    {SD_MODE_MEKF, 1, mekf_init, mekf_step},
+#endif
 #ifndef FW_NO_EKF
-    {SD_MODE_EKF, ekf_init, ekf_step},
+    {SD_MODE_EKF, 0, ekf_init, ekf_step},
 #endif
 #ifndef FW_NO_EKF_RW
-    {SD_MODE_EKF_RW, ekf_rw_init, ekf_rw_step},
-#endif
-#ifdef FW_WITH_MEKF
-    {SD_MODE_MEKF, mekf_init, mekf_step},
+    {SD_MODE_EKF_RW, 1, ekf_rw_init, ekf_rw_step},
 #endif
 };
 const uint8_t fw_mode_count = sizeof(fw_modes) / sizeof(fw_modes[0]);

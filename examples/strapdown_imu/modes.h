@@ -24,7 +24,9 @@ typedef union {
 } fw_filter;
 
 typedef struct {
-    uint8_t id; /* enum sd_proto_mode */
+    uint8_t id;       /* enum sd_proto_mode */
+    uint8_t has_bias; /* 1: the filter estimates the gyro bias itself (no
+                         offset refresh at rest on the board) */
     /* filter parameters from the configuration (<= 0: firmware default) */
     void (*init)(fw_filter *f, const sd_proto_config *c);
     /* one sample: TRIAD + filter; q receives the estimate (NaN before the
@@ -33,6 +35,7 @@ typedef struct {
                 const sd_real mag[3], sd_real dt, sd_real q[4]);
 } fw_mode;
 
+/* the first entry is the image's default mode (no CONFIG, no EEPROM copy) */
 extern const fw_mode fw_modes[];
 extern const uint8_t fw_mode_count;
 

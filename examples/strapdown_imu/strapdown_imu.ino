@@ -1,35 +1,75 @@
 // Strapdown on an Arduino Uno + SparkFun SEN-10724 (Carrasco & da Silva's
-// set-up): raw streaming for Allan-variance recordings, or TRIAD + EKF
-// (standard or gyro random-walk augmented) at a timer-paced rate, all sent
-// in the binary protocol of docs/protocol.md at 115200 baud.
+// set-up): raw streaming for Allan-variance recordings, or an attitude filter
+// at a timer-paced rate, all sent in the binary protocol of docs/protocol.md
+// at 115200 baud.
 //
-// Start-up: HELLO -> wait 1 s for a CONFIG frame from the PC (reference
-// field, magnetometer calibration, mode, rate) -> else the one stored in
-// EEPROM -> else defaults; CONFIG_ACK echoes what is in use.
+// Start-up: reset cause from MCUSR -> HELLO -> up to 1 s for the PC's frames
+// (CALIB frames are applied, a CONFIG ends the wait; skipped after a
+// watchdog reset) -> else the EEPROM copy -> else defaults; CONFIG_ACK and
+// CALIB_ACK say what is in use. Streaming: the calibration is applied before
+// the filter, gyro offsets are measured in a still window at start-up (and at
+// rest for filters without a bias state), STATUS goes out about once a
+// second, CALIB and CMD frames are served between samples, the watchdog
+// resets a board that stops looping.
 #include <Arduino.h>
 #include <avr/eeprom.h>
 #include <avr/interrupt.h>
 #include <avr/sleep.h>
+#include <avr/wdt.h>
 #include <util/atomic.h>
 #include <strapdown.h>
 #include <sd_protocol.h>
 
 #include "modes.h"
 #include "sen10724.h"
+#include "twi_master.h"
 
-#define FW_VERSION 1
+#define FW_VERSION 2
 #define BAUD 115200
 #define CONFIG_WAIT_MS 1000
-#define EE_MAGIC 0x5D
+#define STATUS_PERIOD_US 1000000UL
+// EEPROM layout: configuration, calibration, watchdog reset counter
+#define EE_CFG 0
+#define EE_CFG_MAGIC 0x5E
+#define EE_CAL 64
+#define EE_CAL_MAGIC 0xCA
+#define EE_WDT 192
+// Still window: gyro range per axis <= 4 deg/s (57 counts), acc range per
+// axis <= 0.05 g (13 counts) over ~0.32 s of samples
+#define STILL_GYR_COUNTS 57
+#define STILL_ACC_COUNTS 13
+// a refresh at rest moves the offsets by at most 1 deg/s (14.375 counts,
+// in 1/16 count); the start-up measurement by at most the ITG-3200's
+// +-40 deg/s zero-rate tolerance
+#define REST_MAX_STEP16 230
+#define START_MAX_STEP16 9200
 
 static const fw_mode *mode; // NULL: raw streaming
 static fw_filter filt;
 static sd_triad_ref ref;
-static float mag_off[3], mag_S[9];
-static uint8_t chips;
-static uint16_t seq;
-static uint16_t missed;
+static sd_proto_calib cal;  // in use: acc/mag applied in to_si
+static int16_t goff16[3];   // gyro offsets in use, 1/16 count
+static uint8_t cal_src, gyr_cal, cfg_src;
+static uint16_t cal_hash;
+static uint8_t reset_cause, chips;
+static uint16_t wdt_resets, late, skipped, i2c_err, bus_rec, rx_bad;
+static uint16_t seq, still_need;
+static uint8_t status_chunk;
 static volatile uint16_t ticks;
+static sd_proto_parser rx;
+
+// MCUSR is read before anything else runs and cleared, and the watchdog is
+// stopped (after a watchdog reset it stays on at its shortest timeout). With
+// a bootloader that clears MCUSR itself (the Uno's stock optiboot) the cause
+// reads 0: unknown.
+static uint8_t mcusr_at_reset __attribute__((section(".noinit")));
+extern "C" void read_mcusr(void) __attribute__((naked, used, section(".init3")));
+void read_mcusr(void)
+{
+    mcusr_at_reset = MCUSR;
+    MCUSR = 0;
+    wdt_disable();
+}
 
 ISR(TIMER1_COMPA_vect)
 {
@@ -38,63 +78,146 @@ ISR(TIMER1_COMPA_vect)
 
 static void send_frame(uint8_t type, uint32_t t_us, const uint8_t *pl, uint8_t len)
 {
-    uint8_t buf[SD_PROTO_OVERHEAD + SD_PL_CONFIG_ACK];
+    uint8_t buf[SD_PROTO_OVERHEAD + SD_PL_CALIB_ACK];
     size_t n = sd_proto_encode(buf, type, seq++, t_us, pl, len);
     Serial.write(buf, n);
 }
 
-static bool eeprom_load(sd_proto_config *c)
+// A record in EEPROM: magic, payload, CRC-16 of the payload.
+static bool ee_load(uint16_t at, uint8_t magic, uint8_t *pl, uint8_t n)
 {
-    uint8_t b[1 + SD_PL_CONFIG + 2];
-    eeprom_read_block(b, (const void *)0, sizeof(b));
-    if (b[0] != EE_MAGIC ||
-        sd_proto_crc16(0xFFFF, b + 1, SD_PL_CONFIG) != sd_proto_get_u16(b + 1 + SD_PL_CONFIG))
+    uint8_t crc[2];
+    if (eeprom_read_byte((const uint8_t *)at) != magic)
         return false;
-    return sd_proto_config_unpack(c, b + 1, SD_PL_CONFIG) == 0;
+    eeprom_read_block(pl, (const void *)(at + 1), n);
+    eeprom_read_block(crc, (const void *)(at + 1 + n), 2);
+    return sd_proto_crc16(0xFFFF, pl, n) == sd_proto_get_u16(crc);
 }
 
-static void eeprom_store(const uint8_t *pl)
+static void ee_store(uint16_t at, uint8_t magic, const uint8_t *pl, uint8_t n)
 {
-    uint8_t b[1 + SD_PL_CONFIG + 2];
-    b[0] = EE_MAGIC;
-    memcpy(b + 1, pl, SD_PL_CONFIG);
-    sd_proto_put_u16(b + 1 + SD_PL_CONFIG, sd_proto_crc16(0xFFFF, pl, SD_PL_CONFIG));
-    eeprom_update_block(b, (void *)0, sizeof(b));
+    uint8_t crc[2];
+    sd_proto_put_u16(crc, sd_proto_crc16(0xFFFF, pl, n));
+    eeprom_update_byte((uint8_t *)at, 0xFF); // invalid while half written
+    eeprom_update_block(pl, (void *)(at + 1), n);
+    eeprom_update_block(crc, (void *)(at + 1 + n), 2);
+    eeprom_update_byte((uint8_t *)at, magic);
 }
 
-// Waits for a CONFIG frame; the parser lives on the stack (start-up only).
-static uint8_t receive_config(sd_proto_config *c)
+static int16_t to16(float rad_s)
 {
-    sd_proto_parser p;
-    sd_proto_parser_init(&p);
+    float c = rad_s / SEN_GYR_LSB * 16.0f;
+    return (int16_t)(c > 32767.0f ? 32767 : c < -32767.0f ? -32767 : (c < 0 ? c - 0.5f : c + 0.5f));
+}
+
+static void use_calib(const sd_proto_calib *c, uint8_t src)
+{
+    cal = *c;
+    cal_src = src;
+    cal_hash = sd_proto_calib_hash(c);
+    // measured offsets are fresher than stored ones
+    if (gyr_cal < SD_GYR_CAL_STARTUP) {
+        for (uint8_t i = 0; i < 3; i++)
+            goff16[i] = to16(c->gyr_offset[i]);
+        gyr_cal = src == SD_CAL_DEFAULT ? SD_GYR_CAL_ZERO : SD_GYR_CAL_STORED;
+    }
+}
+
+static void send_calib_ack(uint8_t result)
+{
+    uint8_t pl[SD_PL_CALIB_ACK];
+    pl[0] = result;
+    pl[1] = cal_src;
+    sd_proto_put_u16(pl + 2, cal_hash);
+    sd_proto_calib_pack(&cal, pl + 4);
+    send_frame(SD_PT_CALIB_ACK, micros(), pl, SD_PL_CALIB_ACK);
+}
+
+// A CALIB frame is applied whole or not at all; the ACK says which.
+static void on_calib(const uint8_t *pl)
+{
+    sd_proto_calib c;
+    uint8_t r = (uint8_t)sd_proto_calib_unpack(&c, pl + 2, SD_CAL_BYTES);
+    if (r == SD_RES_OK) {
+        use_calib(&c, SD_CAL_HOST);
+        if (pl[0] & 1)
+            ee_store(EE_CAL, EE_CAL_MAGIC, pl + 2, SD_CAL_BYTES);
+    } else {
+        rx_bad++;
+    }
+    send_calib_ack(r);
+}
+
+// Frames from the PC between samples (CONFIG only counts at start-up).
+static void serve_rx()
+{
+    while (Serial.available()) {
+        if (!sd_proto_feed(&rx, (uint8_t)Serial.read()))
+            continue;
+        if (rx.type == SD_PT_CALIB) {
+            on_calib(rx.payload);
+        } else if (rx.type == SD_PT_CMD && rx.payload[0] == SD_CMD_CALIB) {
+            send_calib_ack(SD_RES_OK);
+        } else if (rx.type == SD_PT_CMD && rx.payload[0] == SD_CMD_WDT_TEST) {
+            Serial.flush();
+            for (;;) // no wdt_reset: the watchdog must restart the board
+                ;
+        } else {
+            rx_bad++;
+        }
+    }
+}
+
+// Waits for a CONFIG frame, serving CALIB frames meanwhile; a refused
+// CONFIG (*result says why) keeps the board waiting for a better one.
+static uint8_t receive_config(sd_proto_config *c, uint8_t *result)
+{
+    uint8_t pl[SD_PL_CONFIG];
     unsigned long t0 = millis();
-    while (millis() - t0 < CONFIG_WAIT_MS) {
+    *result = SD_RES_NONE;
+    while (millis() - t0 < CONFIG_WAIT_MS && !(reset_cause & SD_RST_WATCHDOG)) {
+        wdt_reset();
         while (Serial.available()) {
-            if (sd_proto_feed(&p, (uint8_t)Serial.read()) && p.type == SD_PT_CONFIG &&
-                sd_proto_config_unpack(c, p.payload, p.len) == 0) {
+            if (!sd_proto_feed(&rx, (uint8_t)Serial.read()))
+                continue;
+            if (rx.type == SD_PT_CALIB) {
+                on_calib(rx.payload);
+            } else if (rx.type != SD_PT_CONFIG) {
+                rx_bad++;
+            } else if (sd_proto_config_unpack(c, rx.payload, rx.len) != 0) {
+                *result = SD_RES_BAD;
+                rx_bad++;
+            } else if (!sd_proto_rate_ok(c->rate_hz, F_CPU)) {
+                *result = SD_RES_RATE;
+                rx_bad++;
+            } else {
                 if (c->save & 1)
-                    eeprom_store(p.payload);
+                    ee_store(EE_CFG, EE_CFG_MAGIC, rx.payload, SD_PL_CONFIG);
+                *result = SD_RES_OK;
                 return SD_CFG_FRAME;
             }
         }
     }
-    if (eeprom_load(c))
+    if (ee_load(EE_CFG, EE_CFG_MAGIC, pl, SD_PL_CONFIG) && sd_proto_config_unpack(c, pl, SD_PL_CONFIG) == 0 &&
+        sd_proto_rate_ok(c->rate_hz, F_CPU))
         return SD_CFG_EEPROM;
     sd_proto_config_defaults(c);
     return SD_CFG_DEFAULT;
 }
 
-static void apply_config(sd_proto_config *c)
+static void apply_config(sd_proto_config *c, uint8_t *result)
 {
     sd_real acc_ref[3], mag_ref[3];
     sd_frame_acc_ref(c->frame ? SD_FRAME_ENU : SD_FRAME_NED, acc_ref);
-    for (uint8_t i = 0; i < 3; i++) {
+    for (uint8_t i = 0; i < 3; i++)
         mag_ref[i] = c->mag_ref[i];
-        mag_off[i] = c->mag_offset[i];
-    }
-    for (uint8_t i = 0; i < 9; i++)
-        mag_S[i] = c->mag_soft[i];
     mode = fw_mode_find(c->mode);
+    if (!mode && cfg_src == SD_CFG_DEFAULT && fw_mode_count) {
+        mode = &fw_modes[0]; // the image's default mode (modes.c)
+        c->mode = mode->id;
+    }
+    if (!mode && c->mode != SD_MODE_RAW && *result == SD_RES_OK)
+        *result = SD_RES_MODE;
     // an unusable reference field falls back to raw streaming (ACK says so)
     if (mode && sd_triad_ref_init(&ref, acc_ref, mag_ref, (sd_triad_method)c->triad_method) != SD_OK)
         mode = 0;
@@ -104,15 +227,21 @@ static void apply_config(sd_proto_config *c)
         mode->init(&filt, c);
 }
 
+static uint8_t timer_shift; // timer counts -> us: 0.5 us (prescaler 8) or 4 us (64)
+
 static void timer1_start(uint16_t rate_hz)
 {
-    // CTC on OCR1A; prescaler 8 (0.5 us ticks) down to 31 Hz, else 64
-    uint32_t top = F_CPU / 8 / rate_hz;
+    // CTC on OCR1A; prescaler 8 (0.5 us) down to 31 Hz, else 64 (4 us); the
+    // rate was checked by sd_proto_rate_ok (same choice, rounded top)
+    uint32_t f = F_CPU / 8;
     uint8_t cs = _BV(CS11);
-    if (top > 65536UL) {
-        top = F_CPU / 64 / rate_hz;
+    timer_shift = 0;
+    if ((f + rate_hz / 2) / rate_hz > 65536UL) {
+        f = F_CPU / 64;
         cs = _BV(CS11) | _BV(CS10);
+        timer_shift = 3;
     }
+    uint32_t top = (f + rate_hz / 2) / rate_hz;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         TCCR1A = 0;
@@ -128,10 +257,28 @@ static void timer1_start(uint16_t rate_hz)
 void setup()
 {
     sd_proto_config c;
-    uint8_t pl[SD_PL_CONFIG_ACK];
+    sd_proto_calib k;
+    uint8_t pl[SD_PL_CONFIG_ACK], result;
+    reset_cause = mcusr_at_reset & 0x0F;
+    wdt_enable(WDTO_500MS);
     Serial.begin(BAUD);
+    sd_proto_parser_init(&rx);
+    wdt_resets = eeprom_read_word((const uint16_t *)EE_WDT);
+    if (wdt_resets == 0xFFFF) // erased EEPROM
+        wdt_resets = 0;
+    if (reset_cause & SD_RST_WATCHDOG)
+        eeprom_update_word((uint16_t *)EE_WDT, ++wdt_resets);
     sd_proto_config_defaults(&c);
     chips = sen10724_begin(c.rate_hz);
+
+    uint8_t b[SD_CAL_BYTES];
+    if (ee_load(EE_CAL, EE_CAL_MAGIC, b, SD_CAL_BYTES) &&
+        sd_proto_calib_unpack(&k, b, SD_CAL_BYTES) == SD_RES_OK) {
+        use_calib(&k, SD_CAL_EEPROM);
+    } else {
+        sd_proto_calib_defaults(&k);
+        use_calib(&k, SD_CAL_DEFAULT);
+    }
 
     sd_proto_hello h;
     h.proto = SD_PROTO_VERSION;
@@ -142,28 +289,73 @@ void setup()
     h.acc_lsb = SEN_ACC_LSB;
     h.gyr_lsb = SEN_GYR_LSB;
     h.mag_lsb = SEN_MAG_LSB;
+    h.reset = reset_cause;
+    h.fw_flags = 0;
+    h.wdt_resets = wdt_resets;
     sd_proto_hello_pack(&h, pl);
     send_frame(SD_PT_HELLO, micros(), pl, SD_PL_HELLO);
 
-    pl[0] = receive_config(&c);
-    apply_config(&c);
-    sd_proto_config_pack(&c, pl + 1);
+    cfg_src = receive_config(&c, &result);
+    apply_config(&c, &result);
+    pl[0] = cfg_src;
+    pl[1] = result;
+    sd_proto_config_pack(&c, pl + 2);
     send_frame(SD_PT_CONFIG_ACK, micros(), pl, SD_PL_CONFIG_ACK);
+    send_calib_ack(SD_RES_OK);
     Serial.flush();
 
     chips = sen10724_begin(c.rate_hz); // output data rates for this rate
+    still_need = c.rate_hz * 8 / 25;   // 0.32 s of samples
+    if (still_need < 8)
+        still_need = 8;
     set_sleep_mode(SLEEP_MODE_IDLE);
     timer1_start(c.rate_hz);
 }
 
-// Sleeps until the next timer tick; counts the ticks that passed unserved.
+static void send_status()
+{
+    sd_proto_status s;
+    uint8_t pl[SD_PL_STATUS], b[SD_CAL_BYTES];
+    s.cfg_src = cfg_src;
+    s.cal_src = cal_src;
+    s.cal_hash = cal_hash;
+    s.gyr_cal = gyr_cal;
+    s.reset = reset_cause;
+    s.wdt_resets = wdt_resets;
+    s.late = late;
+    s.skipped = skipped;
+    s.rx_crc = rx.crc_errors;
+    s.rx_bad = (uint16_t)(rx_bad + rx.bad_headers);
+    s.i2c_err = i2c_err;
+    s.bus_recoveries = bus_rec;
+    s.chunk = status_chunk;
+    sd_proto_calib_pack(&cal, b);
+    memcpy(s.data, b + SD_CAL_CHUNK * status_chunk, SD_CAL_CHUNK);
+    status_chunk = (uint8_t)((status_chunk + 1) & 3);
+    sd_proto_status_pack(&s, pl);
+    send_frame(SD_PT_STATUS, micros(), pl, SD_PL_STATUS);
+}
+
+// Sleeps until the next timer tick, sending a due STATUS while the UART has
+// room for it (never blocking; after 2 s overdue it is sent anyway). Counts
+// the ticks skipped and the samples started later than SD_LATE_US.
 static void wait_tick()
 {
     static uint16_t last;
-    uint16_t now;
+    static uint32_t status_at;
+    uint16_t now, since;
     for (;;) {
+        wdt_reset();
+        uint32_t t = micros();
+        if ((int32_t)(t - status_at) >= 0 &&
+            (Serial.availableForWrite() >= SD_PL_STATUS + SD_PROTO_OVERHEAD ||
+             (int32_t)(t - status_at) > 2 * (int32_t)STATUS_PERIOD_US)) {
+            send_status();
+            status_at = t + STATUS_PERIOD_US;
+        }
         cli();
         now = ticks;
+        since = TCNT1;
         if (now != last)
             break;
         sleep_enable();
@@ -172,7 +364,11 @@ static void wait_tick()
         sleep_disable();
     }
     sei();
-    missed += (uint16_t)(now - last - 1);
+    uint16_t skip = (uint16_t)(now - last - 1);
+    skipped += skip;
+    late += skip;
+    if (((uint32_t)since << timer_shift) / 2 > SD_LATE_US)
+        late++;
     last = now;
 }
 
@@ -182,22 +378,88 @@ static void put_counts(uint8_t *p, const struct sen10724_raw *r)
         sd_proto_put_u16(p + 2 * i, (uint16_t)r->c[i]);
 }
 
-// counts -> SI in the order acc, gyr, mag (NaN for a failed read); the
-// magnetometer calibrated: m = S (m_raw - offset)
-static const float sen_lsb[3] = {SEN_ACC_LSB, SEN_GYR_LSB, SEN_MAG_LSB};
+// the calibration state every frame carries: cal u8, hash u16, gyro offsets
+static void put_cal(uint8_t *p)
+{
+    p[0] = (uint8_t)(cal_src | (gyr_cal << 2));
+    sd_proto_put_u16(p + 1, cal_hash);
+    for (uint8_t i = 0; i < 3; i++)
+        sd_proto_put_u16(p + 3 + 2 * i, (uint16_t)goff16[i]);
+}
+
+// counts -> SI in the order acc, gyr, mag (NaN for a failed read), calibrated:
+// gyr = g - offset, acc = A (a - offset), mag = M (m - offset)
 static const uint8_t sen_err[3] = {SD_ST_ACC_ERR, SD_ST_GYR_ERR, SD_ST_MAG_ERR | SD_ST_MAG_OVF};
+
+static void apply3(const float *M, const float *off, sd_real *v)
+{
+    sd_real m[3];
+    for (uint8_t i = 0; i < 3; i++)
+        m[i] = v[i] - off[i];
+    for (uint8_t i = 0; i < 3; i++)
+        v[i] = M[3 * i] * m[0] + M[3 * i + 1] * m[1] + M[3 * i + 2] * m[2];
+}
 
 static void to_si(const struct sen10724_raw *r, uint8_t st, sd_real v[9])
 {
-    sd_real m[3];
-    for (uint8_t i = 0; i < 9; i++) {
-        uint8_t s = i / 3;
-        v[i] = (st & sen_err[s]) ? (sd_real)NAN : r->c[i] * sen_lsb[s];
+    for (uint8_t i = 0; i < 3; i++) {
+        v[SEN_ACC + i] = r->c[SEN_ACC + i] * SEN_ACC_LSB;
+        v[SEN_GYR + i] = ((int32_t)r->c[SEN_GYR + i] * 16 - goff16[i]) * (SEN_GYR_LSB / 16.0f);
+        v[SEN_MAG + i] = r->c[SEN_MAG + i] * SEN_MAG_LSB;
+    }
+    apply3(cal.acc_matrix, cal.acc_offset, v + SEN_ACC);
+    apply3(cal.mag_matrix, cal.mag_offset, v + SEN_MAG);
+    for (uint8_t i = 0; i < 9; i++)
+        if (st & sen_err[i / 3])
+            v[i] = (sd_real)NAN;
+}
+
+// Still-window gyro offsets: the mean of ~0.32 s of samples in which no axis
+// moved more than the still thresholds. The first window is the start-up
+// measurement; later ones refresh the offsets only for filters without a
+// gyro bias state (ekf).
+static void still_window(const struct sen10724_raw *r, uint8_t st)
+{
+    static int32_t sum[3];
+    static int16_t lo[6], hi[6];
+    static uint16_t n;
+    static bool first_done;
+    if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR)) {
+        n = 0;
+        return;
+    }
+    for (uint8_t i = 0; i < 6; i++) {
+        int16_t c = r->c[i]; // acc 0..2, gyr 3..5
+        if (n == 0 || c < lo[i])
+            lo[i] = c;
+        if (n == 0 || c > hi[i])
+            hi[i] = c;
+        if (i >= 3)
+            sum[i - 3] = (n == 0 ? 0 : sum[i - 3]) + c;
+    }
+    if (++n < still_need)
+        return;
+    n = 0;
+    bool still = true;
+    for (uint8_t i = 0; i < 6; i++)
+        if (hi[i] - lo[i] > (i < 3 ? STILL_ACC_COUNTS : STILL_GYR_COUNTS))
+            still = false;
+    bool startup = !first_done;
+    first_done = true;
+    if (!still || (!startup && (!mode || mode->has_bias)))
+        return;
+    int16_t m16[3];
+    for (uint8_t i = 0; i < 3; i++) {
+        m16[i] = (int16_t)(sum[i] * 16 / (int32_t)still_need);
+        int16_t d = (int16_t)(m16[i] - goff16[i]);
+        if (d < 0)
+            d = (int16_t)-d;
+        if (d > (gyr_cal >= SD_GYR_CAL_STARTUP ? REST_MAX_STEP16 : START_MAX_STEP16))
+            return;
     }
     for (uint8_t i = 0; i < 3; i++)
-        m[i] = v[SEN_MAG + i] - mag_off[i];
-    for (uint8_t i = 0; i < 3; i++)
-        v[SEN_MAG + i] = mag_S[3 * i] * m[0] + mag_S[3 * i + 1] * m[1] + mag_S[3 * i + 2] * m[2];
+        goff16[i] = m16[i];
+    gyr_cal = startup ? SD_GYR_CAL_STARTUP : SD_GYR_CAL_REST;
 }
 
 void loop()
@@ -210,32 +472,44 @@ void loop()
     wait_tick();
     uint32_t t_us = micros();
     uint8_t st = sen10724_read(&r);
+    if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR | SD_ST_MAG_ERR)) {
+        i2c_err++;
+#ifdef TWI_HAVE_RECOVER
+        // a chip left mid-transfer holds SDA: clock it out, then STOP
+        if (twi_recover())
+            bus_rec++;
+#endif
+    }
 
     if (!mode) {
         pl[0] = st;
-        sd_proto_put_u16(pl + 1, missed);
+        sd_proto_put_u16(pl + 1, late);
         put_counts(pl + 3, &r);
+        put_cal(pl + 21);
         send_frame(SD_PT_RAW, t_us, pl, SD_PL_RAW);
-        return;
+    } else {
+        sd_real v[9], q[4];
+        to_si(&r, st, v);
+        sd_real dt = have_prev ? (sd_real)(t_us - t_prev) * SD_C(1e-6) : SD_C(0.0);
+        t_prev = t_us;
+        have_prev = true;
+
+        uint32_t c0 = micros();
+        int fl = mode->step(&filt, &ref, v + SEN_GYR, v + SEN_ACC, v + SEN_MAG, dt, q);
+        uint32_t busy = micros() - c0;
+
+        pl[0] = st;
+        pl[1] = (uint8_t)fl;
+        pl[2] = (uint8_t)mode->id;
+        sd_proto_put_u16(pl + 3, late);
+        sd_proto_put_u16(pl + 5, busy > 65535UL ? 65535U : (uint16_t)busy);
+        put_counts(pl + 7, &r);
+        for (uint8_t i = 0; i < 4; i++)
+            sd_proto_put_f32(pl + 25 + 4 * i, (float)q[i]);
+        put_cal(pl + 41);
+        send_frame(SD_PT_EST, t_us, pl, SD_PL_EST);
     }
-
-    sd_real v[9], q[4];
-    to_si(&r, st, v);
-    sd_real dt = have_prev ? (sd_real)(t_us - t_prev) * SD_C(1e-6) : SD_C(0.0);
-    t_prev = t_us;
-    have_prev = true;
-
-    uint32_t c0 = micros();
-    int fl = mode->step(&filt, &ref, v + SEN_GYR, v + SEN_ACC, v + SEN_MAG, dt, q);
-    uint32_t busy = micros() - c0;
-
-    pl[0] = st;
-    pl[1] = (uint8_t)fl;
-    pl[2] = (uint8_t)mode->id;
-    sd_proto_put_u16(pl + 3, missed);
-    sd_proto_put_u16(pl + 5, busy > 65535UL ? 65535U : (uint16_t)busy);
-    put_counts(pl + 7, &r);
-    for (uint8_t i = 0; i < 4; i++)
-        sd_proto_put_f32(pl + 25 + 4 * i, (float)q[i]);
-    send_frame(SD_PT_EST, t_us, pl, SD_PL_EST);
+    // after the frame (so the one sent carries the offsets it was computed with)
+    still_window(&r, st);
+    serve_rx();
 }

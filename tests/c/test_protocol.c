@@ -88,16 +88,14 @@ int main(void)
     c.mag_ref[0] = 17.0f;
     c.mag_ref[1] = -6.5f;
     c.mag_ref[2] = -13.9f;
-    c.mag_offset[2] = 3.25f;
-    c.mag_soft[1] = 0.01f;
+    c.gyr_noise[2] = 3.25f;
     c.p0_bias = 1e-4f;
     sd_proto_config_pack(&c, cbuf);
     CHECK(sd_proto_config_unpack(&d, cbuf, SD_PL_CONFIG) == 0);
-    CHECK(d.mode == c.mode && d.rate_hz == 100 && d.mag_ref[1] == -6.5f && d.mag_offset[2] == 3.25f);
-    CHECK(d.mag_soft[1] == 0.01f && d.mag_soft[8] == 1.0f && d.p0_bias == 1e-4f);
+    CHECK(d.mode == c.mode && d.rate_hz == 100 && d.mag_ref[1] == -6.5f && d.gyr_noise[2] == 3.25f);
+    CHECK(d.p0_bias == 1e-4f);
     CHECK(sd_proto_config_unpack(&d, cbuf, SD_PL_CONFIG - 1) == -1);
-    cbuf[2] = 0;
-    cbuf[3] = 0; /* rate 0 */
+    cbuf[0] = 16; /* no such mode */
     CHECK(sd_proto_config_unpack(&d, cbuf, SD_PL_CONFIG) == -1);
     sd_proto_config_pack(&c, cbuf);
     {
@@ -117,6 +115,48 @@ int main(void)
     frame[3] = SD_PL_CONFIG - 1;
     sd_proto_parser_init(&p);
     CHECK(feed_all(&p, frame, n, &type) == 0 && p.bad_headers >= 1);
+
+    /* rates: Timer1 makes 4..500 Hz to 100 ppm, not 1..3 (16-bit top with
+     * prescaler 64 overflows), nor 0 or above 500 */
+    CHECK(!sd_proto_rate_ok(0, 16000000UL) && !sd_proto_rate_ok(1, 16000000UL));
+    CHECK(!sd_proto_rate_ok(2, 16000000UL) && !sd_proto_rate_ok(3, 16000000UL));
+    CHECK(sd_proto_rate_ok(4, 16000000UL) && sd_proto_rate_ok(7, 16000000UL));
+    CHECK(sd_proto_rate_ok(50, 16000000UL) && sd_proto_rate_ok(500, 16000000UL));
+    CHECK(!sd_proto_rate_ok(501, 16000000UL));
+    /* 1 MHz: 333 Hz would be 375.4 counts at prescaler 8 -> 0.1 % off: refused */
+    CHECK(!sd_proto_rate_ok(333, 1000000UL) && sd_proto_rate_ok(250, 1000000UL));
+
+    /* calibration record: round trip, hash, whole-or-nothing */
+    {
+        sd_proto_calib k, e;
+        uint8_t rec[SD_CAL_BYTES];
+        uint16_t h0;
+        sd_proto_calib_defaults(&k);
+        CHECK(k.acc_matrix[0] == 1.0f && k.acc_matrix[1] == 0.0f && k.mag_matrix[8] == 1.0f);
+        h0 = sd_proto_calib_hash(&k);
+        k.gyr_offset[0] = 0.05f;
+        k.acc_offset[2] = -1.2f;
+        k.acc_matrix[1] = 0.01f;
+        k.mag_matrix[3] = -0.3f; /* a mounting rotation: not symmetric */
+        k.mag_offset[1] = 12.5f;
+        CHECK(sd_proto_calib_hash(&k) != h0);
+        sd_proto_calib_pack(&k, rec);
+        CHECK(sd_proto_crc16(0xFFFF, rec, SD_CAL_BYTES) == sd_proto_calib_hash(&k));
+        CHECK(sd_proto_get_f32(rec) == 0.05f && sd_proto_get_f32(rec + 4 * 16) == 12.5f);
+        sd_proto_calib_defaults(&e);
+        CHECK(sd_proto_calib_unpack(&e, rec, SD_CAL_BYTES) == SD_RES_OK);
+        CHECK(memcmp(&e, &k, sizeof(k)) == 0);
+        /* short, NaN, singular: e untouched */
+        sd_proto_calib_defaults(&e);
+        CHECK(sd_proto_calib_unpack(&e, rec, SD_CAL_BYTES - 1) == SD_RES_BAD);
+        sd_proto_put_f32(rec + 4 * 10, 0.0f / 0.0f);
+        CHECK(sd_proto_calib_unpack(&e, rec, SD_CAL_BYTES) == SD_RES_BAD);
+        sd_proto_calib_pack(&k, rec);
+        for (i = 0; i < 3; i++) /* mag matrix row 2 = row 1: det 0 */
+            sd_proto_put_f32(rec + 4 * (24 + i), sd_proto_get_f32(rec + 4 * (21 + i)));
+        CHECK(sd_proto_calib_unpack(&e, rec, SD_CAL_BYTES) == SD_RES_SINGULAR);
+        CHECK(sd_proto_calib_hash(&e) == h0);
+    }
 
     printf("test_protocol: %d checks, %d failed\n", checks, fails);
     return fails != 0;

@@ -19,22 +19,55 @@ import numpy as np
 SYNC = b"\xa5\x5a"
 HEADER = 10
 OVERHEAD = 12
-PROTO_VERSION = 1
+PROTO_VERSION = 2
 
-HELLO, CONFIG, CONFIG_ACK, RAW, EST = 0x01, 0x02, 0x03, 0x10, 0x11
-PAYLOAD_LEN = {HELLO: 20, CONFIG: 102, CONFIG_ACK: 103, RAW: 21, EST: 41}
-TYPE_NAMES = {HELLO: "hello", CONFIG: "config", CONFIG_ACK: "config_ack", RAW: "raw", EST: "est"}
+HELLO, CONFIG, CONFIG_ACK, CALIB, CALIB_ACK, CMD = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+RAW, EST, STATUS = 0x10, 0x11, 0x12
+CAL_BYTES = 108          # the calibration record: 27 float32
+CAL_CHUNK = 27           # bytes of it per STATUS frame (4 frames carry it all)
+PAYLOAD_LEN = {HELLO: 24, CONFIG: 54, CONFIG_ACK: 56, CALIB: 2 + CAL_BYTES,
+               CALIB_ACK: 4 + CAL_BYTES, CMD: 2, RAW: 30, EST: 50, STATUS: 21 + CAL_CHUNK}
+TYPE_NAMES = {HELLO: "hello", CONFIG: "config", CONFIG_ACK: "config_ack", CALIB: "calib",
+              CALIB_ACK: "calib_ack", CMD: "cmd", RAW: "raw", EST: "est", STATUS: "status"}
 
 # protocol mode ids; the firmware's table (examples/strapdown_imu/modes.c) maps them
 MODES = {"raw": 0, "ekf": 1, "ekf_rw": 2, "mekf": 3}
 MODE_NAMES = {v: k for k, v in MODES.items()}
 CONFIG_SOURCES = {0: "default", 1: "frame", 2: "eeprom"}
+CAL_SOURCES = {0: "default", 1: "eeprom", 2: "host"}
+GYR_CAL = {0: "zero", 1: "stored", 2: "startup", 3: "rest"}
+RESULTS = {0: "ok", 1: "no frame", 2: "bad field", 3: "rate the timer cannot make",
+           4: "singular matrix", 5: "mode not in this image"}
+CMD_CALIB, CMD_WDT_TEST = 1, 2
+RESET_BITS = {0x01: "power-on", 0x02: "external", 0x04: "brown-out", 0x08: "watchdog"}
+RST_WATCHDOG = 0x08
+LATE_US = 200  # SD_LATE_US: a sample started later than this after its tick is missed
+F_CPU = 16_000_000
 
 # status bits of RAW/EST frames
-ST_ACC_ERR, ST_GYR_ERR, ST_MAG_ERR, ST_MAG_OVF = 0x01, 0x02, 0x04, 0x08
+ST_ACC_ERR, ST_GYR_ERR, ST_MAG_ERR, ST_MAG_OVF, ST_BUS_RECOVERED = 0x01, 0x02, 0x04, 0x08, 0x10
 
-_CFG_FLOATS = [("mag_ref", 3), ("mag_offset", 3), ("mag_soft", 9), ("gyr_noise", 3),
-               ("bias_rw", 3), ("meas_var", 1), ("p0", 1), ("p0_bias", 1)]
+_CFG_FLOATS = [("mag_ref", 3), ("gyr_noise", 3), ("bias_rw", 3), ("meas_var", 1), ("p0", 1),
+               ("p0_bias", 1)]
+# the calibration record, in order (SI: rad/s, m/s^2, uT); matrices row-major
+CAL_FIELDS = [("gyr_offset", 3), ("acc_offset", 3), ("acc_matrix", 9), ("mag_offset", 3),
+              ("mag_matrix", 9)]
+# keys of a configuration dict that belong to the calibration (CALIB frame);
+# mag_soft is the magnetometer matrix's older name
+_CAL_ALIASES = {"mag_soft": "mag_matrix"}
+
+
+def rate_ok(rate_hz: int, f_cpu: int = F_CPU) -> bool:
+    """sd_proto_rate_ok: 4..500 Hz and Timer1 (prescaler 8, or 64 when the top
+    overflows 16 bits) makes it to within 100 ppm."""
+    r = int(rate_hz)
+    if r != rate_hz or not 4 <= r <= 500:
+        return False
+    f = f_cpu // 8
+    if (f + r // 2) // r > 65536:
+        f = f_cpu // 64
+    top = (f + r // 2) // r
+    return 2 <= top <= 65536 and abs(top * r - f) * 10000 <= top * r
 
 
 def crc16(data: bytes) -> int:
@@ -48,15 +81,78 @@ def encode_frame(ftype: int, seq: int, t_us: int, payload: bytes) -> bytes:
 
 def default_config() -> dict:
     """The firmware's defaults (sd_proto_config_defaults); filter parameters 0 = on-board default."""
-    return {"mode": "ekf", "triad_method": 0, "rate_hz": 50, "save": 0, "frame": 0,
-            "mag_ref": [20.0, 0.0, 45.0], "mag_offset": [0.0, 0.0, 0.0],
-            "mag_soft": [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], "gyr_noise": [0.0, 0.0, 0.0],
+    return {"mode": "mekf", "triad_method": 0, "rate_hz": 50, "save": 0, "frame": 0,
+            "mag_ref": [20.0, 0.0, 45.0], "gyr_noise": [0.0, 0.0, 0.0],
             "bias_rw": [0.0, 0.0, 0.0], "meas_var": 0.0, "p0": 0.0, "p0_bias": 0.0}
+
+
+DEFAULT_MAG_REF = (20.0, 0.0, 45.0)
+
+
+def default_calib() -> dict:
+    """sd_proto_calib_defaults: zero offsets, identity matrices (an uncalibrated board)."""
+    eye = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
+    return {"gyr_offset": [0.0] * 3, "acc_offset": [0.0] * 3, "acc_matrix": list(eye),
+            "mag_offset": [0.0] * 3, "mag_matrix": list(eye)}
+
+
+def pack_calib(cal: dict) -> bytes:
+    """The 108-byte record; ValueError for a wrong size, a non-finite value or a matrix
+    the board would refuse (|det| outside 0.1..10, sd_proto_calib_unpack)."""
+    c = default_calib()
+    for k, v in cal.items():
+        c[_CAL_ALIASES.get(k, k)] = v
+    out = b""
+    for name, n in CAL_FIELDS:
+        v = np.atleast_1d(np.asarray(c[name], float)).ravel()
+        if v.size != n:
+            raise ValueError(f"calibration {name} needs {n} values")
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"calibration {name} must be finite numbers")
+        if n == 9 and not 0.1 <= abs(np.linalg.det(v.reshape(3, 3))) <= 10.0:
+            raise ValueError(f"calibration {name} is singular or not a calibration "
+                             f"(|det| {abs(np.linalg.det(v.reshape(3, 3))):.3g} outside 0.1..10)")
+        out += struct.pack(f"<{n}f", *v)
+    return out
+
+
+def unpack_calib(p: bytes) -> dict:
+    c, off = {}, 0
+    for name, n in CAL_FIELDS:
+        c[name] = list(struct.unpack_from(f"<{n}f", p, off))
+        off += 4 * n
+    return c
+
+
+def calib_hash(cal) -> int:
+    """CRC-16 of the packed record (bytes or dict): the hash the board reports."""
+    return crc16(cal if isinstance(cal, (bytes, bytearray)) else pack_calib(cal))
+
+
+def calib_frame(cal: dict, save: bool = False, seq: int = 0) -> bytes:
+    return encode_frame(CALIB, seq, 0, bytes([1 if save else 0, 0]) + pack_calib(cal))
+
+
+def cmd_frame(cmd: int, arg: int = 0, seq: int = 0) -> bytes:
+    return encode_frame(CMD, seq, 0, bytes([cmd, arg]))
+
+
+def split_config(cfg: dict) -> tuple[dict, dict | None]:
+    """(configuration, calibration or None): calibration keys go to the CALIB frame."""
+    cal_keys = {n for n, _ in CAL_FIELDS} | set(_CAL_ALIASES)
+    cal = {k: v for k, v in cfg.items() if k in cal_keys}
+    return {k: v for k, v in cfg.items() if k not in cal_keys}, (cal or None)
 
 
 def pack_config(cfg: dict) -> bytes:
     c = default_config()
-    c.update(cfg)
+    c.update(split_config(cfg)[0])
+    unknown = set(c) - set(default_config())
+    if unknown:
+        raise ValueError(f"unknown configuration key(s): {', '.join(sorted(unknown))}")
+    if not rate_ok(c["rate_hz"]):
+        raise ValueError(f"rate {c['rate_hz']} Hz: the board's timer cannot make it (4..500 Hz, "
+                         f"within 100 ppm)")
     mode = MODES[c["mode"]] if isinstance(c["mode"], str) else int(c["mode"])
     out = struct.pack("<BBHBB", mode, int(c["triad_method"]), int(c["rate_hz"]), int(c["save"]),
                       int(c["frame"]))
@@ -83,7 +179,15 @@ def unpack_config(p: bytes) -> dict:
 
 
 def config_frame(cfg: dict, seq: int = 0) -> bytes:
-    return encode_frame(CONFIG, seq, 0, pack_config(cfg))
+    """The bytes the PC sends after the board's HELLO: a CALIB frame first when cfg holds
+    calibration keys (mag_offset, mag_matrix/mag_soft, acc_*, gyr_offset; a whole record:
+    the parts not given are the identity; saved when cfg's save is set), then the CONFIG
+    frame that ends the board's start-up wait."""
+    conf, cal = split_config(cfg)
+    out = b""
+    if cal is not None:
+        out += calib_frame(cal, save=bool(int(cfg.get("save", 0)) & 1), seq=seq)
+    return out + encode_frame(CONFIG, seq, 0, pack_config(conf))
 
 
 @dataclass
@@ -101,24 +205,60 @@ class Frame:
 
 def _decode_fields(ftype: int, p: bytes) -> dict:
     if ftype == HELLO:
-        proto, fw, chips, modes, f_cpu, a, g, m = struct.unpack("<BBBBIfff", p)
+        proto, fw, chips, modes, f_cpu, a, g, m, rst, _, wdt = struct.unpack("<BBBBIfffBBH", p)
         return {"proto": proto, "fw": fw, "chips": chips, "modes": modes, "f_cpu": f_cpu,
-                "acc_lsb": a, "gyr_lsb": g, "mag_lsb": m}
+                "acc_lsb": a, "gyr_lsb": g, "mag_lsb": m, "reset": rst,
+                "reset_cause": reset_names(rst), "wdt_resets": wdt}
     if ftype == CONFIG:
         return unpack_config(p)
     if ftype == CONFIG_ACK:
-        d = unpack_config(p[1:])
+        d = unpack_config(p[2:])
         d["source"] = CONFIG_SOURCES.get(p[0], p[0])
+        d["result"] = RESULTS.get(p[1], p[1])
+        return d
+    if ftype == CALIB:
+        return {"save": p[0] & 1, **unpack_calib(p[2:]), "hash": crc16(p[2:])}
+    if ftype == CALIB_ACK:
+        res, src, h = struct.unpack_from("<BBH", p, 0)
+        return {"result": RESULTS.get(res, res), "source": CAL_SOURCES.get(src, src), "hash": h,
+                "record": bytes(p[4:]), **unpack_calib(p[4:])}
+    if ftype == CMD:
+        return {"cmd": p[0], "arg": p[1]}
+    if ftype == STATUS:
+        v = struct.unpack_from("<BBHBBHHHHHHHB", p, 0)
+        keys = ["cfg_src", "cal_src", "cal_hash", "gyr_cal", "reset", "wdt_resets", "late",
+                "skipped", "rx_crc", "rx_bad", "i2c_err", "bus_recoveries", "chunk"]
+        d = dict(zip(keys, v))
+        d["cfg_src"] = CONFIG_SOURCES.get(d["cfg_src"], d["cfg_src"])
+        d["cal_src"] = CAL_SOURCES.get(d["cal_src"], d["cal_src"])
+        d["gyr_cal"] = GYR_CAL.get(d["gyr_cal"], d["gyr_cal"])
+        d["data"] = bytes(p[21:])
         return d
     if ftype == RAW:
         status, missed = struct.unpack_from("<BH", p, 0)
-        return {"status": status, "missed": missed, "counts": struct.unpack_from("<9h", p, 3)}
+        d = {"status": status, "missed": missed, "counts": struct.unpack_from("<9h", p, 3)}
+        d.update(_cal_state(p, 21))
+        return d
     if ftype == EST:
         status, flags, mode, missed, busy = struct.unpack_from("<BBBHH", p, 0)
-        return {"status": status, "flags": flags, "mode": MODE_NAMES.get(mode, mode),
-                "missed": missed, "busy_us": busy, "counts": struct.unpack_from("<9h", p, 7),
-                "q": struct.unpack_from("<4f", p, 25)}
+        d = {"status": status, "flags": flags, "mode": MODE_NAMES.get(mode, mode),
+             "missed": missed, "busy_us": busy, "counts": struct.unpack_from("<9h", p, 7),
+             "q": struct.unpack_from("<4f", p, 25)}
+        d.update(_cal_state(p, 41))
+        return d
     return {}
+
+
+def _cal_state(p: bytes, off: int) -> dict:
+    cal, h, g0, g1, g2 = struct.unpack_from("<BH3h", p, off)
+    return {"cal_src": CAL_SOURCES.get(cal & 3, cal & 3), "gyr_cal": GYR_CAL[(cal >> 2) & 3],
+            "cal_hash": h, "gyr_off16": (g0, g1, g2)}
+
+
+def reset_names(bits: int) -> str:
+    """'watchdog', 'power-on+external', ... or 'unknown' (a bootloader cleared MCUSR)."""
+    names = [n for b, n in RESET_BITS.items() if bits & b]
+    return "+".join(names) if names else "unknown"
 
 
 class Decoder:
@@ -196,32 +336,58 @@ DEFAULT_SCALE = {"acc_lsb": 0.0039 * 9.80665, "gyr_lsb": math.pi / 180.0 / 14.37
 
 
 class SampleConverter:
-    """Counts -> SI rows, with the scale factors of the HELLO and the magnetometer
-    calibration of the CONFIG_ACK (the board applies the same before its filter).
-    Also unwraps the 32-bit microsecond clock."""
+    """Counts -> SI rows, with the scale factors of the HELLO and the calibration each
+    frame names by its hash (the board applies the same before its filter):
+    gyr = (16 counts - gyr_off16) lsb / 16, acc = A (counts lsb - b), mag = M (counts lsb - h).
+    Calibrations are learned from CALIB_ACK frames and from the record the STATUS frames
+    carry in four chunks, so a converter that starts mid-stream or lost the ACK learns it
+    within four STATUS frames. Rows whose calibration is not known (yet) have
+    cal_known False and NaN acc/mag; acc_raw/mag_raw are always there. Also unwraps the
+    32-bit microsecond clock."""
 
     def __init__(self):
         self.scale = dict(DEFAULT_SCALE)
-        self.mag_offset = np.zeros(3)
-        self.mag_soft = np.eye(3)
+        d = pack_calib(default_calib())
+        self.cals = {crc16(d): unpack_calib(d)}  # hash -> calibration dict
+        self.calib = None      # the last CALIB_ACK's fields
+        self.status = None     # the last STATUS's fields
         self.config = None
         self.hello = None
+        self.wdt_resets = 0    # watchdog resets seen (HELLO reset cause)
+        self._chunks: dict[int, list] = {}
         self._wraps = 0
         self._last_t = None
         self._base = 0.0
         self._last_abs = None
 
+    def _learn(self, h: int, record: bytes) -> None:
+        if crc16(record) == h and h not in self.cals:
+            self.cals[h] = unpack_calib(record)
+
     def update(self, fr: Frame) -> None:
         if fr.type == HELLO:
             self.hello = fr.fields
             self.scale = {k: fr.fields[k] for k in DEFAULT_SCALE}
+            if fr.fields["reset"] & RST_WATCHDOG:
+                self.wdt_resets += 1
             if self._last_abs is not None:  # reset: continue after the last sample
                 self._base = self._last_abs - fr.t_us * 1e-6
             self._wraps, self._last_t = 0, None
         elif fr.type == CONFIG_ACK:
             self.config = fr.fields
-            self.mag_offset = np.asarray(fr.fields["mag_offset"], float)
-            self.mag_soft = np.asarray(fr.fields["mag_soft"], float).reshape(3, 3)
+        elif fr.type == CALIB_ACK:
+            self.calib = fr.fields
+            self._learn(fr.fields["hash"], fr.fields["record"])
+        elif fr.type == STATUS:
+            self.status = fr.fields
+            h, k = fr.fields["cal_hash"], fr.fields["chunk"]
+            if h not in self.cals and 0 <= k < 4:
+                parts = self._chunks.setdefault(h, [None] * 4)
+                parts[k] = fr.fields["data"]
+                if all(x is not None for x in parts):
+                    self._learn(h, b"".join(parts))
+                    if h not in self.cals:  # a chunk was stale: start again
+                        self._chunks[h] = [None] * 4
 
     def time(self, t_us: int) -> float:
         if self._last_t is not None and t_us < self._last_t and self._last_t - t_us > 2**31:
@@ -231,38 +397,59 @@ class SampleConverter:
         self._last_abs = t
         return t
 
+    def calibrate(self, r: dict) -> bool:
+        """Fills r's acc/mag from acc_raw/mag_raw with the calibration of r's hash; False
+        (NaN values) while that calibration is unknown."""
+        cal = self.cals.get(r["cal_hash"])
+        if cal is None:
+            r["acc"], r["mag"], r["cal_known"] = np.full(3, np.nan), np.full(3, np.nan), False
+            return False
+        A = np.reshape(cal["acc_matrix"], (3, 3))
+        M = np.reshape(cal["mag_matrix"], (3, 3))
+        r["acc"] = A @ (r["acc_raw"] - np.asarray(cal["acc_offset"]))
+        r["mag"] = M @ (r["mag_raw"] - np.asarray(cal["mag_offset"]))
+        r["cal_known"] = True
+        return True
+
     def row(self, fr: Frame) -> dict | None:
         """A data row (t, gyr, acc, mag in SI; q if EST), or None for other frames."""
         if fr.type not in (RAW, EST):
             self.update(fr)
             return None
-        c = np.asarray(fr.fields["counts"], float)
-        st = fr.fields["status"]
+        f = fr.fields
+        c = np.asarray(f["counts"], float)
+        st = f["status"]
         acc = c[0:3] * self.scale["acc_lsb"]
-        gyr = c[3:6] * self.scale["gyr_lsb"]
-        mag = self.mag_soft @ (c[6:9] * self.scale["mag_lsb"] - self.mag_offset)
+        gyr = (16.0 * c[3:6] - np.asarray(f["gyr_off16"], float)) * (self.scale["gyr_lsb"] / 16.0)
+        mag = c[6:9] * self.scale["mag_lsb"]
         if st & ST_ACC_ERR:
             acc[:] = np.nan
         if st & ST_GYR_ERR:
             gyr[:] = np.nan
         if st & (ST_MAG_ERR | ST_MAG_OVF):
             mag[:] = np.nan
-        r = {"t": self.time(fr.t_us), "gyr": gyr, "acc": acc, "mag": mag, "seq": fr.seq,
-             "status": st, "missed": fr.fields["missed"]}
+        r = {"t": self.time(fr.t_us), "gyr": gyr, "acc_raw": acc, "mag_raw": mag, "seq": fr.seq,
+             "status": st, "missed": f["missed"], "cal_src": f["cal_src"], "cal_hash": f["cal_hash"],
+             "gyr_cal": f["gyr_cal"]}
+        self.calibrate(r)
         if fr.type == EST:
-            r.update(q=np.asarray(fr.fields["q"], float), flags=fr.fields["flags"],
-                     mode=fr.fields["mode"], busy_us=fr.fields["busy_us"])
+            r.update(q=np.asarray(f["q"], float), flags=f["flags"], mode=f["mode"],
+                     busy_us=f["busy_us"])
         return r
 
 
 class LogWriter:
     """Rows of RAW/EST frames to a CSV readable by `strapdown estimate`/`allan`:
-    t, gyr_*, acc_*, mag_* (SI), then the on-board quaternion as <mode>_q_w..z,
-    then seq, status, flags, missed, busy_us. Each row is flushed as written, so a
-    recorder killed mid-run leaves a valid file. The header is written with the
-    first data row (the mode is known by then)."""
+    t, gyr_*, acc_*, mag_* (SI, calibrated as the board's filter saw them; NaN where
+    the row's calibration is unknown), then the on-board quaternion as <mode>_q_w..z,
+    then seq, status, flags, missed, busy_us, the calibration state cal_src, cal_hash
+    (4 hex digits), gyr_cal, and acc_raw_*, mag_raw_* (SI, uncalibrated: never lost).
+    Each row is flushed as written, so a recorder killed mid-run leaves a valid file.
+    The header is written with the first data row (the mode is known by then)."""
 
     META = ["seq", "status", "flags", "missed", "busy_us"]
+    CAL = ["cal_src", "cal_hash", "gyr_cal"]
+    RAW = ["acc_raw_x", "acc_raw_y", "acc_raw_z", "mag_raw_x", "mag_raw_y", "mag_raw_z"]
 
     def __init__(self, fh, t_offset: float = 0.0):
         self.fh = fh
@@ -277,7 +464,7 @@ class LogWriter:
             cols = ["t", "gyr_x", "gyr_y", "gyr_z", "acc_x", "acc_y", "acc_z", "mag_x", "mag_y", "mag_z"]
             if self.mode:
                 cols += [f"{self.mode}_q_{c}" for c in "wxyz"]
-            self.fh.write(",".join(cols + self.META) + "\n")
+            self.fh.write(",".join(cols + self.META + self.CAL + self.RAW) + "\n")
             self._header = True
         vals = [r["t"] + self.t_offset, *r["gyr"], *r["acc"], *r["mag"]]
         if self.mode:
@@ -285,6 +472,10 @@ class LogWriter:
             vals += list(q) if q is not None else [math.nan] * 4
         text = ",".join(f"{v:.9g}" for v in vals)
         meta = [r["seq"], r["status"], r.get("flags", 0), r["missed"], r.get("busy_us", 0)]
-        self.fh.write(text + "," + ",".join(str(int(v)) for v in meta) + "\n")
+        h = r.get("cal_hash")
+        cal = [str(r.get("cal_src", "")), "" if h is None else f"{h:04x}", str(r.get("gyr_cal", ""))]
+        raw = [*r.get("acc_raw", r["acc"]), *r.get("mag_raw", r["mag"])]
+        self.fh.write(text + "," + ",".join(str(int(v)) for v in meta) + "," + ",".join(cal) + ","
+                      + ",".join(f"{v:.9g}" for v in raw) + "\n")
         self.fh.flush()
         self.rows += 1

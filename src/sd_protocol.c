@@ -305,21 +305,26 @@ static int det_ok(const float *m)
 
 int sd_proto_calib_unpack(sd_proto_calib *c, const uint8_t *in, size_t len)
 {
-    sd_proto_calib t;
+    /* checked on the bytes first, so c is never half written (and no copy
+     * of the record is needed on the board's stack) */
+    float m[9];
     const uint8_t *p = in;
-    int bad = 0;
-    if (len != SD_CAL_BYTES)
+    if (len != SD_CAL_BYTES || get_fv(&p, m, 9) | get_fv(&p, m, 9) | get_fv(&p, m, 9))
         return SD_RES_BAD;
-    bad |= get_fv(&p, t.gyr_offset, 3);
-    bad |= get_fv(&p, t.acc_offset, 3);
-    bad |= get_fv(&p, t.acc_matrix, 9);
-    bad |= get_fv(&p, t.mag_offset, 3);
-    bad |= get_fv(&p, t.mag_matrix, 9);
-    if (bad)
-        return SD_RES_BAD;
-    if (!det_ok(t.acc_matrix) || !det_ok(t.mag_matrix))
+    p = in + 4 * 6;
+    get_fv(&p, m, 9);
+    if (!det_ok(m))
         return SD_RES_SINGULAR;
-    *c = t;
+    p = in + 4 * 18;
+    get_fv(&p, m, 9);
+    if (!det_ok(m))
+        return SD_RES_SINGULAR;
+    p = in;
+    get_fv(&p, c->gyr_offset, 3);
+    get_fv(&p, c->acc_offset, 3);
+    get_fv(&p, c->acc_matrix, 9);
+    get_fv(&p, c->mag_offset, 3);
+    get_fv(&p, c->mag_matrix, 9);
     return SD_RES_OK;
 }
 

@@ -28,6 +28,7 @@
 #define BAUD 115200
 #define CONFIG_WAIT_MS 1000
 #define STATUS_PERIOD_US 1000000UL
+#define STATUS_COST_US 1600 // building + queueing one STATUS frame, with margin
 // EEPROM layout: configuration, calibration, watchdog reset counter
 #define EE_CFG 0
 #define EE_CFG_MAGIC 0x5E
@@ -76,11 +77,29 @@ ISR(TIMER1_COMPA_vect)
     ticks++;
 }
 
+// Header, then the payload in two parts (no frame buffer on the stack).
+static void send_frame2(uint8_t type, uint32_t t_us, const uint8_t *p1, uint8_t n1,
+                        const uint8_t *p2, uint8_t n2)
+{
+    uint8_t h[SD_PROTO_HEADER];
+    h[0] = SD_PROTO_SYNC0;
+    h[1] = SD_PROTO_SYNC1;
+    h[2] = type;
+    h[3] = (uint8_t)(n1 + n2);
+    sd_proto_put_u16(h + 4, seq++);
+    sd_proto_put_u32(h + 6, t_us);
+    uint16_t crc = sd_proto_crc16(0xFFFF, h + 2, SD_PROTO_HEADER - 2);
+    crc = sd_proto_crc16(sd_proto_crc16(crc, p1, n1), p2, n2);
+    Serial.write(h, SD_PROTO_HEADER);
+    Serial.write(p1, n1);
+    Serial.write(p2, n2);
+    sd_proto_put_u16(h, crc);
+    Serial.write(h, 2);
+}
+
 static void send_frame(uint8_t type, uint32_t t_us, const uint8_t *pl, uint8_t len)
 {
-    uint8_t buf[SD_PROTO_OVERHEAD + SD_PL_CALIB_ACK];
-    size_t n = sd_proto_encode(buf, type, seq++, t_us, pl, len);
-    Serial.write(buf, n);
+    send_frame2(type, t_us, pl, len, pl, 0);
 }
 
 // A record in EEPROM: magic, payload, CRC-16 of the payload.
@@ -92,6 +111,29 @@ static bool ee_load(uint16_t at, uint8_t magic, uint8_t *pl, uint8_t n)
     eeprom_read_block(pl, (const void *)(at + 1), n);
     eeprom_read_block(crc, (const void *)(at + 1 + n), 2);
     return sd_proto_crc16(0xFFFF, pl, n) == sd_proto_get_u16(crc);
+}
+
+// The calibration is written to EEPROM byte by byte while the loop waits for
+// its tick (3.4 ms per byte on the chip: a blocking write of the record would
+// stop the loop for ~0.4 s and overrun the UART's receive buffer). Order:
+// magic erased, record, CRC (= its hash), magic; a reset half-way leaves no
+// valid record. On AVR the record's bytes are the struct's (little-endian
+// IEEE floats, no padding).
+static uint8_t ee_cal_pos = 0xFF; // next byte to write, 0xFF: idle
+
+static void ee_cal_pump()
+{
+    if (ee_cal_pos == 0xFF || !eeprom_is_ready())
+        return;
+    uint8_t b, p = ee_cal_pos;
+    if (p == 0 || p > SD_CAL_BYTES + 2)
+        b = p ? EE_CAL_MAGIC : 0xFF;
+    else if (p <= SD_CAL_BYTES)
+        b = ((const uint8_t *)&cal)[p - 1];
+    else
+        b = (uint8_t)(p == SD_CAL_BYTES + 1 ? cal_hash & 0xFF : cal_hash >> 8);
+    eeprom_update_byte((uint8_t *)(EE_CAL + p), b);
+    ee_cal_pos = p > SD_CAL_BYTES + 2 ? 0xFF : (uint8_t)(p + 1);
 }
 
 static void ee_store(uint16_t at, uint8_t magic, const uint8_t *pl, uint8_t n)
@@ -110,38 +152,37 @@ static int16_t to16(float rad_s)
     return (int16_t)(c > 32767.0f ? 32767 : c < -32767.0f ? -32767 : (c < 0 ? c - 0.5f : c + 0.5f));
 }
 
-static void use_calib(const sd_proto_calib *c, uint8_t src)
+// cal has just been replaced: its source, hash, and the gyro offsets
+static void use_calib(uint8_t src)
 {
-    cal = *c;
     cal_src = src;
-    cal_hash = sd_proto_calib_hash(c);
+    cal_hash = sd_proto_calib_hash(&cal);
     // measured offsets are fresher than stored ones
     if (gyr_cal < SD_GYR_CAL_STARTUP) {
         for (uint8_t i = 0; i < 3; i++)
-            goff16[i] = to16(c->gyr_offset[i]);
+            goff16[i] = to16(cal.gyr_offset[i]);
         gyr_cal = src == SD_CAL_DEFAULT ? SD_GYR_CAL_ZERO : SD_GYR_CAL_STORED;
     }
 }
 
+// result, source, hash, then the record in use (the struct's bytes on AVR)
 static void send_calib_ack(uint8_t result)
 {
-    uint8_t pl[SD_PL_CALIB_ACK];
+    uint8_t pl[4];
     pl[0] = result;
     pl[1] = cal_src;
     sd_proto_put_u16(pl + 2, cal_hash);
-    sd_proto_calib_pack(&cal, pl + 4);
-    send_frame(SD_PT_CALIB_ACK, micros(), pl, SD_PL_CALIB_ACK);
+    send_frame2(SD_PT_CALIB_ACK, micros(), pl, 4, (const uint8_t *)&cal, SD_CAL_BYTES);
 }
 
 // A CALIB frame is applied whole or not at all; the ACK says which.
 static void on_calib(const uint8_t *pl)
 {
-    sd_proto_calib c;
-    uint8_t r = (uint8_t)sd_proto_calib_unpack(&c, pl + 2, SD_CAL_BYTES);
+    uint8_t r = (uint8_t)sd_proto_calib_unpack(&cal, pl + 2, SD_CAL_BYTES);
     if (r == SD_RES_OK) {
-        use_calib(&c, SD_CAL_HOST);
+        use_calib(SD_CAL_HOST);
         if (pl[0] & 1)
-            ee_store(EE_CAL, EE_CAL_MAGIC, pl + 2, SD_CAL_BYTES);
+            ee_cal_pos = 0; // (re)start the write
     } else {
         rx_bad++;
     }
@@ -197,6 +238,7 @@ static uint8_t receive_config(sd_proto_config *c, uint8_t *result)
                 return SD_CFG_FRAME;
             }
         }
+        ee_cal_pump();
     }
     if (ee_load(EE_CFG, EE_CFG_MAGIC, pl, SD_PL_CONFIG) && sd_proto_config_unpack(c, pl, SD_PL_CONFIG) == 0 &&
         sd_proto_rate_ok(c->rate_hz, F_CPU))
@@ -257,7 +299,6 @@ static void timer1_start(uint16_t rate_hz)
 void setup()
 {
     sd_proto_config c;
-    sd_proto_calib k;
     uint8_t pl[SD_PL_CONFIG_ACK], result;
     reset_cause = mcusr_at_reset & 0x0F;
     wdt_enable(WDTO_500MS);
@@ -271,13 +312,15 @@ void setup()
     sd_proto_config_defaults(&c);
     chips = sen10724_begin(c.rate_hz);
 
-    uint8_t b[SD_CAL_BYTES];
-    if (ee_load(EE_CAL, EE_CAL_MAGIC, b, SD_CAL_BYTES) &&
-        sd_proto_calib_unpack(&k, b, SD_CAL_BYTES) == SD_RES_OK) {
-        use_calib(&k, SD_CAL_EEPROM);
-    } else {
-        sd_proto_calib_defaults(&k);
-        use_calib(&k, SD_CAL_DEFAULT);
+    {
+        uint8_t b[SD_CAL_BYTES];
+        if (ee_load(EE_CAL, EE_CAL_MAGIC, b, SD_CAL_BYTES) &&
+            sd_proto_calib_unpack(&cal, b, SD_CAL_BYTES) == SD_RES_OK) {
+            use_calib(SD_CAL_EEPROM);
+        } else {
+            sd_proto_calib_defaults(&cal);
+            use_calib(SD_CAL_DEFAULT);
+        }
     }
 
     sd_proto_hello h;
@@ -315,7 +358,7 @@ void setup()
 static void send_status()
 {
     sd_proto_status s;
-    uint8_t pl[SD_PL_STATUS], b[SD_CAL_BYTES];
+    uint8_t pl[SD_PL_STATUS];
     s.cfg_src = cfg_src;
     s.cal_src = cal_src;
     s.cal_hash = cal_hash;
@@ -329,8 +372,7 @@ static void send_status()
     s.i2c_err = i2c_err;
     s.bus_recoveries = bus_rec;
     s.chunk = status_chunk;
-    sd_proto_calib_pack(&cal, b);
-    memcpy(s.data, b + SD_CAL_CHUNK * status_chunk, SD_CAL_CHUNK);
+    memcpy(s.data, (const uint8_t *)&cal + SD_CAL_CHUNK * status_chunk, SD_CAL_CHUNK);
     status_chunk = (uint8_t)((status_chunk + 1) & 3);
     sd_proto_status_pack(&s, pl);
     send_frame(SD_PT_STATUS, micros(), pl, SD_PL_STATUS);
@@ -346,22 +388,34 @@ static void wait_tick()
     uint16_t now, since;
     for (;;) {
         wdt_reset();
-        uint32_t t = micros();
-        if ((int32_t)(t - status_at) >= 0 &&
-            (Serial.availableForWrite() >= SD_PL_STATUS + SD_PROTO_OVERHEAD ||
-             (int32_t)(t - status_at) > 2 * (int32_t)STATUS_PERIOD_US)) {
-            send_status();
-            status_at = t + STATUS_PERIOD_US;
-        }
         cli();
         now = ticks;
         since = TCNT1;
         if (now != last)
             break;
-        sleep_enable();
+        uint16_t left = (uint16_t)(OCR1A - since);
         sei();
-        sleep_cpu();
-        sleep_disable();
+        // building and queueing a STATUS takes ~1.1 ms: only with time to spare
+        // before the next tick and room in the UART buffer (or 2 s overdue)
+        uint32_t t = micros();
+        if ((int32_t)(t - status_at) >= 0 &&
+            ((((uint32_t)left << timer_shift) / 2 > STATUS_COST_US &&
+              Serial.availableForWrite() >= SD_PL_STATUS + SD_PROTO_OVERHEAD) ||
+             (int32_t)(t - status_at) > 2 * (int32_t)STATUS_PERIOD_US)) {
+            send_status();
+            status_at = t + STATUS_PERIOD_US;
+            continue;
+        }
+        ee_cal_pump();
+        serve_rx();
+        cli();
+        if (ticks == last) { // sei + sleep: no interrupt slips in between
+            sleep_enable();
+            sei();
+            sleep_cpu();
+            sleep_disable();
+        }
+        sei();
     }
     sei();
     uint16_t skip = (uint16_t)(now - last - 1);

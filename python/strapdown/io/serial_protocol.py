@@ -36,6 +36,8 @@ MODE_NAMES = {v: k for k, v in MODES.items()}
 CONFIG_SOURCES = {0: "default", 1: "frame", 2: "eeprom"}
 CAL_SOURCES = {0: "default", 1: "eeprom", 2: "host"}
 GYR_CAL = {0: "zero", 1: "stored", 2: "startup", 3: "rest"}
+_CODE_CAL = {v: k for k, v in CAL_SOURCES.items()}
+_CODE_GYR = {v: k for k, v in GYR_CAL.items()}
 RESULTS = {0: "ok", 1: "no frame", 2: "bad field", 3: "rate the timer cannot make",
            4: "singular matrix", 5: "mode not in this image"}
 CMD_CALIB, CMD_WDT_TEST = 1, 2
@@ -443,7 +445,8 @@ class LogWriter:
     t, gyr_*, acc_*, mag_* (SI, calibrated as the board's filter saw them; NaN where
     the row's calibration is unknown), then the on-board quaternion as <mode>_q_w..z,
     then seq, status, flags, missed, busy_us, the calibration state cal_src, cal_hash
-    (4 hex digits), gyr_cal, and acc_raw_*, mag_raw_* (SI, uncalibrated: never lost).
+    and gyr_cal as numbers (CAL_SOURCES / GYR_CAL codes, the hash as an integer: the
+    file stays all-numeric), and acc_raw_*, mag_raw_* (SI, uncalibrated: never lost).
     Each row is flushed as written, so a recorder killed mid-run leaves a valid file.
     The header is written with the first data row (the mode is known by then)."""
 
@@ -472,8 +475,8 @@ class LogWriter:
             vals += list(q) if q is not None else [math.nan] * 4
         text = ",".join(f"{v:.9g}" for v in vals)
         meta = [r["seq"], r["status"], r.get("flags", 0), r["missed"], r.get("busy_us", 0)]
-        h = r.get("cal_hash")
-        cal = [str(r.get("cal_src", "")), "" if h is None else f"{h:04x}", str(r.get("gyr_cal", ""))]
+        cal = [str(_CODE_CAL.get(r.get("cal_src"), -1)), str(r.get("cal_hash", -1)),
+               str(_CODE_GYR.get(r.get("gyr_cal"), -1))]
         raw = [*r.get("acc_raw", r["acc"]), *r.get("mag_raw", r["mag"])]
         self.fh.write(text + "," + ",".join(str(int(v)) for v in meta) + "," + ",".join(cal) + ","
                       + ",".join(f"{v:.9g}" for v in raw) + "\n")

@@ -132,7 +132,7 @@ static void ee_cal_pump()
         b = ((const uint8_t *)&cal)[p - 1];
     else
         b = (uint8_t)(p == SD_CAL_BYTES + 1 ? cal_hash & 0xFF : cal_hash >> 8);
-    eeprom_update_byte((uint8_t *)(EE_CAL + p), b);
+    eeprom_update_byte((uint8_t *)(EE_CAL + (p > SD_CAL_BYTES + 2 ? 0 : p)), b); // magic last, at 0
     ee_cal_pos = p > SD_CAL_BYTES + 2 ? 0xFF : (uint8_t)(p + 1);
 }
 

@@ -19,6 +19,7 @@ COMMANDS = {
     "simulate": "simulate",
     "field": "field",
     "magcal": "magcal",
+    "calibrate": "calibrate",
     "estimate": "estimate",
     "evaluate": "evaluate",
     "allan": "allan",

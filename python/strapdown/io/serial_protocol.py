@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
+
 SYNC = b"\xa5\x5a"
 HEADER = 10
 OVERHEAD = 12
@@ -108,11 +110,11 @@ def pack_calib(cal: dict) -> bytes:
     for name, n in CAL_FIELDS:
         v = np.atleast_1d(np.asarray(c[name], float)).ravel()
         if v.size != n:
-            raise ValueError(f"calibration {name} needs {n} values")
+            raise InputError(f"calibration {name} needs {n} values")
         if not np.all(np.isfinite(v)):
-            raise ValueError(f"calibration {name} must be finite numbers")
+            raise InputError(f"calibration {name} must be finite numbers")
         if n == 9 and not 0.1 <= abs(np.linalg.det(v.reshape(3, 3))) <= 10.0:
-            raise ValueError(f"calibration {name} is singular or not a calibration "
+            raise InputError(f"calibration {name} is singular or not a calibration "
                              f"(|det| {abs(np.linalg.det(v.reshape(3, 3))):.3g} outside 0.1..10)")
         out += struct.pack(f"<{n}f", *v)
     return out
@@ -151,9 +153,9 @@ def pack_config(cfg: dict) -> bytes:
     c.update(split_config(cfg)[0])
     unknown = set(c) - set(default_config())
     if unknown:
-        raise ValueError(f"unknown configuration key(s): {', '.join(sorted(unknown))}")
+        raise InputError(f"unknown configuration key(s): {', '.join(sorted(unknown))}")
     if not rate_ok(c["rate_hz"]):
-        raise ValueError(f"rate {c['rate_hz']} Hz: the board's timer cannot make it (4..500 Hz, "
+        raise InputError(f"rate {c['rate_hz']} Hz: the board's timer cannot make it (4..500 Hz, "
                          f"within 100 ppm)")
     mode = MODES[c["mode"]] if isinstance(c["mode"], str) else int(c["mode"])
     out = struct.pack("<BBHBB", mode, int(c["triad_method"]), int(c["rate_hz"]), int(c["save"]),
@@ -161,9 +163,9 @@ def pack_config(cfg: dict) -> bytes:
     for name, n in _CFG_FLOATS:
         v = np.atleast_1d(np.asarray(c[name], float)).ravel()
         if v.size != n:
-            raise ValueError(f"config {name} needs {n} values")
+            raise InputError(f"config {name} needs {n} values")
         if not np.all(np.isfinite(v)):  # the board would take NaN into its filter state
-            raise ValueError(f"config {name} must be finite numbers")
+            raise InputError(f"config {name} must be finite numbers")
         out += struct.pack(f"<{n}f", *v)
     return out
 

@@ -181,8 +181,9 @@ static void on_calib(const uint8_t *pl)
     uint8_t r = (uint8_t)sd_proto_calib_unpack(&cal, pl + 2, SD_CAL_BYTES);
     if (r == SD_RES_OK) {
         use_calib(SD_CAL_HOST);
-        if (pl[0] & 1)
-            ee_cal_pos = 0; // (re)start the write
+        // (re)start the write; one without save cancels a pending one (the
+        // EEPROM then holds no valid record: the next boot uses the defaults)
+        ee_cal_pos = (pl[0] & 1) ? 0 : 0xFF;
     } else {
         rx_bad++;
     }

@@ -434,7 +434,7 @@ class SampleConverter:
             mag[:] = np.nan
         r = {"t": self.time(fr.t_us), "gyr": gyr, "acc_raw": acc, "mag_raw": mag, "seq": fr.seq,
              "status": st, "missed": f["missed"], "cal_src": f["cal_src"], "cal_hash": f["cal_hash"],
-             "gyr_cal": f["gyr_cal"]}
+             "gyr_cal": f["gyr_cal"], "gyr_off16": f["gyr_off16"]}
         self.calibrate(r)
         if fr.type == EST:
             r.update(q=np.asarray(f["q"], float), flags=f["flags"], mode=f["mode"],

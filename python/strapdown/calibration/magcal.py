@@ -7,6 +7,14 @@ so the calibrated samples lie on a sphere of radius `field_uT`. A rotation of
 the ellipsoid is not observable from the magnitude alone, so W is the symmetric
 solution (the one that does not rotate the sensor axes).
 
+The magnetometer's mounting (its axes turned against the accelerometer's, the body
+frame) is a rotation R on top: calibrated = R W (raw - b), the full matrix R W is not
+symmetric. `align` finds R from the accelerometer: at rest the angle between gravity
+and the field is the same in every orientation, so R is the rotation that makes
+acc . (R W (raw - b)) constant over the log (least squares over R and that constant,
+the quasi-static samples only). What constrains R is therefore the accelerometer's
+frame: R carries the magnetometer into it, and an accelerometer error becomes part of R.
+
 The fit needs the sensor turned through many orientations: data from a rotation
 about one axis lie on a circle and leave the ellipsoid undetermined; such data
 are refused (InputError), thin coverage gives a warning.
@@ -37,6 +45,7 @@ class MagCal:
     field_uT: float                       # radius of the calibrated sphere
     model: str = "ellipsoid"              # or "sphere" (hard iron and one scale only)
     quality: dict = field(default_factory=dict)
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))  # mounting, from align()
     warnings: list = field(default_factory=list)
     meta: dict = field(default_factory=dict)
 
@@ -44,18 +53,26 @@ class MagCal:
         d = asdict(self)
         d["hard_iron"] = [float(v) for v in self.hard_iron]
         d["soft_iron"] = [[float(v) for v in row] for row in self.soft_iron]
-        return {"format": "strapdown-magcal", "version": 1, "units": "uT",
-                "formula": "calibrated = soft_iron @ (raw - hard_iron)", **d}
+        d["rotation"] = [[float(v) for v in row] for row in self.rotation]
+        d["mag_matrix"] = [[float(v) for v in row] for row in self.matrix]
+        return {"format": "strapdown-magcal", "version": 2, "units": "uT",
+                "formula": "calibrated = mag_matrix @ (raw - hard_iron), "
+                           "mag_matrix = rotation @ soft_iron", **d}
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The full 3x3 the board applies: rotation @ soft_iron."""
+        return self.rotation @ self.soft_iron
 
 
 def apply(cal, mag: np.ndarray) -> np.ndarray:
-    """calibrated = soft_iron @ (raw - hard_iron), row-wise; NaN rows stay NaN."""
+    """calibrated = rotation @ soft_iron @ (raw - hard_iron), row-wise; NaN rows stay NaN."""
     if isinstance(cal, (str, Path)):
         cal = load(cal)
     if isinstance(cal, dict):
         cal = from_dict(cal)
     mag = np.asarray(mag, float)
-    return (mag - cal.hard_iron) @ cal.soft_iron.T
+    return (mag - cal.hard_iron) @ cal.matrix.T
 
 
 def save(cal: MagCal, path) -> None:
@@ -74,8 +91,15 @@ def from_dict(d: dict) -> MagCal:
         raise InputError("magnetometer calibration holds non-finite numbers")
     if abs(np.linalg.det(w)) < 1e-12:
         raise InputError("magnetometer calibration: soft_iron is singular")
+    try:
+        r = np.asarray(d.get("rotation", np.eye(3)), float).reshape(3, 3)
+    except (ValueError, TypeError) as e:
+        raise InputError(f"magnetometer calibration: rotation must be 3x3 ({e})")
+    if not np.isfinite(r).all() or not np.allclose(r @ r.T, np.eye(3), atol=1e-6) or \
+            np.linalg.det(r) < 0:
+        raise InputError("magnetometer calibration: rotation is not a rotation matrix")
     return MagCal(b, w, float(d.get("field_uT", np.nan)), d.get("model", "ellipsoid"),
-                  dict(d.get("quality", {})), list(d.get("warnings", [])), dict(d.get("meta", {})))
+                  dict(d.get("quality", {})), r, list(d.get("warnings", [])), dict(d.get("meta", {})))
 
 
 def load(path) -> MagCal:
@@ -245,16 +269,59 @@ def fit(mag: np.ndarray, field_uT: float | None = None, model: str = "ellipsoid"
     if quality["outliers"] > 0.05 * len(x):
         warnings.append(f"{quality['outliers']} outlier samples removed (disturbances?)")
     meta = {"created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
-    return MagCal(b, W, float(field_uT), model, quality, warnings, meta)
+    return MagCal(b, W, float(field_uT), model, quality, np.eye(3), warnings, meta)
+
+
+STATIC_TOL = 0.03        # |acc| within 3 % of g: a quasi-static sample for align()
+ALIGN_MIN_SAMPLES = 30
+ALIGN_MAX_COND = 1e4
+
+
+def align(cal: MagCal, acc: np.ndarray, mag: np.ndarray, g: float = 9.80665) -> MagCal:
+    """Sets cal.rotation, the magnetometer's mounting in the accelerometer's frame, from
+    samples of both (N, 3; raw magnetometer in uT): R minimises the spread of
+    acc . R W (mag - b) over the quasi-static samples. InputError when the log does not
+    determine it (too few static samples, one orientation only)."""
+    from scipy.optimize import least_squares
+    from scipy.spatial.transform import Rotation
+    a = np.asarray(acc, float)
+    m = np.asarray(mag, float)
+    ok = np.isfinite(a).all(1) & np.isfinite(m).all(1)
+    ok &= np.abs(np.linalg.norm(np.where(np.isfinite(a), a, 0), axis=1) - g) < STATIC_TOL * g
+    if ok.sum() < ALIGN_MIN_SAMPLES:
+        raise InputError(f"mounting rotation: {int(ok.sum())} quasi-static samples with the "
+                         f"accelerometer (need {ALIGN_MIN_SAMPLES}); log while turning slowly")
+    ua = a[ok] / np.linalg.norm(a[ok], axis=1, keepdims=True)
+    um = (m[ok] - cal.hard_iron) @ cal.soft_iron.T
+    um /= np.linalg.norm(um, axis=1, keepdims=True)
+
+    def r(p):
+        return np.einsum("ij,ij->i", ua, Rotation.from_rotvec(p[:3]).apply(um)) - p[3]
+
+    p0 = np.array([0.0, 0.0, 0.0, float(np.mean(np.einsum("ij,ij->i", ua, um)))])
+    sol = least_squares(r, p0, method="lm", xtol=1e-12, ftol=1e-12)
+    cond = np.linalg.cond(sol.jac)
+    if not np.isfinite(cond) or cond > ALIGN_MAX_COND:
+        raise InputError("mounting rotation not determined by this log (too few orientations "
+                         "while at rest): turn the sensor about more than one axis")
+    R = Rotation.from_rotvec(sol.x[:3])
+    out = MagCal(cal.hard_iron, cal.soft_iron, cal.field_uT, cal.model, dict(cal.quality),
+                 R.as_matrix(), list(cal.warnings), dict(cal.meta))
+    spread_raw = float(np.degrees(np.std(np.arccos(np.clip(r(np.r_[0, 0, 0, 0]), -1, 1)))))
+    spread = float(np.degrees(np.std(np.arccos(np.clip(r(np.r_[sol.x[:3], 0]), -1, 1)))))
+    out.quality.update(rotation_deg=float(np.degrees(R.magnitude())),
+                       dip_spread_deg_before=spread_raw, dip_spread_deg=spread,
+                       static_samples=int(ok.sum()))
+    return out
 
 
 # ---- firmware header --------------------------------------------------------------------------
 
 def c_header(cal: MagCal, guard: str = "SD_MAG_CAL_H") -> str:
-    """C99 header for the firmware: calibrated = soft_iron * (raw - hard_iron), uT."""
+    """C99 header for the firmware: calibrated = rotation * soft_iron * (raw - hard_iron), uT."""
     # always with an exponent: SD_C pastes an f suffix, and "3f" is not a C literal
     f = lambda v: f"SD_C({float(v):.9e})"  # noqa: E731
-    rows = ",\n    ".join("{" + ", ".join(f(v) for v in row) + "}" for row in cal.soft_iron)
+    rows = ",\n    ".join("{" + ", ".join(f(v) for v in row) + "}" for row in cal.matrix)
     q = cal.quality
     return f"""/* Magnetometer calibration generated by `strapdown magcal` ({cal.meta.get('created', '')}).
  * calibrated = SD_MAG_SOFT_IRON * (raw - SD_MAG_HARD_IRON), all in uT.

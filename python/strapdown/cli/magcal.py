@@ -1,6 +1,11 @@
-"""`strapdown magcal IN -o cal.json [--header cal.h]`: magnetometer hard and soft
-iron from a log in which the sensor is turned through many orientations;
-optionally the gyroscope bias from the initial rest period."""
+"""`strapdown magcal IN -o cal.json [--header cal.h] [--send PORT]`: magnetometer hard
+iron, soft iron and mounting rotation from a log in which the sensor is turned through
+many orientations (calibrated = rotation @ soft_iron @ (raw - hard_iron)); the rotation
+comes from the accelerometer in the same log (the angle between gravity and the field
+is constant at rest), so it aligns the magnetometer with the accelerometer's axes.
+--send puts the full 3x3 and the offset on the board (CALIB frame, EEPROM), keeping its
+gyro and accelerometer calibration; optionally the gyroscope bias from the initial rest
+period."""
 from __future__ import annotations
 
 import sys
@@ -31,6 +36,11 @@ def add_parser(sub) -> None:
     p.add_argument("--rest", type=float, metavar="S",
                    help="length of the initial rest period, s (default: detected)")
     p.add_argument("--force", action="store_true", help="fit even with poor coverage (unreliable)")
+    p.add_argument("--no-rotation", action="store_true",
+                   help="no mounting rotation (symmetric soft iron only)")
+    p.add_argument("--send", metavar="PORT",
+                   help="send the calibration to the board on this serial port (saved in EEPROM)")
+    p.add_argument("--baud", type=int, default=115200)
     io.add_input_options(p)
     p.set_defaults(func=run)
 
@@ -46,6 +56,11 @@ def run(args) -> int:
         from ..calibration.field import reference_field
         radius = reference_field(args.lat, args.lon, args.alt, args.date).total / 1000.0
     cal = magcal.fit(rec.mag, field_uT=radius, model=args.model, force=args.force)
+    if not args.no_rotation:
+        try:
+            cal = magcal.align(cal, rec.acc, rec.mag)
+        except InputError as e:
+            cal.warnings.append(f"{e}; the matrix is the symmetric soft iron only")
     cal.meta["input"] = str(args.input)
     if args.gyro_bias or args.rest is not None:
         gb = gyro_bias.estimate(rec.t, rec.gyr, rec.acc, rest_s=args.rest)
@@ -56,6 +71,12 @@ def run(args) -> int:
     print(f"hard iron     {' '.join(f'{v:8.3f}' for v in cal.hard_iron)} uT")
     for i, row in enumerate(cal.soft_iron):
         print(f"{'soft iron' if i == 0 else '':13s} {' '.join(f'{v:8.4f}' for v in row)}")
+    if "rotation_deg" in q:
+        print(f"mounting      {q['rotation_deg']:.2f} deg (field-gravity angle spread "
+              f"{q['dip_spread_deg_before']:.2f} -> {q['dip_spread_deg']:.2f} deg over "
+              f"{q['static_samples']} static samples)")
+        for i, row in enumerate(cal.matrix):
+            print(f"{'mag matrix' if i == 0 else '':13s} {' '.join(f'{v:8.4f}' for v in row)}")
     print(f"field radius  {cal.field_uT:.3f} uT")
     print(f"norm residual {q['norm_residual_pct_raw']:.2f} % raw -> {q['norm_residual_pct']:.2f} % "
           f"calibrated; sphere coverage {q['coverage']:.0%}")
@@ -71,4 +92,13 @@ def run(args) -> int:
         with open(args.header, "w") as fh:
             fh.write(magcal.c_header(cal))
         print(f"C header -> {args.header}")
+    if args.send:
+        from .calibrate import open_board
+        board, port = open_board(args.send, args.baud)
+        with port:
+            cur = board.current_calib()
+            new = dict(cur, mag_offset=[float(v) for v in cal.hard_iron],
+                       mag_matrix=[float(v) for v in cal.matrix.ravel()])
+            ack = board.send_calib(new, save=True)
+        print(f"board: calibration {ack['hash']:04x} acknowledged, saved in EEPROM")
     return 0

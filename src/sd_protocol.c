@@ -296,8 +296,14 @@ void sd_proto_calib_pack(const sd_proto_calib *c, uint8_t out[SD_CAL_BYTES])
 
 static int det_ok(const float *m)
 {
-    float d = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) +
-              m[2] * (m[3] * m[7] - m[4] * m[6]);
+    /* row 0 . (row 1 x row 2), as a loop: a third of the flash of the
+     * written-out form on the AVR */
+    float d = 0.0f;
+    int i;
+    for (i = 0; i < 3; i++) {
+        int j = i == 2 ? 0 : i + 1, k = i == 0 ? 2 : i - 1;
+        d += m[i] * (m[3 + j] * m[6 + k] - m[3 + k] * m[6 + j]);
+    }
     if (d < 0.0f)
         d = -d;
     return d >= 0.1f && d <= 10.0f;

@@ -146,10 +146,12 @@ static void ee_store(uint16_t at, uint8_t magic, const uint8_t *pl, uint8_t n)
     eeprom_update_byte((uint8_t *)at, magic);
 }
 
+// rad/s -> 1/16 count, rounded, clamped to the int16 range
 static int16_t to16(float rad_s)
 {
-    float c = rad_s / SEN_GYR_LSB * 16.0f;
-    return (int16_t)(c > 32767.0f ? 32767 : c < -32767.0f ? -32767 : (c < 0 ? c - 0.5f : c + 0.5f));
+    float c = rad_s * (16.0f / SEN_GYR_LSB);
+    c = c > 32767.0f ? 32767.0f : c < -32767.0f ? -32767.0f : c;
+    return (int16_t)lroundf(c);
 }
 
 // cal has just been replaced: its source, hash, and the gyro offsets

@@ -22,6 +22,12 @@ endif
 # while the loop runs a filter step (the core's default is 64 B)
 FW_DEFS += -DSERIAL_RX_BUFFER_SIZE=128
 FW_DIR := build/firmware$(if $(FW_VARIANT),-$(FW_VARIANT))
+# objects built with other defines (an older checkout, a command-line FW_DEFS) are
+# stale: the rules only see source changes, so the defines are kept beside them
+ifneq ($(filter firmware firmware-report hil-harness,$(MAKECMDGOALS))$(if $(MAKECMDGOALS),,all),)
+$(shell mkdir -p $(FW_DIR) && (echo '$(FW_DEFS)' | cmp -s - $(FW_DIR)/.defs || \
+	(rm -rf $(FW_DIR)/obj $(FW_DIR)/core.a $(FW_DIR)/*.elf; echo '$(FW_DEFS)' > $(FW_DIR)/.defs)))
+endif
 FW_SKETCH := examples/strapdown_imu
 FW_ELF := $(FW_DIR)/strapdown_imu.elf
 FW_BENCH := $(FW_DIR)/bench.elf

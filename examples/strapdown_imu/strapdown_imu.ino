@@ -22,7 +22,6 @@
 
 #include "modes.h"
 #include "sen10724.h"
-#include "twi_master.h"
 
 #define FW_VERSION 2
 #define BAUD 115200
@@ -53,7 +52,9 @@ static int16_t goff16[3];   // gyro offsets in use, 1/16 count
 static uint8_t cal_src, gyr_cal, cfg_src;
 static uint16_t cal_hash;
 static uint8_t reset_cause, chips;
-static uint16_t wdt_resets, late, skipped, i2c_err, bus_rec, rx_bad;
+static uint16_t wdt_resets, late, skipped, i2c_err, rx_bad;
+// bus recoveries, if the TWI driver counts them (weak: 0 without it)
+extern "C" uint16_t twi_recoveries __attribute__((weak));
 static uint16_t seq, still_need;
 static uint8_t status_chunk;
 static volatile uint16_t ticks;
@@ -77,29 +78,40 @@ ISR(TIMER1_COMPA_vect)
     ticks++;
 }
 
-// Header, then the payload in two parts (no frame buffer on the stack).
-static void send_frame2(uint8_t type, uint32_t t_us, const uint8_t *p1, uint8_t n1,
-                        const uint8_t *p2, uint8_t n2)
+// Header, then the payload from parts (no frame buffer on the stack: the
+// filter step's stack peak is the image's). On AVR the counts, floats and
+// the calibration record are little-endian in memory: their bytes are the
+// wire's.
+struct part {
+    const uint8_t *p;
+    uint8_t n;
+};
+
+static void send_parts(uint8_t type, uint32_t t_us, const struct part *pt, uint8_t np)
 {
-    uint8_t h[SD_PROTO_HEADER];
+    uint8_t h[SD_PROTO_HEADER], len = 0, i;
+    for (i = 0; i < np; i++)
+        len = (uint8_t)(len + pt[i].n);
     h[0] = SD_PROTO_SYNC0;
     h[1] = SD_PROTO_SYNC1;
     h[2] = type;
-    h[3] = (uint8_t)(n1 + n2);
+    h[3] = len;
     sd_proto_put_u16(h + 4, seq++);
     sd_proto_put_u32(h + 6, t_us);
     uint16_t crc = sd_proto_crc16(0xFFFF, h + 2, SD_PROTO_HEADER - 2);
-    crc = sd_proto_crc16(sd_proto_crc16(crc, p1, n1), p2, n2);
     Serial.write(h, SD_PROTO_HEADER);
-    Serial.write(p1, n1);
-    Serial.write(p2, n2);
+    for (i = 0; i < np; i++) {
+        crc = sd_proto_crc16(crc, pt[i].p, pt[i].n);
+        Serial.write(pt[i].p, pt[i].n);
+    }
     sd_proto_put_u16(h, crc);
     Serial.write(h, 2);
 }
 
 static void send_frame(uint8_t type, uint32_t t_us, const uint8_t *pl, uint8_t len)
 {
-    send_frame2(type, t_us, pl, len, pl, 0);
+    struct part pt = {pl, len};
+    send_parts(type, t_us, &pt, 1);
 }
 
 // A record in EEPROM: magic, payload, CRC-16 of the payload.
@@ -174,7 +186,8 @@ static void send_calib_ack(uint8_t result)
     pl[0] = result;
     pl[1] = cal_src;
     sd_proto_put_u16(pl + 2, cal_hash);
-    send_frame2(SD_PT_CALIB_ACK, micros(), pl, 4, (const uint8_t *)&cal, SD_CAL_BYTES);
+    struct part pt[2] = {{pl, 4}, {(const uint8_t *)&cal, SD_CAL_BYTES}};
+    send_parts(SD_PT_CALIB_ACK, micros(), pt, 2);
 }
 
 // A CALIB frame is applied whole or not at all; the ACK says which.
@@ -373,7 +386,7 @@ static void send_status()
     s.rx_crc = rx.crc_errors;
     s.rx_bad = (uint16_t)(rx_bad + rx.bad_headers);
     s.i2c_err = i2c_err;
-    s.bus_recoveries = bus_rec;
+    s.bus_recoveries = &twi_recoveries ? twi_recoveries : 0;
     s.chunk = status_chunk;
     memcpy(s.data, (const uint8_t *)&cal + SD_CAL_CHUNK * status_chunk, SD_CAL_CHUNK);
     status_chunk = (uint8_t)((status_chunk + 1) & 3);
@@ -427,12 +440,6 @@ static void wait_tick()
     if (((uint32_t)since << timer_shift) / 2 > SD_LATE_US)
         late++;
     last = now;
-}
-
-static void put_counts(uint8_t *p, const struct sen10724_raw *r)
-{
-    for (uint8_t i = 0; i < 9; i++)
-        sd_proto_put_u16(p + 2 * i, (uint16_t)r->c[i]);
 }
 
 // the calibration state every frame carries: cal u8, hash u16, gyro offsets
@@ -519,6 +526,12 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
     gyr_cal = startup ? SD_GYR_CAL_STARTUP : SD_GYR_CAL_REST;
 }
 
+static void put_counts(uint8_t *p, const struct sen10724_raw *r)
+{
+    for (uint8_t i = 0; i < 9; i++)
+        sd_proto_put_u16(p + 2 * i, (uint16_t)r->c[i]);
+}
+
 void loop()
 {
     static struct sen10724_raw r;
@@ -529,14 +542,8 @@ void loop()
     wait_tick();
     uint32_t t_us = micros();
     uint8_t st = sen10724_read(&r);
-    if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR | SD_ST_MAG_ERR)) {
-        i2c_err++;
-#ifdef TWI_HAVE_RECOVER
-        // a chip left mid-transfer holds SDA: clock it out, then STOP
-        if (twi_recover())
-            bus_rec++;
-#endif
-    }
+    if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR | SD_ST_MAG_ERR))
+        i2c_err++; // the driver recovers the bus itself after a failed transfer
 
     if (!mode) {
         pl[0] = st;

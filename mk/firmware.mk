@@ -9,7 +9,8 @@
 AVR_CORE_DIR ?= /usr/share/arduino/hardware/arduino/avr
 # Variants (each in its own directory): default = ekf + ekf_rw (the paper's
 # two filters); FW_VARIANT=ekf or ekf_rw = that filter alone; FW_VARIANT=mekf =
-# issue 6's filter alone (with the two EKFs it does not fit the 32 KB flash).
+# the multiplicative EKF alone, its default mode (with the calibration code,
+# mekf + ekf is 33.3 KB and all three 35.7 KB: over the Uno's 32,256 B).
 FW_VARIANT ?=
 ifeq ($(FW_VARIANT),mekf)
 FW_DEFS := -DFW_WITH_MEKF -DFW_NO_EKF -DFW_NO_EKF_RW

@@ -141,3 +141,82 @@ def test_sending_a_calibration_checks_the_ack(monkeypatch):
         C.Board(FakeBoard(lose=99)).send_calib(cal, save=True)
     with pytest.raises(InputError, match="singular"):  # refused before sending
         C.Board(FakeBoard()).send_calib(dict(cal, mag_matrix=[0.0] * 9), save=True)
+
+
+class PoseBoard(FakeBoard):
+    """A streaming board held in the pose the user was last asked for: RAW frames of
+    that face up (with an accelerometer offset and scale error), answering CALIB."""
+
+    OFF = np.array([-0.245, 0.412, -1.226])
+    SCALE = np.array([1.02, 0.97, 1.01])
+
+    def __init__(self, shaky_pose=None):
+        super().__init__()
+        self.pose = 0
+        self.shaky = shaky_pose
+        self.rng = np.random.default_rng(3)
+        self.out = sp.encode_frame(sp.CALIB_ACK, 0, 0, bytes([0, 0]) + sp.calib_hash(
+            sp.default_calib()).to_bytes(2, "little") + self.cal)
+        self.t = 0
+
+    def read(self, n):
+        if not self.out:
+            from strapdown.calibration import accel
+            up = np.array(accel.FACES[min(self.pose, 5)][1], float)
+            a = (G * up * self.SCALE + self.OFF + self.rng.normal(0, 0.03, 3))
+            if self.pose == self.shaky:
+                a += self.rng.normal(0, 1.0, 3)
+            c = np.round(a / sp.DEFAULT_SCALE["acc_lsb"]).astype(int)
+            pl = struct.pack("<BH9hBH3h", 0, 0, *c, 0, 0, 0, 200, 0, 400, 0,
+                             sp.calib_hash(sp.default_calib()), 0, 0, 0)
+            self.seq += 1
+            self.t += 20000
+            self.out = sp.encode_frame(sp.RAW, self.seq, self.t, pl)
+        return super().read(n)
+
+
+class Stdin:
+    def __init__(self, board):
+        self.board = board
+        self.n = 0
+
+    def readline(self):  # Enter: the board is now in the next pose
+        self.board.pose = self.n
+        self.n += 1
+        return "\n"
+
+
+import struct  # noqa: E402
+
+
+@pytest.mark.parametrize("shaky", [None, 2])
+def test_calibrate_accel_from_a_port(monkeypatch, tmp_path, capsys, shaky):
+    """The guided procedure over a (scripted) board: six prompts, each pose averaged, the
+    fit sent with the board's other calibration kept and confirmed by the ACK hash; a
+    pose that is not still is a one-line error and nothing is sent."""
+    fb = PoseBoard(shaky_pose=shaky)
+
+    class Port:
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *a):
+            return False
+
+    monkeypatch.setattr(C, "open_board", lambda port, baud=115200: (C.Board(fb), Port()))
+    monkeypatch.setattr(C, "ACK_TIMEOUT_S", 0.2)
+    monkeypatch.setattr("sys.stdin", Stdin(fb))
+    out = tmp_path / "acc.json"
+    rc = main(["calibrate", "accel", "--port", "/dev/fake", "--pose-s", "0.5", "-o", str(out)])
+    cap = capsys.readouterr()
+    if shaky is not None:
+        assert rc == 2 and "not still enough" in cap.err and fb.received == 0
+        return
+    assert rc == 0, cap.err
+    assert cap.err.count("axis up, hold it still") == 6 and fb.received == 1
+    d = json.loads(out.read_text())
+    assert np.allclose(d["acc_offset"], PoseBoard.OFF, atol=0.03)
+    assert np.allclose(np.diag(np.reshape(d["acc_matrix"], (3, 3))), 1 / PoseBoard.SCALE, atol=3e-3)
+    sent = sp.unpack_calib(fb.cal)
+    assert np.allclose(sent["acc_offset"], d["acc_offset"], atol=1e-6)
+    assert sent["mag_matrix"] == [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]  # the rest kept

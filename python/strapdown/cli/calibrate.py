@@ -163,7 +163,10 @@ def accel_from_port(args) -> int:
                   f"({len(means) + 1}/6)", file=sys.stderr)
             sys.stdin.readline()
             board.poll(0.3)  # settle
-            means.append(collect_pose(board.poll(args.pose_s)))
+            try:
+                means.append(collect_pose(board.poll(args.pose_s)))
+            except InputError as e:
+                raise InputError(f"pose {name} up: {e}; nothing sent to the board")
             faces.append(up)
         fit = accel.fit(np.array(means), np.array(faces, float), model=args.model)
         new = dict(cur, acc_offset=fit["acc_offset"], acc_matrix=fit["acc_matrix"])

@@ -207,7 +207,7 @@ def test_calibrate_accel_from_a_port(monkeypatch, tmp_path, capsys, shaky):
     monkeypatch.setattr(C, "ACK_TIMEOUT_S", 0.2)
     monkeypatch.setattr("sys.stdin", Stdin(fb))
     out = tmp_path / "acc.json"
-    rc = main(["calibrate", "accel", "--port", "/dev/fake", "--pose-s", "0.5", "-o", str(out)])
+    rc = main(["calibrate", "accel", "--port", "/dev/fake", "--pose-s", "1.0", "-o", str(out)])
     cap = capsys.readouterr()
     if shaky is not None:
         assert rc == 2 and "not still enough" in cap.err and fb.received == 0

@@ -138,7 +138,7 @@ def test_calibrate_accel_on_the_simulated_board(tmp_path, built, capsys):
     the simulated accelerometer: after `strapdown calibrate accel --hil` the board's tilt
     error at rest is <= 0.5 deg (before: ~4 deg), also after a reset (EEPROM)."""
     out = tmp_path / "acc.json"
-    rc = main(["calibrate", "accel", "--hil", "--sim-acc-offset", *map(str, ACC_OFF),
+    rc = main(["calibrate", "accel", "--hil", "--imu", "ideal", "--sim-acc-offset", *map(str, ACC_OFF),
                "--sim-acc-scale", "1.02", "0.97", "1.01", "-o", str(out)])
     text = capsys.readouterr().out
     assert rc == 0, text

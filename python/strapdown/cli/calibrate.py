@@ -51,6 +51,9 @@ def add_parser(sub) -> None:
                    help="--hil: per-axis sensitivity of the simulated accelerometer (1 = datasheet)")
     a.add_argument("--mode", choices=["ekf", "ekf_rw", "mekf"], default="ekf",
                    help="--hil: board mode of the verification run (default ekf)")
+    a.add_argument("--imu", default="published",
+                   help="--hil: the simulated chips' imperfections where the harness has them "
+                        "(ideal, published: a real board's offsets, datasheet; default published)")
     p.set_defaults(func=run)
 
 
@@ -222,8 +225,18 @@ def _traj_csv(path: Path, t, R, acc_err=None, mag_ref=SIM_MAG_REF):
     write_csv(Recording(t, gyr, acc, mag, q_ref=q), path)
 
 
-def run_harness(mode: str, traj: Path, uart_in: bytes, work: Path, reset_at: float | None = None):
-    """The simulated board (hil_sim of `strapdown hil`) with the PC's bytes uart_in."""
+def harness_options(mode: str) -> str:
+    """The harness's usage text (to see which options this build of it has)."""
+    from . import hil
+    r = subprocess.run([str(hil.fw_dir(mode) / "hil_sim")], capture_output=True, text=True)
+    return r.stderr
+
+
+def run_harness(mode: str, traj: Path, uart_in: bytes, work: Path, reset_at: float | None = None,
+                imu: str | None = "ideal"):
+    """The simulated board (hil_sim of `strapdown hil`) with the PC's bytes uart_in; imu:
+    the chips' imperfection preset where the harness has them (ideal: exactly the
+    trajectory, to the chips' resolution)."""
     from . import hil
     d = hil.fw_dir(mode)
     (work / "in.bin").write_bytes(uart_in)
@@ -231,6 +244,8 @@ def run_harness(mode: str, traj: Path, uart_in: bytes, work: Path, reset_at: flo
            "--uart-in", str(work / "in.bin"), "--uart-out", str(work / "out.bin"), "--quiet"]
     if reset_at is not None:
         cmd += ["--reset-at", str(reset_at)]
+    if imu is not None and "--imu" in harness_options(mode):
+        cmd += ["--imu", imu]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         raise InputError("simulator failed: " + (r.stderr.strip().splitlines() or ["?"])[-1])
@@ -246,7 +261,8 @@ def tilt_error_deg(q_est: np.ndarray, q_true: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(c))
 
 
-def rest_tilt(mode: str, uart_in: bytes, work: Path, acc_err, seconds=5.0, reset_at=None):
+def rest_tilt(mode: str, uart_in: bytes, work: Path, acc_err, seconds=5.0, reset_at=None,
+              imu="ideal"):
     """Tilt error of the board at a tilted rest pose over the last 1.5 s of each boot;
     returns (errors per boot, frames)."""
     from scipy.spatial.transform import Rotation
@@ -256,7 +272,7 @@ def rest_tilt(mode: str, uart_in: bytes, work: Path, acc_err, seconds=5.0, reset
     R = Rotation.from_euler("ZYX", [0.4, -0.15, 0.3] * np.ones((len(t), 1)))
     traj = work / "rest.csv"
     _traj_csv(traj, t, R, acc_err)
-    data = run_harness(mode, traj, uart_in, work, reset_at)
+    data = run_harness(mode, traj, uart_in, work, reset_at, imu)
     frames = sp.Decoder().feed(data)
     rows, _, _ = hil.decode(data)
     tt = np.array([r["t"] for r in rows])
@@ -287,7 +303,8 @@ def accel_from_hil(args) -> int:
         t, R, windows = six_poses(args.pose_s)
         traj = work / "poses.csv"
         _traj_csv(traj, t, R, err)
-        data = run_harness("raw", traj, sp.config_frame({"mode": "raw", "rate_hz": 50}), work)
+        data = run_harness("raw", traj, sp.config_frame({"mode": "raw", "rate_hz": 50}), work,
+                           imu=args.imu)
         rows, _, conv = hil.decode(data)
         if not rows:
             raise InputError("the simulated board sent no samples")
@@ -304,9 +321,10 @@ def accel_from_hil(args) -> int:
         new = dict(conv.calib and {k: conv.calib[k] for k, _ in sp.CAL_FIELDS} or sp.default_calib(),
                    acc_offset=fit["acc_offset"], acc_matrix=fit["acc_matrix"])
         cfg = {"mode": args.mode, "rate_hz": 50, "save": 1, "mag_ref": SIM_MAG_REF}
-        before, _ = rest_tilt(args.mode, sp.config_frame(dict(cfg, save=0)), work, err)
+        before, _ = rest_tilt(args.mode, sp.config_frame(dict(cfg, save=0)), work, err, imu=args.imu)
         uart_in = sp.calib_frame(new, save=not args.no_save) + sp.config_frame(cfg)
-        after, frames = rest_tilt(args.mode, uart_in, work, err, seconds=7.0, reset_at=3.5)
+        after, frames = rest_tilt(args.mode, uart_in, work, err, seconds=7.0, reset_at=3.5,
+                                  imu=args.imu)
     acks = [f.fields for f in frames if f.type == sp.CALIB_ACK]
     want = sp.calib_hash(new)
     if not acks or acks[0]["result"] != "ok" or acks[0]["hash"] != want:

@@ -5,7 +5,7 @@ a valid file up to its last row. The CSV has the canonical columns t, gyr_*, acc
 mag_* in SI, calibrated as the board's filter saw them (what `strapdown estimate` and
 `strapdown allan` read), the on-board quaternion as <mode>_q_w..z in estimation modes,
 seq/status/flags/missed/busy_us, the calibration state of every row (cal_src, cal_hash,
-gyr_cal) and the uncalibrated acc_raw_*/mag_raw_*.
+gyr_cal) and the uncalibrated gyr_raw_*/acc_raw_*/mag_raw_*.
 
 Calibration: every frame names the calibration it was made with (hash). A row whose
 calibration the recorder does not know yet (it started mid-stream or lost the ACK) is

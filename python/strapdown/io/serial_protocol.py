@@ -346,7 +346,7 @@ class SampleConverter:
     Calibrations are learned from CALIB_ACK frames and from the record the STATUS frames
     carry in four chunks, so a converter that starts mid-stream or lost the ACK learns it
     within four STATUS frames. Rows whose calibration is not known (yet) have
-    cal_known False and NaN acc/mag; acc_raw/mag_raw are always there. Also unwraps the
+    cal_known False and NaN acc/mag; gyr_raw/acc_raw/mag_raw are always there. Also unwraps the
     32-bit microsecond clock."""
 
     def __init__(self):
@@ -424,15 +424,17 @@ class SampleConverter:
         c = np.asarray(f["counts"], float)
         st = f["status"]
         acc = c[0:3] * self.scale["acc_lsb"]
+        gyr_raw = c[3:6] * self.scale["gyr_lsb"]
         gyr = (16.0 * c[3:6] - np.asarray(f["gyr_off16"], float)) * (self.scale["gyr_lsb"] / 16.0)
         mag = c[6:9] * self.scale["mag_lsb"]
         if st & ST_ACC_ERR:
             acc[:] = np.nan
         if st & ST_GYR_ERR:
-            gyr[:] = np.nan
+            gyr[:] = gyr_raw[:] = np.nan
         if st & (ST_MAG_ERR | ST_MAG_OVF):
             mag[:] = np.nan
-        r = {"t": self.time(fr.t_us), "gyr": gyr, "acc_raw": acc, "mag_raw": mag, "seq": fr.seq,
+        r = {"t": self.time(fr.t_us), "gyr": gyr, "gyr_raw": gyr_raw, "acc_raw": acc, "mag_raw": mag,
+             "seq": fr.seq,
              "status": st, "missed": f["missed"], "cal_src": f["cal_src"], "cal_hash": f["cal_hash"],
              "gyr_cal": f["gyr_cal"], "gyr_off16": f["gyr_off16"]}
         self.calibrate(r)
@@ -448,13 +450,15 @@ class LogWriter:
     the row's calibration is unknown), then the on-board quaternion as <mode>_q_w..z,
     then seq, status, flags, missed, busy_us, the calibration state cal_src, cal_hash
     and gyr_cal as numbers (CAL_SOURCES / GYR_CAL codes, the hash as an integer: the
-    file stays all-numeric), and acc_raw_*, mag_raw_* (SI, uncalibrated: never lost).
+    file stays all-numeric), and gyr_raw_*, acc_raw_*, mag_raw_* (SI, uncalibrated:
+    counts x scale, never lost).
     Each row is flushed as written, so a recorder killed mid-run leaves a valid file.
     The header is written with the first data row (the mode is known by then)."""
 
     META = ["seq", "status", "flags", "missed", "busy_us"]
     CAL = ["cal_src", "cal_hash", "gyr_cal"]
-    RAW = ["acc_raw_x", "acc_raw_y", "acc_raw_z", "mag_raw_x", "mag_raw_y", "mag_raw_z"]
+    RAW = ["gyr_raw_x", "gyr_raw_y", "gyr_raw_z", "acc_raw_x", "acc_raw_y", "acc_raw_z",
+           "mag_raw_x", "mag_raw_y", "mag_raw_z"]
 
     def __init__(self, fh, t_offset: float = 0.0):
         self.fh = fh
@@ -479,7 +483,7 @@ class LogWriter:
         meta = [r["seq"], r["status"], r.get("flags", 0), r["missed"], r.get("busy_us", 0)]
         cal = [str(_CODE_CAL.get(r.get("cal_src"), -1)), str(r.get("cal_hash", -1)),
                str(_CODE_GYR.get(r.get("gyr_cal"), -1))]
-        raw = [*r.get("acc_raw", r["acc"]), *r.get("mag_raw", r["mag"])]
+        raw = [*r.get("gyr_raw", r["gyr"]), *r.get("acc_raw", r["acc"]), *r.get("mag_raw", r["mag"])]
         self.fh.write(text + "," + ",".join(str(int(v)) for v in meta) + "," + ",".join(cal) + ","
                       + ",".join(f"{v:.9g}" for v in raw) + "\n")
         self.fh.flush()

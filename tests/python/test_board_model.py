@@ -45,7 +45,11 @@ def run_raw(tmp_path, traj, *extra):
     out = tmp_path / "raw.csv"
     assert main(["hil", str(traj), "-o", str(out), "--mode", "raw", "--mag-ref",
                  *map(str, MAG_REF), "--no-build", *extra]) == 0
-    return read_csv(out)
+    head, a = read_csv(out)
+    # the board subtracts the gyro offsets it measures at rest: the chip's own reading
+    # is gyr_raw_*
+    a[:, 1:4] = a[:, [head.index(f"gyr_raw_{c}") for c in "xyz"]]
+    return head, a
 
 
 def test_static_board_reads_the_body_frame_truth(tmp_path, built):

@@ -256,7 +256,9 @@ def test_config_saved_in_eeprom_survives_a_reset(tmp_path, built):
     acks = [f.fields for f in frames if f.type == sp.CONFIG_ACK]
     assert [a["source"] for a in acks] == ["frame", "eeprom"]
     assert acks[1]["mode"] == "ekf_rw" and acks[1]["rate_hz"] == 40
-    assert np.allclose(acks[1]["mag_offset"], [1.5, -2.0, 0.25])
+    cal_acks = [f.fields for f in frames if f.type == sp.CALIB_ACK]  # calibration: its own frame
+    assert cal_acks[-1]["source"] == "eeprom"
+    assert np.allclose(cal_acks[-1]["mag_offset"], [1.5, -2.0, 0.25])
     assert dec.resets == 1 and dec.dropped == 0
     rows, _, _ = hil.decode(dump.read_bytes())
     t = np.array([r["t"] for r in rows])
@@ -291,7 +293,7 @@ def test_record_sends_the_configuration_after_hello(tmp_path, built):
         while select.select([master], [], [], 5.0)[0]:
             buf += os.read(master, 256)
             frames = sp.Decoder().feed(buf)
-            if frames:
+            if any(f.type == sp.CONFIG for f in frames):
                 got["frames"] = frames
                 break
         for k in range(hello_len, len(data), 200):
@@ -306,10 +308,10 @@ def test_record_sends_the_configuration_after_hello(tmp_path, built):
     os.close(master)
     os.close(slave)
     assert rc == 0
-    f = got["frames"][0]
-    assert f.type == sp.CONFIG
+    cal, f = got["frames"][:2]  # the calibration goes in a CALIB frame before the CONFIG
+    assert cal.type == sp.CALIB and f.type == sp.CONFIG
     assert f.fields["mode"] == "ekf_rw" and f.fields["rate_hz"] == 40
-    assert f.fields["mag_ref"] == [20.0, 1.0, 40.0] and f.fields["mag_offset"] == [3.0, 0.0, -1.0]
+    assert f.fields["mag_ref"] == [20.0, 1.0, 40.0] and cal.fields["mag_offset"] == [3.0, 0.0, -1.0]
     head, a = read_csv(out)
     assert len(a) >= 45
     bad = tmp_path / "bad.json"

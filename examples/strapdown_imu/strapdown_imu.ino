@@ -34,15 +34,20 @@
 #define EE_CAL 64
 #define EE_CAL_MAGIC 0xCA
 #define EE_WDT 192
-// Still window: gyro range per axis <= 4 deg/s (57 counts), acc range per
-// axis <= 0.05 g (13 counts) over ~0.32 s of samples
+// Start-up still window (~0.32 s of samples): gyro range per axis <= 4 deg/s
+// (57 counts), acc range per axis <= 0.05 g (13 counts); the mean may be up
+// to the ITG-3200's +-40 deg/s zero-rate tolerance (in 1/16 count).
 #define STILL_GYR_COUNTS 57
 #define STILL_ACC_COUNTS 13
-// a refresh at rest moves the offsets by at most 1 deg/s (14.375 counts,
-// in 1/16 count); the start-up measurement by at most the ITG-3200's
-// +-40 deg/s zero-rate tolerance
-#define REST_MAX_STEP16 230
 #define START_MAX_STEP16 9200
+// Rest refresh (ekf only), four windows long (~1.3 s): gyro range <= 2 deg/s
+// (29 counts), acc range <= 0.03 g (8 counts); each refresh moves the offsets
+// by at most 0.3 deg/s and all refreshes together by at most 1 deg/s from the
+// start-up (or stored) offsets: a slow steady turn must not become an offset.
+#define REST_GYR_COUNTS 29
+#define REST_ACC_COUNTS 8
+#define REST_MAX_STEP16 69
+#define REST_MAX_DRIFT16 230
 
 static const fw_mode *mode; // NULL: raw streaming
 static fw_filter filt;
@@ -478,14 +483,20 @@ static void to_si(const struct sen10724_raw *r, uint8_t st, sd_real v[9])
             v[i] = (sd_real)NAN;
 }
 
-// Still-window gyro offsets: the mean of ~0.32 s of samples in which no axis
-// moved more than the still thresholds. The first window is the start-up
-// measurement; later ones refresh the offsets only for filters without a
-// gyro bias state (ekf).
+// Still-window gyro offsets: the mean of a window of samples in which no
+// axis moved more than the still thresholds. The first window is the start-up
+// measurement; later, longer ones refresh the offsets only for filters
+// without a gyro bias state (ekf), within tight bounds.
+static int16_t absd(int16_t a, int16_t b)
+{
+    int16_t d = (int16_t)(a - b);
+    return d < 0 ? (int16_t)-d : d;
+}
+
 static void still_window(const struct sen10724_raw *r, uint8_t st)
 {
     static int32_t sum[3];
-    static int16_t lo[6], hi[6];
+    static int16_t lo[6], hi[6], ref16[3];
     static uint16_t n;
     static bool first_done;
     if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR)) {
@@ -501,28 +512,38 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
         if (i >= 3)
             sum[i - 3] = (n == 0 ? 0 : sum[i - 3]) + c;
     }
-    if (++n < still_need)
+    bool startup = !first_done;
+    uint16_t need = startup ? still_need : (uint16_t)(4 * still_need);
+    if (++n < need)
         return;
     n = 0;
     bool still = true;
-    for (uint8_t i = 0; i < 6; i++)
-        if (hi[i] - lo[i] > (i < 3 ? STILL_ACC_COUNTS : STILL_GYR_COUNTS))
+    for (uint8_t i = 0; i < 6; i++) {
+        int16_t lim = startup ? (i < 3 ? STILL_ACC_COUNTS : STILL_GYR_COUNTS)
+                              : (i < 3 ? REST_ACC_COUNTS : REST_GYR_COUNTS);
+        if (hi[i] - lo[i] > lim)
             still = false;
-    bool startup = !first_done;
-    first_done = true;
+    }
+    if (startup) {
+        first_done = true;
+        for (uint8_t i = 0; i < 3; i++)
+            ref16[i] = goff16[i]; // stored (or zero) unless measured now
+    }
     if (!still || (!startup && (!mode || mode->has_bias)))
         return;
     int16_t m16[3];
     for (uint8_t i = 0; i < 3; i++) {
-        m16[i] = (int16_t)(sum[i] * 16 / (int32_t)still_need);
-        int16_t d = (int16_t)(m16[i] - goff16[i]);
-        if (d < 0)
-            d = (int16_t)-d;
-        if (d > (gyr_cal >= SD_GYR_CAL_STARTUP ? REST_MAX_STEP16 : START_MAX_STEP16))
+        m16[i] = (int16_t)(sum[i] * 16 / (int32_t)need);
+        if (startup ? absd(m16[i], goff16[i]) > START_MAX_STEP16
+                    : absd(m16[i], goff16[i]) > REST_MAX_STEP16 ||
+                          absd(m16[i], ref16[i]) > REST_MAX_DRIFT16)
             return;
     }
-    for (uint8_t i = 0; i < 3; i++)
+    for (uint8_t i = 0; i < 3; i++) {
         goff16[i] = m16[i];
+        if (startup)
+            ref16[i] = m16[i];
+    }
     gyr_cal = startup ? SD_GYR_CAL_STARTUP : SD_GYR_CAL_REST;
 }
 

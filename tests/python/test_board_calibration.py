@@ -114,9 +114,10 @@ def test_gyro_offsets_measured_at_rest(tmp_path, built):
     rows' gyro is zero; moving at start-up: it keeps the stored (here zero) offsets and
     says so; ekf (no bias state) refreshes them when it comes to rest, ekf_rw does not."""
     lsb = sp.DEFAULT_SCALE["gyr_lsb"]
-    data, frames = board(tmp_path, cfg(), seconds=2.0, gyr_off=GYR_OFF)
+    data, frames = board(tmp_path, cfg(), seconds=3.0, gyr_off=GYR_OFF)
     rows, _, _ = hil.decode(data)
     # the first 16 samples (0.32 s at 50 Hz) are the still window; ekf then refreshes at rest
+    # (windows of 64 samples)
     assert [r["gyr_cal"] for r in rows[:16]] == ["zero"] * 16 and rows[16]["gyr_cal"] == "startup"
     assert rows[-1]["gyr_cal"] == "rest"
     assert np.allclose(np.array(rows[-1]["gyr_off16"]) / 16 * lsb, GYR_OFF, atol=lsb)
@@ -128,9 +129,22 @@ def test_gyro_offsets_measured_at_rest(tmp_path, built):
         data, frames = board(tmp_path, cfg(mode), seconds=3.5, still_after=1.5, gyr_off=GYR_OFF)
         rows, _, _ = hil.decode(data)
         assert rows[5]["gyr_cal"] == "zero"  # not still: nothing measured, and it says so
-        assert rows[-1]["gyr_cal"] == want, mode
-        if want == "rest":
-            assert np.allclose(np.array(rows[-1]["gyr_off16"]) / 16 * lsb, GYR_OFF, atol=lsb)
+        # a refresh moves the offsets by at most 0.3 deg/s, 1 deg/s in all, from the
+        # start-up ones (here none: zero): the 6.7 deg/s offset is not taken at rest
+        assert rows[-1]["gyr_cal"] == "zero", mode
+    # a small drift after a good start-up is followed: 0.2 deg/s more on x after 1.5 s
+    t_drift = np.radians([0.2, 0.0, 0.0])
+    from strapdown.recording import Recording, write_csv
+    data, frames = board(tmp_path, cfg(), seconds=3.5, gyr_off=GYR_OFF)
+    rows0, _, _ = hil.decode(data)
+    traj = tmp_path / "traj.csv"
+    from strapdown import io
+    rec = io.load(traj)
+    gyr = rec.gyr + np.where(rec.t[:, None] > 1.2, t_drift, 0.0)
+    write_csv(Recording(rec.t, gyr, rec.acc, rec.mag, rec.q_ref), traj)
+    rows = hil.decode(C.run_harness("ekf", traj, cfg(), tmp_path))[0]
+    assert rows[-1]["gyr_cal"] == "rest"
+    assert np.allclose(np.array(rows[-1]["gyr_off16"]) / 16 * lsb, GYR_OFF + t_drift, atol=lsb)
 
 
 def test_calibrate_accel_on_the_simulated_board(tmp_path, built, capsys):

@@ -244,3 +244,19 @@ def test_record_warns_on_built_in_defaults(tmp_path, built, capsys):
     err = capsys.readouterr().err
     assert "built-in defaults (reference field [20.0, 0.0, 45.0] uT)" in err
     assert "no sensor calibration" in err
+
+
+def test_calibrate_accel_on_the_published_chips(tmp_path, built, capsys):
+    """The harness's own imperfect chips (preset 'published': a real board's offsets,
+    sensitivity and cross-axis errors, noise): the six-position calibration brings the
+    board's tilt at rest to <= 0.5 deg."""
+    import re
+    if "--imu" not in C.harness_options("ekf"):
+        pytest.fail("this harness has no imperfect chips (--imu)")
+    assert main(["calibrate", "accel", "--hil", "--imu", "published"]) == 0
+    text = capsys.readouterr().out
+    m = re.search(r"tilt error at rest: ([\d.]+) deg before, ([\d.]+) deg after; after a reset "
+                  r"\(calibration from eeprom\): ([\d.]+) deg", text)
+    assert m, text
+    before, after, after_reset = map(float, m.groups())
+    assert before > 2.0 and after <= 0.5 and after_reset <= 0.5

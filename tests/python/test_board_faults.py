@@ -23,7 +23,6 @@ def built():
         pytest.fail("avr-gcc not installed (apt-get install gcc-avr avr-libc simavr libsimavr-dev "
                     "arduino-core-avr libelf-dev)")
     hil.build()
-    hil.build("mekf")
     return True
 
 
@@ -82,18 +81,19 @@ def late_from_stamps(t_us, rate):
 
 
 def test_late_samples_are_counted(tmp_path, built):
-    """mekf at 100 Hz on the board: the step is ~8 ms of the 10 ms period, so the
-    frame, STATUS and I2C work push some samples late. The board's missed counter
+    """ekf_rw at 125 Hz on the board: the loop (reads at 400 kHz, step ~6.5 ms, frame)
+    takes more than the 8 ms period, so samples start late. The board's missed counter
     equals the count from its own time stamps (late > 200 us, or skipped), which is well
     above the ticks skipped entirely (what it counted before). Counting only skipped
     ticks fails the first assertion (tried)."""
-    cfg = sp.config_frame({"mode": "mekf", "rate_hz": 100, "mag_ref": C.SIM_MAG_REF})
-    data = run("mekf", tmp_path, cfg, seconds=5.0)
+    cfg = sp.config_frame({"mode": "ekf_rw", "rate_hz": 125, "mag_ref": C.SIM_MAG_REF})
+    data = run("ekf_rw", tmp_path, cfg, seconds=4.0)
     frames = sp.Decoder().feed(data)
     est = [f for f in frames if f.type == sp.EST]
-    assert len(est) > 350
-    host_late, skipped = late_from_stamps([f.t_us for f in est], 100)
+    assert len(est) > 300
+    host_late, skipped = late_from_stamps([f.t_us for f in est], 125)
     board = est[-1].fields["missed"]
+    assert host_late > skipped + 50  # late samples, not only skipped ticks
     # the first sample's own latency is the reference: allow a couple either way
     assert abs(board - host_late) <= max(3, 0.05 * host_late), (board, host_late, skipped)
     st = [f.fields for f in frames if f.type == sp.STATUS][-1]

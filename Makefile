@@ -25,7 +25,7 @@ CTESTS := $(wildcard tests/c/test_*.c)
 # Debian/Ubuntu packages `make test` needs: a C toolchain and CMake for the
 # core, the AVR toolchain and simavr for the firmware on the simulated board.
 SYS_PKGS := build-essential cmake pkg-config python3-venv python3-dev gcc-avr avr-libc binutils-avr \
-	simavr libsimavr-dev libsimavr-examples arduino-core-avr arduino-builder libelf-dev
+	simavr libsimavr-dev libsimavr-examples arduino-core-avr arduino-builder libelf-dev chromium chromium-driver
 SYS_STAMP := build/.sysdeps-stamp
 
 all: install

@@ -26,6 +26,7 @@ COMMANDS = {
     "demo": "demo",
     "hil": "hil",
     "record": "record",
+    "view": "view",
 }
 
 

@@ -1,0 +1,269 @@
+// Strapdown view: the board's attitude from the server's WebSocket, drawn once per
+// display frame (requestAnimationFrame). Rows: [index, t, w, x, y, z, roll, pitch, yaw,
+// flags, sent_ms]; q rotates body -> navigation frame, angles are the C core's ZYX, deg.
+import * as THREE from './three.module.js';
+
+const $ = (id) => document.getElementById(id);
+const params = new URLSearchParams(location.search);
+const fixedPose = params.get('pose');   // "w,x,y,z": a fixed pose (reference renders)
+
+// ---- state kept in fixed-size buffers, so the page's memory stays flat ----------
+const CHART_S = 30, CAP = 16384;        // 30 s at up to 500 Hz
+const ring = { t: new Float64Array(CAP), a: [new Float32Array(CAP), new Float32Array(CAP),
+  new Float32Array(CAP)], head: 0, n: 0 };
+const LAT_BINS = 5000;                  // latency histogram, 1 ms bins
+const latHist = new Uint32Array(LAT_BINS);
+const view = window.sdView = {
+  received: 0, gaps: 0, lastIndex: null, shown: null, frames: 0, latN: 0, status: {},
+  replies: [], paused: false,
+  stats() {
+    const q = (p) => { let c = 0; const k = p * this.latN;
+      for (let i = 0; i < LAT_BINS; i++) { c += latHist[i]; if (c > k) return i + 0.5; } return null; };
+    const mem = performance.memory ? performance.memory.usedJSHeapSize : null;
+    return { received: this.received, gaps: this.gaps, frames: this.frames, latN: this.latN,
+      latMedian: q(0.5), latP99: q(0.99), heap: mem, shown: this.shown };
+  },
+  resetStats() { latHist.fill(0); this.latN = 0; },
+};
+let pending = [];                        // rows received since the last display frame
+
+// ---- 3D scene: the SEN-10724 stick and the navigation frame ----------------------
+const canvas = $('scene');
+const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(1);
+renderer.setSize(640, 480, false);
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0xffffff);
+const camera = new THREE.PerspectiveCamera(40, 640 / 480, 0.1, 100);
+scene.add(new THREE.AmbientLight(0xffffff, 1.6));
+const sun = new THREE.DirectionalLight(0xffffff, 1.8);
+scene.add(sun);
+
+function label(text, color, size = 0.45) {
+  const c = document.createElement('canvas'); c.width = c.height = 64;
+  const g = c.getContext('2d');
+  g.fillStyle = color; g.font = 'bold 48px sans-serif'; g.textAlign = 'center';
+  g.textBaseline = 'middle'; g.fillText(text, 32, 34);
+  const s = new THREE.Sprite(new THREE.SpriteMaterial({ map: new THREE.CanvasTexture(c),
+    depthTest: false }));
+  s.scale.set(size, size, 1);
+  return s;
+}
+
+function axis(dir, len, color, text, parent, size) {
+  const d = new THREE.Vector3(...dir).normalize();
+  parent.add(new THREE.ArrowHelper(d, new THREE.Vector3(0, 0, 0), len, color, 0.18, 0.1));
+  const l = label(text, '#' + color.toString(16).padStart(6, '0'), size);
+  l.position.copy(d.clone().multiplyScalar(len + 0.25));
+  parent.add(l);
+}
+
+let navFrame = null;
+function setFrame(frame) {
+  if (navFrame === frame) return;
+  navFrame = frame;
+  if (scene.userData.nav) scene.remove(scene.userData.nav);
+  const g = new THREE.Group();
+  const names = frame === 'enu' ? ['E', 'N', 'U'] : ['N', 'E', 'D'];
+  const up = frame === 'enu' ? [0, 0, 1] : [0, 0, -1];
+  const cols = [0x1565c0, 0x2e7d32, 0x6a1b9a];
+  for (let i = 0; i < 3; i++) {
+    const d = [0, 0, 0]; d[i] = 1;
+    axis(d, 2.6, cols[i], names[i], g, 0.4);
+  }
+  // a faint ground grid in the horizontal plane
+  const grid = new THREE.GridHelper(8, 16, 0xcccccc, 0xe4e4e4);
+  grid.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), new THREE.Vector3(...up));
+  grid.position.set(...up.map((v) => -1.2 * v));
+  g.add(grid);
+  scene.add(g);
+  scene.userData.nav = g;
+  camera.up.set(...up);
+  // seen from the south-west, above: north away from the viewer, east to the right
+  if (frame === 'enu') camera.position.set(-1.5, -6.5, 3.6); else camera.position.set(-6.5, -1.5, -3.6);
+  camera.lookAt(0, 0, 0);
+  sun.position.set(...up.map((v, i) => 3 * v + (i === 0 ? -2 : 1)));
+  $('frame-label').textContent = frame === 'enu' ? 'navigation frame ENU' : 'navigation frame NED';
+}
+
+// the stick, in its body frame (x forward along the stick, y right, z down; component
+// side up = -z): 35 x 10 mm board, three chips and the printed axes
+const stick = new THREE.Group();
+const pcb = new THREE.Mesh(new THREE.BoxGeometry(3.5, 1.0, 0.12),
+  new THREE.MeshStandardMaterial({ color: 0xc62828, roughness: 0.7 }));
+stick.add(pcb);
+for (const [x, w] of [[-1.0, 0.5], [0.0, 0.4], [1.0, 0.35]]) {
+  const chip = new THREE.Mesh(new THREE.BoxGeometry(w, w, 0.1),
+    new THREE.MeshStandardMaterial({ color: 0x212121 }));
+  chip.position.set(x, 0, -0.11);
+  stick.add(chip);
+}
+const header = new THREE.Mesh(new THREE.BoxGeometry(0.25, 0.9, 0.2),
+  new THREE.MeshStandardMaterial({ color: 0xffd54f }));
+header.position.set(-1.6, 0, -0.14);   // the connector end, at the back (-x)
+stick.add(header);
+axis([1, 0, 0], 2.3, 0xd32f2f, 'x', stick, 0.45);
+axis([0, 1, 0], 1.3, 0x388e3c, 'y', stick, 0.45);
+axis([0, 0, 1], 1.3, 0x1976d2, 'z', stick, 0.45);
+scene.add(stick);
+setFrame('ned');
+
+function setPose(w, x, y, z) {
+  if (![w, x, y, z].every(Number.isFinite)) return false;
+  stick.quaternion.set(x, y, z, w).normalize();  // three.js order: x, y, z, w
+  return true;
+}
+if (fixedPose) setPose(...fixedPose.split(',').map(Number));
+
+// ---- strip charts ------------------------------------------------------------------
+const chart = $('charts'), cg = chart.getContext('2d');
+const RANGES = [[-180, 180], [-90, 90], [-180, 180]], NAMES = ['roll', 'pitch', 'yaw'];
+
+function addToRing(r) {
+  const i = ring.head;
+  ring.t[i] = r[1];
+  for (let k = 0; k < 3; k++) ring.a[k][i] = r[6 + k] === null ? NaN : r[6 + k];
+  ring.head = (i + 1) % CAP;
+  ring.n = Math.min(ring.n + 1, CAP);
+}
+
+function drawCharts() {
+  const W = chart.width, H = chart.height / 3;
+  cg.clearRect(0, 0, W, chart.height);
+  if (!ring.n) return;
+  const tEnd = ring.t[(ring.head - 1 + CAP) % CAP];
+  for (let k = 0; k < 3; k++) {
+    const [lo, hi] = RANGES[k], y0 = k * H;
+    cg.strokeStyle = '#ddd'; cg.beginPath();
+    cg.moveTo(0, y0 + H / 2); cg.lineTo(W, y0 + H / 2); cg.stroke();
+    cg.fillStyle = '#555'; cg.font = '12px sans-serif';
+    cg.fillText(`${NAMES[k]} [${lo}, ${hi}]°`, 4, y0 + 13);
+    cg.strokeStyle = ['#d32f2f', '#388e3c', '#1976d2'][k]; cg.beginPath();
+    let prev = null;
+    for (let j = ring.n - 1; j >= 0; j--) {
+      const i = (ring.head - 1 - j + CAP * 2) % CAP;
+      const t = ring.t[i];
+      if (tEnd - t > CHART_S) continue;
+      const v = ring.a[k][i];
+      if (!Number.isFinite(v)) { prev = null; continue; }
+      const x = W * (1 - (tEnd - t) / CHART_S), y = y0 + H * (hi - v) / (hi - lo);
+      // a wrap (e.g. yaw 179 -> -179) breaks the line instead of crossing the chart
+      if (prev === null || Math.abs(v - prev) > (hi - lo) / 2) cg.moveTo(x, y);
+      else cg.lineTo(x, y);
+      prev = v;
+    }
+    cg.stroke();
+  }
+}
+
+// ---- status ---------------------------------------------------------------------------
+const fmt = (v, d = 0) => (v === undefined || v === null ? '–' : (typeof v === 'number' ? v.toFixed(d) : String(v)));
+function showStatus(s) {
+  Object.assign(view.status, s);
+  const st = view.status;
+  $('state').textContent = st.state || '?';
+  $('state').className = 'state ' + (st.state || '');
+  $('source').textContent = st.source || '';
+  $('error').hidden = !st.error;
+  $('error').textContent = st.error || '';
+  $('st-mode').textContent = fmt(st.mode);
+  $('st-rate').textContent = st.rate_hz ? `${fmt(st.rate_hz, Number.isInteger(st.rate_hz) ? 0 : 2)} Hz` : '–';
+  $('st-sample-rate').textContent = st.sample_rate ? `${fmt(st.sample_rate, 1)} Hz` : '–';
+  $('st-missed').textContent = fmt(st.missed);
+  const c = st.counts || {};
+  $('st-rest').textContent = st.rest === undefined ? `– (${fmt(c.rest)})` : `${st.rest ? 'yes' : 'no'} (${fmt(c.rest)})`;
+  $('st-mag').textContent = st.mag_rejected === undefined ? `– (${fmt(c.mag_rejected)})`
+    : `${st.mag_rejected ? 'yes' : 'no'} (${fmt(c.mag_rejected)})`;
+  $('st-cal').textContent = fmt(st.cal_status || st.cal);
+  $('st-crc').textContent = fmt(st.crc_errors);
+  $('st-dropped').textContent = fmt(st.dropped);
+  $('st-garbage').textContent = fmt(st.garbage_bytes);
+  $('st-resets').textContent = fmt(st.board_resets);
+  $('st-board-link').textContent = fmt(st.board_link_errors);
+  if (st.frame) setFrame(st.frame);
+}
+
+// ---- the WebSocket ----------------------------------------------------------------------
+let ws = null;
+function connect() {
+  ws = new WebSocket(new URL('ws', location.href.replace(/^http/, 'ws')));
+  ws.onmessage = (ev) => {
+    const m = JSON.parse(ev.data);
+    if (m.type === 'hello') {
+      setFrame(m.frame);
+      showStatus(m.status);
+      for (const r of m.history) addToRing(r);
+      if (m.history.length) { pending.push(m.history[m.history.length - 1].slice(0, 10));  // no latency
+        view.lastIndex = m.history[m.history.length - 1][0]; }
+      if (m.configurable) setupConfig(m.modes);
+    } else if (m.type === 'batch') {
+      for (const r of m.rows) {
+        if (view.lastIndex !== null && r[0] !== view.lastIndex + 1) view.gaps += r[0] - view.lastIndex - 1;
+        view.lastIndex = r[0];
+        view.received++;
+        addToRing(r);
+        pending.push(r);
+      }
+      if (m.status) showStatus(m.status);
+    } else if (m.type === 'reply') {
+      view.replies.push(m);
+      $('cfg-reply').textContent = (m.ok ? '' : 'refused: ') + m.message;
+    }
+  };
+  ws.onclose = () => {
+    showStatus({ state: 'server gone', error: 'the strapdown view server stopped (retrying)' });
+    setTimeout(connect, 1000);
+  };
+}
+
+function setupConfig(modes) {
+  const sel = $('cfg-mode');
+  if (!sel.options.length) for (const m of modes) sel.add(new Option(m, m));
+  if (view.status.mode) sel.value = view.status.mode;
+  if (view.status.rate_hz) $('cfg-rate').value = view.status.rate_hz;
+  $('config').hidden = false;
+}
+$('config').addEventListener('submit', (ev) => {
+  ev.preventDefault();
+  ws.send(JSON.stringify({ type: 'config', mode: $('cfg-mode').value, rate_hz: Number($('cfg-rate').value) }));
+});
+
+// ---- one display frame ------------------------------------------------------------------
+function frame() {
+  if (view.paused && pending.length > 1) pending = pending.slice(-1);
+  if (pending.length && !view.paused) {
+    const r = pending[pending.length - 1];
+    if (!fixedPose) setPose(r[2], r[3], r[4], r[5]);
+    for (let k = 0; k < 3; k++) $(NAMES[k]).textContent = r[6 + k] === null ? '–' : `${r[6 + k].toFixed(2)}°`;
+    view.shown = { index: r[0], t: r[1], q: r.slice(2, 6), euler: r.slice(6, 9) };
+    $('roll').dataset.index = r[0];
+    $('st-received').textContent = view.received;
+    $('st-gaps').textContent = view.gaps;
+    const c0 = performance.now();
+    drawCharts();
+    view.chartMs = performance.now() - c0;
+  }
+  const r0 = performance.now();
+  renderer.render(scene, camera);
+  view.renderMs = performance.now() - r0;
+  if (pending.length && !view.paused) {
+    // latency: from the sample leaving the board to the end of the frame that shows it
+    const now = performance.timeOrigin + performance.now();
+    for (const r of pending) {
+      if (r[10] === undefined) continue;
+      const ms = Math.min(LAT_BINS - 1, Math.max(0, Math.floor(now - r[10])));
+      latHist[ms]++; view.latN++;
+    }
+    pending = [];
+  }
+  view.frames++;
+  requestAnimationFrame(frame);
+}
+// pause: the pose, the angles and the charts stay as they are (the stream is still counted)
+$('pause').addEventListener('click', () => {
+  view.paused = !view.paused;
+  $('pause').textContent = view.paused ? 'resume' : 'pause';
+  $('pause').dataset.paused = view.paused ? '1' : '';
+});
+connect();
+requestAnimationFrame(frame);

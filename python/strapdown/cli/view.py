@@ -91,6 +91,9 @@ def run(args) -> int:
 
     async def main():
         stop = asyncio.Event()
+        import signal
+        # SIGTERM stops as Ctrl-C does: the source closes, a recording is completed
+        asyncio.get_running_loop().add_signal_handler(signal.SIGTERM, stop.set)
         if args.exit_after:
             asyncio.get_running_loop().call_later(args.exit_after, stop.set)
         await server.run(ready, stop)

@@ -231,10 +231,11 @@ class HilSource(Source):
                 except (InputError, OSError) as e:
                     self.hub.update(state="error", error=_one_line(e))
                     return
-                if not self._restart.is_set():
-                    break
-        if not self.stop_event.is_set():
-            self.hub.update(state="ended")
+                if not self._restart.is_set() and not self.stop_event.is_set():
+                    # the trajectory is over; a CONFIG from the page runs the board again
+                    self.hub.update(state="ended")
+                    while not self.stop_event.is_set() and not self._restart.wait(0.2):
+                        pass
 
     def _run_once(self, hil, traj: Path, cfg_path: Path, mag_ref) -> None:
         with self._lock:

@@ -1,0 +1,189 @@
+"""The view page in a real headless Chromium (Debian's chromium + chromium-driver, driven
+by selenium with the system chromedriver: nothing downloaded). Marked `browser`."""
+from __future__ import annotations
+
+import base64
+import io
+import os
+import shutil
+
+import numpy as np
+import pytest
+from view_helpers import hil_capture, host_angles, status, turning_log, view_server, wait_for
+
+from strapdown.attitude import core
+from strapdown.io import serial_protocol as sp
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not (os.access(CHROMIUM, os.X_OK) and shutil.which(CHROMEDRIVER)):
+        pytest.fail("chromium / chromium-driver not installed (make sysdeps: apt-get install "
+                    "chromium chromium-driver)")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    o = webdriver.ChromeOptions()
+    o.binary_location = CHROMIUM
+    # software WebGL (no GPU); without GPU compositing the frames are not held back by
+    # a slow swap on a loaded machine
+    for a in ("--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+              "--disable-gpu-compositing", "--window-size=1100,900", "--enable-precise-memory-info"):
+        o.add_argument(a)
+    d = webdriver.Chrome(service=Service(CHROMEDRIVER), options=o)
+    d.set_script_timeout(60)
+    yield d
+    d.quit()
+
+
+def shown(d):
+    return d.execute_script("return window.sdView && window.sdView.shown")
+
+
+def displayed(d):
+    """(sample index, [roll, pitch, yaw] as the page prints them), read in one go."""
+    idx, txt = d.execute_script(
+        "return [document.getElementById('roll').dataset.index, "
+        "['roll','pitch','yaw'].map(k => document.getElementById(k).textContent)]")
+    return int(idx), [float(v.rstrip("°")) for v in txt]
+
+
+def text(d, el_id):
+    return d.execute_script(f"return document.getElementById('{el_id}').textContent")
+
+
+def scene_pixels(d):
+    """The 3D canvas as an (H, W, 3) array (the last frame drawn)."""
+    from PIL import Image
+    url = d.execute_script("return document.getElementById('scene').toDataURL('image/png')")
+    img = Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))).convert("RGB")
+    return np.asarray(img, np.int16)
+
+
+def differ(a, b):
+    """Fraction of pixels that differ by more than 24 levels in any channel."""
+    return float(np.mean(np.max(np.abs(a - b), axis=2) > 24))
+
+
+def angle_err(a, b):
+    d = (np.asarray(a) - np.asarray(b) + 180.0) % 360.0 - 180.0
+    return np.abs(d)
+
+
+def test_replay_angles_match_the_stream_and_the_model_follows(browser, tmp_path):
+    d = browser
+    log = tmp_path / "turn.csv"
+    turning_log(log, seconds=8.0, rate=100.0, hold=30.0)
+    q_host, eul_host = host_angles(log)
+    with view_server("--replay", log) as (base, token, _):
+        d.get(f"{base}/?token={token}")
+        # the displayed angles are those of the sample they say they show (index k+1 is
+        # the log's row k), within 0.1 deg, at several moments of the turn
+        seen = set()
+        for _ in range(6):
+            wait_for(lambda: (s := shown(d)) and s["index"] not in seen and s["index"] > 20, 30,
+                     "a new sample on screen")
+            k, ang = displayed(d)
+            seen.add(k)
+            assert np.all(angle_err(ang, eul_host[k - 1]) <= 0.1), (k, ang, eul_host[k - 1])
+        assert text(d, "state") == "streaming"
+        assert text(d, "frame-label") == "navigation frame NED"
+        # the model: two moments of the turn look different ...
+        d.find_element("id", "pause").click()
+        wait_for(lambda: d.execute_script("return window.sdView.paused"), 10, "pause")
+        a, sa = scene_pixels(d), shown(d)
+        d.find_element("id", "pause").click()
+        wait_for(lambda: shown(d)["index"] > sa["index"] + 60, 30, "the board turning on")
+        d.find_element("id", "pause").click()
+        b, sb = scene_pixels(d), shown(d)
+        turn = np.degrees(2 * np.arccos(min(1.0, abs(np.dot(sa["q"], sb["q"])))))
+        assert turn > 20.0
+        assert differ(a, b) > 0.01
+        # ... and each matches a reference render of its pose (the page with ?pose=)
+        for img, s in ((a, sa), (b, sb)):
+            d.get(f"{base}/{token}/?pose={','.join(map(str, s['q']))}")
+            wait_for(lambda: d.execute_script("return window.sdView.frames > 3"), 30, "reference render")
+            ref = scene_pixels(d)
+            assert differ(img, ref) < 0.002, differ(img, ref)
+        # a wrong pose is not a match: a's image against the reference of b's pose
+        assert differ(a, ref) > 0.01
+
+
+def test_hil_board_live_angles_match_its_stream(browser, tmp_path):
+    d = browser
+    traj, uart = hil_capture(tmp_path, seconds=6.0, rate=50)
+    # what the board sent, decoded by the project's decoder: index k+1 = data row k
+    dec, conv = sp.Decoder(), sp.SampleConverter()
+    rows = [r for r in (conv.row(f) for f in dec.feed(uart)) if r is not None]
+    q = np.array([r["q"] for r in rows], float)
+    eul = np.degrees(core.core("float64").quat_to_euler(np.ascontiguousarray(q)))
+    with view_server("--hil", traj, "--rate", "50", "--no-build") as (base, token, _):
+        d.get(f"{base}/?token={token}")
+        wait_for(lambda: text(d, "state") == "streaming", 60, "the simulated board streaming")
+        seen = set()
+        for _ in range(5):
+            wait_for(lambda: (s := shown(d)) and s["index"] not in seen and s["q"][0] is not None, 60,
+                     "a new estimate on screen")
+            k, ang = displayed(d)
+            seen.add(k)
+            assert np.all(angle_err(ang, eul[k - 1]) <= 0.1), (k, ang, eul[k - 1])
+        wait_for(lambda: text(d, "st-sample-rate") not in ("–", ""), 30, "sample rate")
+        assert abs(float(text(d, "st-sample-rate").split()[0]) - 50.0) < 2.0
+        assert text(d, "st-mode") == "ekf" and text(d, "st-rate") == "50 Hz"
+        assert text(d, "st-cal") != "–"
+        assert text(d, "st-crc") == "0"
+        # the mode/rate switch: a CONFIG to the board (restarted, as the real one resets)
+        from selenium.webdriver.support.ui import Select
+        Select(d.find_element("id", "cfg-mode")).select_by_value("ekf_rw")
+        rate = d.find_element("id", "cfg-rate")
+        rate.clear()
+        rate.send_keys("100")
+        d.find_element("id", "cfg-send").click()
+        wait_for(lambda: text(d, "st-rate") == "100 Hz" and text(d, "st-mode") == "ekf_rw", 90,
+                 "the board at 100 Hz in ekf_rw")
+        wait_for(lambda: text(d, "st-sample-rate") not in ("–", "") and
+                 abs(float(text(d, "st-sample-rate").split()[0]) - 100.0) < 3.0, 60, "100 Hz samples")
+        assert status(base, token)["mode"] == "ekf_rw"
+        # a rate the board's timer cannot make is refused, with the reason
+        rate.clear()
+        rate.send_keys("3")
+        d.find_element("id", "cfg-send").click()
+        wait_for(lambda: "refused" in text(d, "cfg-reply"), 30, "the refusal")
+        assert "timer cannot make" in text(d, "cfg-reply")
+
+
+def test_corrupted_link_shows_its_error_count(browser, tmp_path):
+    from test_view import pty_board
+    d = browser
+    _, uart = hil_capture(tmp_path, seconds=4.0, rate=50)
+    bad = bytearray(uart)
+    rng = np.random.default_rng(1)
+    for pos in rng.choice(np.arange(200, len(bad) - 200), 12, replace=False):
+        bad[pos] ^= 0x41  # a flipped bit pair inside 12 frames
+    bad = bytes(bad)
+    expect = sp.Decoder()
+    expect.feed(bad)
+    assert expect.crc_errors > 0
+    link = str(tmp_path / "ttyBOARD")
+    master, slave = pty_board(link)
+    try:
+        with view_server("--port", link) as (base, token, _):
+            d.get(f"{base}/?token={token}")
+            wait_for(lambda: text(d, "state") == "streaming", 30, "port open")
+            os.write(master, bad)
+            wait_for(lambda: text(d, "st-crc") == str(expect.crc_errors) and
+                     text(d, "st-dropped") == str(expect.dropped), 30, "the error counts")
+            assert int(text(d, "st-garbage")) == expect.garbage_bytes
+            # unplugged: "disconnected" in the page
+            os.close(master)
+            os.close(slave)
+            master = slave = None
+            os.unlink(link)
+            wait_for(lambda: text(d, "state") == "disconnected", 30, "disconnected")
+    finally:
+        for fd in (master, slave):
+            if fd is not None:
+                os.close(fd)

@@ -97,7 +97,7 @@ class ViewServer:
         return _response(404, b"not found\n")
 
     def _file(self, name: str) -> Response:
-        ctype = {"js": "text/javascript", "html": "text/html", "css": "text/css",
+        ctype = {"js": "text/javascript", "mjs": "text/javascript", "html": "text/html", "css": "text/css",
                  "wasm": "application/wasm"}.get(name.rsplit(".", 1)[-1]) \
             or mimetypes.guess_type(name)[0] or "application/octet-stream"
         if ctype.startswith("text/"):

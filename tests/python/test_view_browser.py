@@ -187,3 +187,34 @@ def test_corrupted_link_shows_its_error_count(browser, tmp_path):
         for fd in (master, slave):
             if fd is not None:
                 os.close(fd)
+
+
+def test_web_serial_path_decodes_in_the_page(browser, tmp_path):
+    """The page's own link (what it does with the bytes of a port opened by Web Serial;
+    the port picker itself needs a person): the bytes of a corrupted capture fed in
+    chunks, the counts and the angles as the project's decoder and core give them."""
+    d = browser
+    _, uart = hil_capture(tmp_path, seconds=3.0, rate=50)
+    bad = bytearray(uart)
+    for pos in range(300, len(bad) - 300, 997):
+        bad[pos] ^= 0x10
+    bad = bytes(bad)
+    dec, conv = sp.Decoder(), sp.SampleConverter()
+    rows = [r for r in (conv.row(f) for f in dec.feed(bad)) if r is not None]
+    assert dec.crc_errors > 0
+    eul = np.degrees(core.core("float64").quat_to_euler(np.ascontiguousarray([r["q"] for r in rows])))
+    log = tmp_path / "log.csv"
+    turning_log(log, seconds=1.0)
+    with view_server("--replay", log) as (base, token, _):
+        d.get(f"{base}/?token={token}")
+        wait_for(lambda: d.execute_script("return window.sdSerial !== undefined"), 30, "page loaded")
+        for k in range(0, len(bad), 500):
+            d.execute_script("window.sdSerial.feed(arguments[0])",
+                             base64.b64encode(bad[k:k + 500]).decode())
+        wait_for(lambda: (s := shown(d)) and s["index"] == len(rows), 30, "the last sample on screen")
+        k, ang = displayed(d)
+        assert np.all(angle_err(ang, eul[k - 1]) <= 0.1), (ang, eul[k - 1])
+        assert text(d, "st-crc") == str(dec.crc_errors)
+        assert text(d, "st-dropped") == str(dec.dropped)
+        assert text(d, "st-mode") == "ekf" and text(d, "st-rate") == "50 Hz"
+        assert text(d, "source").startswith("Web Serial")

@@ -2,6 +2,7 @@
 // display frame (requestAnimationFrame). Rows: [index, t, w, x, y, z, roll, pitch, yaw,
 // flags, sent_ms]; q rotates body -> navigation frame, angles are the C core's ZYX, deg.
 import * as THREE from './three.module.js';
+import * as proto from './sd_protocol.mjs';
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
@@ -188,6 +189,7 @@ let ws = null;
 function connect() {
   ws = new WebSocket(new URL('ws', location.href.replace(/^http/, 'ws')));
   ws.onmessage = (ev) => {
+    if (serial) return;  // the page reads the board itself
     const m = JSON.parse(ev.data);
     if (m.type === 'hello') {
       setFrame(m.frame);
@@ -211,6 +213,7 @@ function connect() {
     }
   };
   ws.onclose = () => {
+    if (serial) return;
     showStatus({ state: 'server gone', error: 'the strapdown view server stopped (retrying)' });
     setTimeout(connect, 1000);
   };
@@ -259,6 +262,70 @@ function frame() {
   view.frames++;
   requestAnimationFrame(frame);
 }
+// ---- direct Web Serial (Chromium): the page opens the board's port itself ----------------
+let serial = null;
+function useSerial(name) {
+  if (serial) return serial;
+  serial = { dec: new proto.Decoder(), n: 0, wraps: 0, lastT: null, missed: 0, flags: 0 };
+  ring.n = 0; pending = []; view.lastIndex = null;
+  $('config').hidden = true;
+  showStatus({ source: `Web Serial ${name}`, state: 'streaming', error: null, mode: null, rate_hz: null,
+    sample_rate: null, cal: null, cal_status: null, board_link_errors: null, counts: {} });
+  return serial;
+}
+const euler = new THREE.Euler(), quat = new THREE.Quaternion();
+const rateWin = [];
+function feedSerial(bytes) {
+  const s = useSerial('');
+  const now = performance.timeOrigin + performance.now();
+  for (const f of s.dec.feed(bytes)) {
+    if (f.type === proto.CONFIG_ACK) showStatus({ mode: f.fields.mode, rate_hz: f.fields.rate_hz,
+      frame: f.fields.frame === 1 ? 'enu' : 'ned' });
+    if (f.type === proto.STATUS) showStatus({ board_link_errors: f.fields.rx_crc + f.fields.rx_bad,
+      cal: `source ${f.fields.cal_src} ${f.fields.cal_hash.toString(16).padStart(4, '0')}, gyro ${f.fields.gyr_cal}` });
+    if (f.type !== proto.EST && f.type !== proto.RAW) continue;
+    if (s.lastT !== null && f.t_us < s.lastT && s.lastT - f.t_us > 2 ** 31) s.wraps++;
+    s.lastT = f.t_us;
+    const t = (f.t_us + s.wraps * 2 ** 32) * 1e-6;
+    const q = f.type === proto.EST ? f.fields.q : [NaN, NaN, NaN, NaN];
+    let e = [null, null, null];
+    if (q.every(Number.isFinite)) {
+      // ZYX angles by three.js (order 'ZYX': R = Rz(yaw) Ry(pitch) Rx(roll))
+      euler.setFromQuaternion(quat.set(q[1], q[2], q[3], q[0]).normalize(), 'ZYX');
+      e = [euler.x, euler.y, euler.z].map((v) => v * 180 / Math.PI);
+    }
+    const r = [++s.n, t, ...q.map((v) => (Number.isFinite(v) ? v : null)), ...e, f.fields.flags || 0, now];
+    s.missed = f.fields.missed; s.flags = f.fields.flags || 0;
+    addToRing(r); pending.push(r); view.received++;
+    rateWin.push(t); while (rateWin.length > 1 && t - rateWin[0] > 2) rateWin.shift();
+  }
+  const st = s.dec.stats();
+  showStatus({ crc_errors: st.corrupted, dropped: st.dropped, garbage_bytes: st.garbage_bytes,
+    board_resets: st.resets, missed: s.missed, rest: !!(s.flags & 0x40), mag_rejected: !!(s.flags & 0xa0),
+    sample_rate: rateWin.length > 1 ? (rateWin.length - 1) / (rateWin[rateWin.length - 1] - rateWin[0]) : null });
+}
+window.sdSerial = { feed: (b64) => feedSerial(Uint8Array.from(atob(b64), (c) => c.charCodeAt(0))) };
+if ('serial' in navigator) {
+  $('serial').hidden = false;
+  $('serial').addEventListener('click', async () => {
+    try {
+      const port = await navigator.serial.requestPort();
+      await port.open({ baudRate: 115200 });
+      const info = port.getInfo();
+      useSerial(info.usbVendorId ? `${info.usbVendorId.toString(16)}:${info.usbProductId.toString(16)}` : '');
+      if (ws) ws.close();
+      while (port.readable) {
+        const reader = port.readable.getReader();
+        try {
+          for (;;) { const { value, done } = await reader.read(); if (done) break; feedSerial(value); }
+        } catch (err) { showStatus({ state: 'disconnected', error: String(err) }); }
+        finally { reader.releaseLock(); }
+      }
+      showStatus({ state: 'disconnected' });
+    } catch (err) { showStatus({ error: `Web Serial: ${err.message || err}` }); }
+  });
+}
+
 // pause: the pose, the angles and the charts stay as they are (the stream is still counted)
 $('pause').addEventListener('click', () => {
   view.paused = !view.paused;

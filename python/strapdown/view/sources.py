@@ -172,7 +172,8 @@ def hil_args(traj: str, mode: str, rate: int, frame: str | None, duration: float
 class HilSource(Source):
     """The firmware on the simulated board (`strapdown hil`'s harness), its UART read as
     it is written and each frame released at its board time: live, at real time (the
-    harness runs faster than real time; a slower machine just shows it later)."""
+    harness runs faster than real time on an idle machine; on a loaded one, slower, the
+    frames are shown as they come and the sample rate shows it)."""
     kind = "hil"
 
     def __init__(self, hub: Hub, traj: str, mode: str = "ekf", rate: int = 50,
@@ -264,8 +265,9 @@ class HilSource(Source):
                     due = wall0 + (t - t_first)
                     while not self.stop_event.is_set() and time.monotonic() < due:
                         self.stop_event.wait(min(due - time.monotonic(), 0.05))
-                    late = max(0.0, time.monotonic() - due)
-                    stream.handle(fr, time.time() - late)
+                    # it leaves the board now: at its board time, or as it comes when the
+                    # simulator runs slower than real time (a loaded machine)
+                    stream.handle(fr, time.time())
                     if self.stop_event.is_set() or self._restart.is_set():
                         return
         finally:

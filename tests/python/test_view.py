@@ -98,7 +98,8 @@ def pty_board(link):
     return master, slave
 
 
-def test_port_that_disappears_shows_disconnected_and_resumes(tmp_path, hil_uart):
+@pytest.mark.hil
+def test_board_port_that_disappears_shows_disconnected_and_resumes(tmp_path, hil_uart):
     link = str(tmp_path / "ttyBOARD")
     master, slave = pty_board(link)
     with view_server("--port", link) as (base, token, _):
@@ -119,7 +120,8 @@ def test_port_that_disappears_shows_disconnected_and_resumes(tmp_path, hil_uart)
     os.close(slave)
 
 
-def test_port_records_on_request(tmp_path, hil_uart):
+@pytest.mark.hil
+def test_board_port_records_on_request(tmp_path, hil_uart):
     link = str(tmp_path / "ttyBOARD")
     master, slave = pty_board(link)
     out = tmp_path / "rec.csv"

@@ -112,6 +112,7 @@ def test_replay_angles_match_the_stream_and_the_model_follows(browser, tmp_path)
         assert differ(a, ref) > 0.01
 
 
+@pytest.mark.hil
 def test_hil_board_live_angles_match_its_stream(browser, tmp_path):
     d = browser
     traj, uart = hil_capture(tmp_path, seconds=6.0, rate=50)
@@ -155,7 +156,8 @@ def test_hil_board_live_angles_match_its_stream(browser, tmp_path):
         assert "timer cannot make" in text(d, "cfg-reply")
 
 
-def test_corrupted_link_shows_its_error_count(browser, tmp_path):
+@pytest.mark.hil
+def test_corrupted_board_link_shows_its_error_count(browser, tmp_path):
     from test_view import pty_board
     d = browser
     _, uart = hil_capture(tmp_path, seconds=4.0, rate=50)
@@ -189,7 +191,8 @@ def test_corrupted_link_shows_its_error_count(browser, tmp_path):
                 os.close(fd)
 
 
-def test_web_serial_path_decodes_in_the_page(browser, tmp_path):
+@pytest.mark.hil
+def test_web_serial_path_decodes_board_bytes_in_the_page(browser, tmp_path):
     """The page's own link (what it does with the bytes of a port opened by Web Serial;
     the port picker itself needs a person): the bytes of a corrupted capture fed in
     chunks, the counts and the angles as the project's decoder and core give them."""

@@ -67,7 +67,8 @@ def node():
     return exe
 
 
-def test_js_decoder_agrees_with_python_byte_for_byte(tmp_path, node):
+@pytest.mark.hil
+def test_js_decoder_agrees_with_python_on_board_captures(tmp_path, node):
     _, uart = hil_capture(tmp_path, seconds=3.0, rate=100)
     rng = np.random.default_rng(7)
     cases = []

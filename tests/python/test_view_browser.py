@@ -221,3 +221,17 @@ def test_web_serial_path_decodes_board_bytes_in_the_page(browser, tmp_path):
         assert text(d, "st-dropped") == str(dec.dropped)
         assert text(d, "st-mode") == "ekf" and text(d, "st-rate") == "50 Hz"
         assert text(d, "source").startswith("Web Serial")
+
+
+def test_a_refused_log_shows_its_error_in_the_page(browser, tmp_path):
+    from strapdown import io as sio
+    from strapdown.errors import InputError
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,a,b\n0,1,2\n")
+    with pytest.raises(InputError) as e:
+        sio.load(str(bad))
+    with view_server("--replay", bad) as (base, token, _):
+        browser.get(f"{base}/?token={token}")
+        wait_for(lambda: text(browser, "state") == "error", 30, "the error state")
+        assert text(browser, "error") == str(e.value)
+        assert browser.execute_script("return document.getElementById('error').hidden") is False

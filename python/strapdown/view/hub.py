@@ -37,7 +37,6 @@ class Hub:
         self._sent_ver = -1
         self.count = 0
         self.counts = {"rest": 0, "mag_rejected": 0, "rejected": 0}
-        self.sent_log: list | None = None   # tests/bench: every sample as sent (index, t, q)
         self.config_handler = None          # source hook: dict -> message (board sources)
 
     def push(self, t: float, q, flags: int = 0, sent: float | None = None) -> None:
@@ -82,8 +81,6 @@ class Hub:
             status = dict(self.status, counts=dict(self.counts), samples=self.count) if changed else None
         rows = self._rows(pend)
         if rows:
-            if self.sent_log is not None:
-                self.sent_log.extend(pend)
             self._history.extend(rows)
             while self._history and self._history[-1][1] - self._history[0][1] > HISTORY_S:
                 self._history.popleft()

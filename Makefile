@@ -27,7 +27,7 @@ CTESTS := $(wildcard tests/c/test_*.c)
 # simulated board.
 CORE_PKGS := build-essential cmake pkg-config python3-venv python3-dev
 TEST_PKGS := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libsimavr-examples arduino-core-avr \
-	arduino-builder libelf-dev chromium chromium-driver
+	arduino-builder libelf-dev chromium chromium-driver nodejs clang lld wasi-libc
 CORE_STAMP := build/.sysdeps-core-stamp
 SYS_STAMP := build/.sysdeps-test-stamp
 

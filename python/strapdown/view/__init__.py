@@ -1,0 +1,1 @@
+"""strapdown view: the live web view (server, sources, the page in static/)."""

@@ -76,7 +76,7 @@ def angle_err(a, b):
 def test_replay_angles_match_the_stream_and_the_model_follows(browser, tmp_path):
     d = browser
     log = tmp_path / "turn.csv"
-    turning_log(log, seconds=8.0, rate=100.0, hold=30.0)
+    turning_log(log, seconds=60.0, rate=100.0)  # still turning however slow the machine
     q_host, eul_host = host_angles(log)
     with view_server("--replay", log) as (base, token, _):
         d.get(f"{base}/?token={token}")

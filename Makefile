@@ -48,6 +48,7 @@ $(BUILD_STAMP): $(STAMP) $(CORE)
 	touch $@
 
 install: $(BUILD_STAMP)
+	@$(MAKE) -s view-wasm-if-clang
 
 demo: install
 	$(VENV)/bin/strapdown demo -o results
@@ -66,7 +67,7 @@ CTEST_BINS := $(foreach t,$(CTESTS:tests/c/%.c=%),build/ctest/$(t)-f32 build/cte
 ctest: $(CTEST_BINS)
 	@fail=0; for b in $(CTEST_BINS); do echo "== $$b"; ./$$b || fail=1; done; exit $$fail
 
-pytest: install
+pytest: install view-wasm
 	$(PY) -m pytest -q
 
 # Installs the missing system packages (apt-get as root, or through sudo);

@@ -6,6 +6,7 @@ import base64
 import io
 import os
 import shutil
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -66,6 +67,15 @@ def scene_pixels(d):
 def differ(a, b):
     """Fraction of pixels that differ by more than 24 levels in any channel."""
     return float(np.mean(np.max(np.abs(a - b), axis=2) > 24))
+
+
+def quat_angle_deg(a, b):
+    """The angle of the rotation between unit quaternions a and b (rows), in float64 by
+    atan2 (arccos of their dot product cannot resolve 1e-4 deg in float32)."""
+    from scipy.spatial.transform import Rotation
+    ra = Rotation.from_quat(np.asarray(a, float)[:, [1, 2, 3, 0]])
+    rb = Rotation.from_quat(np.asarray(b, float)[:, [1, 2, 3, 0]])
+    return np.degrees((ra.inv() * rb).magnitude())
 
 
 def angle_err(a, b):
@@ -235,3 +245,82 @@ def test_a_refused_log_shows_its_error_in_the_page(browser, tmp_path):
         wait_for(lambda: text(browser, "state") == "error", 30, "the error state")
         assert text(browser, "error") == str(e.value)
         assert browser.execute_script("return document.getElementById('error').hidden") is False
+
+
+@pytest.fixture(scope="module")
+def raw_capture(tmp_path_factory):
+    """The simulated board in raw mode (no estimate on board): its UART bytes and the
+    rows the project's decoder makes of them."""
+    _, uart = hil_capture(tmp_path_factory.mktemp("raw"), seconds=5.0, rate=50, mode="raw")
+    dec, conv = sp.Decoder(), sp.SampleConverter()
+    rows = [r for r in (conv.row(f) for f in dec.feed(uart)) if r is not None]
+    assert rows and not any("q" in r for r in rows)
+    return uart, rows, conv
+
+
+@contextmanager
+def page_on_raw_board(d, tmp_path, uart, *server_args, query=""):
+    """A pty board that sends `uart`, `strapdown view --port` on it, the page open; yields."""
+    from test_view import pty_board
+    link = str(tmp_path / "ttyRAW")
+    master, slave = pty_board(link)
+    try:
+        with view_server("--port", link, *server_args) as (base, token, _):
+            d.get(f"{base}/{token}/{query}")
+            wait_for(lambda: text(d, "state") == "streaming", 30, "port open")
+            os.write(master, uart)
+            yield base, token
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+@pytest.mark.hil
+@pytest.mark.parametrize("filt", ["mekf", "ekf_rw"])
+def test_raw_board_is_estimated_in_the_page_by_the_wasm_core(browser, tmp_path, raw_capture, filt):
+    """Raw mode over the server's WebSocket: the page steps the C core (WebAssembly) on the
+    forwarded sensors; every estimate agrees with the host's float32 core on the same decoded
+    samples within 1e-4 deg, flags identical. (Feeding the page's filter dt in float64
+    instead of float32 fails here; so does stepping with the host's ekf when ekf_rw is asked.)"""
+    from strapdown import attitude
+    d = browser
+    uart, rows, conv = raw_capture
+    t = np.array([r["t"] for r in rows])
+    gyr, acc, mag = (np.array([r[k] for r in rows]) for k in ("gyr", "acc", "mag"))
+    mag_ref = (conv.config or sp.default_config())["mag_ref"]
+    inp, _ = attitude.prepare(gyr, acc, mag, t=t, frame="ned", mag_ref=mag_ref, precision="float32")
+    host = attitude.run(inp, [filt])[filt]
+    qh = np.asarray(host.q, float)
+    eh = np.degrees(core.core("float64").quat_to_euler(np.ascontiguousarray(qh)))
+    query = "" if filt == "mekf" else f"?filter={filt}"   # mekf: the page's default
+    with page_on_raw_board(d, tmp_path, uart, query=query):
+        wait_for(lambda: d.execute_script("return window.sdView.estimates().length") == len(rows), 60,
+                 "every raw sample estimated in the page")
+        est = d.execute_script("return window.sdView.estimates()")
+        assert text(d, "st-estimate") == f"in the page: {filt} (C core, WebAssembly)"
+        assert text(d, "st-mode") == "raw"
+        k, ang = displayed(d)   # what is on screen is the page's estimate of that sample
+    e = np.array([[np.nan if v is None else v for v in row] for row in est], float)
+    assert np.array_equal(e[:, 0], np.arange(1, len(rows) + 1))
+    qw = e[:, 1:5]
+    ok = np.all(np.isfinite(qh), axis=1)
+    assert ok.sum() > 0.9 * len(qh)
+    assert np.array_equal(ok, np.all(np.isfinite(qw), axis=1))
+    assert np.array_equal(e[:, 5].astype(int), np.asarray(host.flags, int))
+    assert quat_angle_deg(qw[ok], qh[ok]).max() <= 1e-4, quat_angle_deg(qw[ok], qh[ok]).max()
+    assert angle_err(e[ok, 6:9], eh[ok]).max() <= 1e-4, angle_err(e[ok, 6:9], eh[ok]).max()
+    assert np.all(angle_err(ang, eh[k - 1]) <= 0.01), (ang, eh[k - 1])   # printed with 2 decimals
+
+
+@pytest.mark.hil
+def test_raw_board_without_the_wasm_core_says_so_in_one_line(browser, tmp_path, raw_capture):
+    d = browser
+    uart, rows, _ = raw_capture
+    with page_on_raw_board(d, tmp_path, uart, "--wasm", "none"):
+        wait_for(lambda: text(d, "st-received") == str(len(rows)), 60, "the raw samples counted")
+        note = text(d, "wasm-note")
+        assert d.execute_script("return document.getElementById('wasm-note').hidden") is False
+        assert note.startswith("raw-mode estimation is unavailable") and "\n" not in note, note
+        assert text(d, "st-estimate") == "none (raw)"
+        assert text(d, "state") == "streaming"
+        assert d.execute_script("return window.sdView.estimates().length") == 0

@@ -30,8 +30,12 @@ console.log(JSON.stringify(out));
 
 
 def quat_angle_deg(a, b):
-    d = np.clip(np.abs(np.sum(a * b, axis=1)) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1), 0, 1)
-    return np.degrees(2 * np.arccos(d))
+    """Rotation angle between unit quaternions (rows), float64, by atan2 (not the arccos of
+    a float32 dot product, which cannot resolve 1e-4 deg)."""
+    from scipy.spatial.transform import Rotation
+    ra = Rotation.from_quat(np.asarray(a, float)[:, [1, 2, 3, 0]])
+    rb = Rotation.from_quat(np.asarray(b, float)[:, [1, 2, 3, 0]])
+    return np.degrees((ra.inv() * rb).magnitude())
 
 
 def test_wasm_filters_agree_with_the_host_float32_core(tmp_path):
@@ -49,12 +53,12 @@ def test_wasm_filters_agree_with_the_host_float32_core(tmp_path):
     acc = rec.acc + rng.normal(0, 0.05, rec.acc.shape)
     mag = rec.mag + rng.normal(0, 0.3, rec.mag.shape)
     inp, _ = attitude.prepare(gyr, acc, mag, t=rec.t, frame="ned", precision="float32")
-    filters = ["triad", "ekf", "ekf_rw"]
+    filters = ["triad", "ekf", "ekf_rw", "mekf"]
     host = attitude.run(inp, filters)
     job = {"wasm": str(REPO / "build/wasm/sd_core.wasm"), "filters": filters,
            **{k: getattr(inp, k).tolist() for k in ("t", "gyr", "acc", "mag", "acc_ref", "mag_ref")}}
     script = tmp_path / "run.mjs"
-    script.write_text(RUNNER % json.dumps((REPO / "web/sd_core.mjs").as_uri()))
+    script.write_text(RUNNER % json.dumps((REPO / "python/strapdown/view/static/sd_core.mjs").as_uri()))
     out = subprocess.run(["node", str(script)], input=json.dumps(job), capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr

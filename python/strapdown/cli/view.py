@@ -46,6 +46,9 @@ def add_parser(sub) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this "
                    "machine only)")
     p.add_argument("--http-port", type=int, default=8765, help="TCP port (default 8765; 0: any free one)")
+    p.add_argument("--wasm", metavar="PATH", help="the C core in WebAssembly that the page runs on a "
+                   "board in raw mode (default: the package's, made by `make view-wasm`; 'none': "
+                   "serve none)")
     p.add_argument("--open", action="store_true", help="open the page in the default browser")
     p.add_argument("--exit-after", type=float, metavar="S", help=argparse.SUPPRESS)  # tests, bench
     p.set_defaults(func=run)
@@ -85,7 +88,12 @@ def run(args) -> int:
     if args.host not in LOOPBACK:
         print(f"strapdown view: warning: listening on {args.host}: other machines on the network "
               f"can reach the page (the token still guards it)", file=sys.stderr)
-    server = ViewServer(hub, source, args.host, args.http_port)
+    from ..view.server import WASM
+    wasm = None if args.wasm == "none" else Path(args.wasm) if args.wasm else WASM
+    if wasm is not None and not wasm.is_file():
+        print(f"strapdown view: {wasm}: no such file; the page's raw-mode estimation is unavailable "
+              f"(make view-wasm)", file=sys.stderr)
+    server = ViewServer(hub, source, args.host, args.http_port, wasm=wasm)
 
     def ready(srv):
         print(f"strapdown view: {srv.url}", flush=True)

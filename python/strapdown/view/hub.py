@@ -39,13 +39,16 @@ class Hub:
         self.counts = {"rest": 0, "mag_rejected": 0, "rejected": 0}
         self.config_handler = None          # source hook: dict -> message (board sources)
 
-    def push(self, t: float, q, flags: int = 0, sent: float | None = None) -> None:
+    def push(self, t: float, q, flags: int = 0, sent: float | None = None, sensors=None) -> None:
         """One sample: board time t (s), q [w, x, y, z] body -> navigation (NaN: no estimate
-        yet), SD_FLAG_* bits, and the wall time (epoch s) it left the board."""
+        yet), SD_FLAG_* bits, the wall time (epoch s) it left the board and, for a board in
+        raw mode, its sensors [gyr rad/s, acc m/s^2, mag uT] (9 values, SI as the decoder
+        converts them) for the page's own filter."""
         sent = time.time() if sent is None else sent
         with self._lock:
             self.count += 1
-            self._pending.append((self.count, float(t), *(float(v) for v in q), int(flags), sent))
+            self._pending.append((self.count, float(t), *(float(v) for v in q), int(flags), sent,
+                                  None if sensors is None else [float(v) for v in sensors]))
             self._times.append(float(t))
             while self._times and self._times[-1] - self._times[0] > RATE_WINDOW_S:
                 self._times.popleft()
@@ -73,7 +76,8 @@ class Hub:
 
     def take(self) -> tuple[list, dict | None]:
         """(rows, status or None when unchanged): rows are
-        [index, t, w, x, y, z, roll, pitch, yaw (deg, ZYX), flags, sent_ms]."""
+        [index, t, w, x, y, z, roll, pitch, yaw (deg, ZYX), flags, sent_ms], and for a raw
+        sample a 12th item, its 9 sensor values at full precision (NaN: null)."""
         with self._lock:
             pend, self._pending = self._pending, []
             changed = self._ver != self._sent_ver
@@ -101,6 +105,9 @@ class Hub:
         eul = np.degrees(_core.core("float64").quat_to_euler(np.ascontiguousarray(a)))
         out = []
         for p, e in zip(pend, eul):
-            out.append([p[0], _num(p[1], 6), *(_num(v, 7) for v in p[2:6]),
-                        *(_num(float(v), 4) for v in e), p[6], round(p[7] * 1000.0, 2)])
+            row = [p[0], _num(p[1], 6), *(_num(v, 7) for v in p[2:6]),
+                   *(_num(float(v), 4) for v in e), p[6], round(p[7] * 1000.0, 2)]
+            if p[8] is not None:  # unrounded: the page's float32 filter sees what the host's does
+                row.append([v if math.isfinite(v) else None for v in p[8]])
+            out.append(row)
         return out

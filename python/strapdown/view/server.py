@@ -28,6 +28,7 @@ from ..io import serial_protocol as sp
 from .hub import Hub
 
 STATIC = Path(__file__).parent / "static"
+WASM = STATIC / "sd_core.wasm"   # the C core for the page's raw mode (make view-wasm; not in git)
 LOOPBACK = {"127.0.0.1", "localhost", "::1", "[::1]"}
 BATCH_S = 0.025   # samples are sent in batches, 40 per second (100 Hz: 2-3 per batch)
 
@@ -40,12 +41,15 @@ def _response(status: int, body: bytes, ctype: str = "text/plain; charset=utf-8"
 
 
 class ViewServer:
-    def __init__(self, hub: Hub, source, host: str = "127.0.0.1", port: int = 0, token: str | None = None):
+    def __init__(self, hub: Hub, source, host: str = "127.0.0.1", port: int = 0, token: str | None = None,
+                 wasm: Path | None = WASM):
         self.hub, self.source, self.host, self.port = hub, source, host, port
         self.token = token or secrets.token_hex(24)
         self.clients: set = set()
         self.refused: list[str] = []   # why requests were refused (tests, the log)
-        self._files = {p.name: p for p in STATIC.iterdir() if p.is_file()}
+        self._files = {p.name: p for p in STATIC.iterdir() if p.is_file() and p.name != WASM.name}
+        if wasm is not None and Path(wasm).is_file():  # else 404: the page says raw mode is unavailable
+            self._files[WASM.name] = Path(wasm)
 
     @property
     def url(self) -> str:
@@ -103,7 +107,7 @@ class ViewServer:
         if ctype.startswith("text/"):
             ctype += "; charset=utf-8"
         return _response(200, self._files[name].read_bytes(), ctype,
-                         extra=[("Content-Security-Policy", "default-src 'self'; connect-src 'self'; "
+                         extra=[("Content-Security-Policy", "default-src 'self'; script-src 'self' 'wasm-unsafe-eval'; connect-src 'self'; "
                                  "img-src 'self' data: blob:; style-src 'self' 'unsafe-inline'")])
 
     # --- WebSocket -----------------------------------------------------------------

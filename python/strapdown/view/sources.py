@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..attitude.reference import acc_ref
 from ..errors import InputError
 from ..io import serial_protocol as sp
 from .hub import Hub
@@ -130,7 +131,8 @@ class BoardStream:
                 self.hub.reset_rate()
             self._publish(force=fr.type in (sp.HELLO, sp.CONFIG_ACK, sp.STATUS))
             return
-        self.hub.push(r["t"], r.get("q", NAN4), r.get("flags", 0), sent)
+        sensors = [*r["gyr"], *r["acc"], *r["mag"]] if fr.type == sp.RAW else None
+        self.hub.push(r["t"], r.get("q", NAN4), r.get("flags", 0), sent, sensors)
         self.missed = r["missed"]
         self._row = r
         self._publish()
@@ -150,6 +152,11 @@ class BoardStream:
             kw.update(mode=cfg["mode"], rate_hz=cfg["rate_hz"],
                       frame="enu" if cfg.get("frame") == 1 else "ned")
             self.hub.frame = kw["frame"]
+        # the references a raw-mode page filters with: the board's configured field (its
+        # default before a CONFIG_ACK), gravity's direction in its frame
+        frame = kw.get("frame", self.hub.frame)
+        kw["ref"] = {"acc": acc_ref(frame).tolist(),
+                     "mag": [float(v) for v in (cfg or sp.default_config())["mag_ref"]]}
         if r:
             kw.update(flags=r.get("flags", 0), rest=bool(r.get("flags", 0) & 0x40),
                       mag_rejected=bool(r.get("flags", 0) & 0xA0),

@@ -1,8 +1,11 @@
 // Strapdown view: the board's attitude from the server's WebSocket, drawn once per
 // display frame (requestAnimationFrame). Rows: [index, t, w, x, y, z, roll, pitch, yaw,
 // flags, sent_ms]; q rotates body -> navigation frame, angles are the C core's ZYX, deg.
+// A board in raw mode sends no estimate: its rows carry a 12th item, the sensors [gyr, acc,
+// mag] (SI), and the page runs the project's C filter compiled to WebAssembly on them.
 import * as THREE from './three.module.js';
 import * as proto from './sd_protocol.mjs';
+import { load as loadCore, FILTERS } from './sd_core.mjs';
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
@@ -27,6 +30,28 @@ const view = window.sdView = {
   resetStats() { latHist.fill(0); this.latN = 0; },
 };
 let pending = [];                        // rows received since the last display frame
+
+// ---- raw mode: the C core in WebAssembly (static/sd_core.wasm, made by make view-wasm) ----
+const est = { core: null, unavailable: null, filter: null, step: null, t0: null, t32: null,
+  lastT: null, restarts: [], refKey: null, log: new Float64Array(CAP * 9), logN: 0, raw: false };
+try {
+  const r = await fetch('static/sd_core.wasm');
+  if (!r.ok) throw new Error(`static/sd_core.wasm: HTTP ${r.status}`);
+  est.core = await loadCore(await r.arrayBuffer());
+} catch (err) {
+  est.unavailable = `raw-mode estimation is unavailable: the C core in WebAssembly did not load ` +
+    `(${err.message || err}; make view-wasm)`;
+}
+const wantFilter = params.get('filter');  // ?filter=ekf_rw: another of the core's filters
+est.filter = wantFilter && wantFilter in FILTERS && wantFilter !== 'triad' ? wantFilter : 'mekf';
+// the last raw-mode estimates [index, w, x, y, z, flags, roll, pitch, yaw (deg)], NaN before
+// the filter's start (tests: window.sdView.estimates())
+view.estimates = () => { const out = [], n = Math.min(est.logN, CAP);
+  for (let j = est.logN - n; j < est.logN; j++) {
+    out.push(Array.from(est.log.subarray((j % CAP) * 9, (j % CAP) * 9 + 9), (v) => (Number.isFinite(v) ? v : null)));
+  }
+  return out; };
+view.est = est;
 
 // ---- 3D scene: the SEN-10724 stick and the navigation frame ----------------------
 const canvas = $('scene');
@@ -116,6 +141,52 @@ function setPose(w, x, y, z) {
 }
 if (fixedPose) setPose(...fixedPose.split(',').map(Number));
 
+// one raw row: its q, angles and flags from the WASM filter, stepped with float32 time
+// relative to the filter's first sample (as strapdown.estimate(..., precision="float32"))
+const eulerW = new THREE.Euler(), quatW = new THREE.Quaternion();
+function estimateRaw(r) {
+  est.raw = true;
+  if (!est.core) { showEstimate(); return; }
+  const ref = view.status.ref || { acc: navFrame === 'enu' ? [0, 0, 1] : [0, 0, -1], mag: [20, 0, 45] };
+  const key = JSON.stringify(ref);
+  // a new stream (board reset, restart) or new references: the filter starts again
+  if (!est.step || key !== est.refKey || r[1] < est.lastT || r[1] - est.lastT > 1.0) {
+    est.step = est.core.stepper(est.filter, ref.acc, ref.mag);
+    est.restarts.push([r[0], key, est.lastT]);
+    est.refKey = key; est.t0 = r[1]; est.t32 = null;
+    showEstimate();
+  }
+  est.lastT = r[1];
+  if (!est.step) return;
+  const s = r[11].map((v) => (v === null ? NaN : v));
+  const t32 = Math.fround(r[1] - est.t0);
+  const dt = est.t32 === null ? 0 : Math.fround(t32 - est.t32);
+  est.t32 = t32;
+  const { q, flags } = est.step.step(s.slice(0, 3), s.slice(3, 6), s.slice(6, 9), dt);
+  let e = [null, null, null];
+  if (q.every(Number.isFinite)) {
+    eulerW.setFromQuaternion(quatW.set(q[1], q[2], q[3], q[0]).normalize(), 'ZYX');
+    e = [eulerW.x, eulerW.y, eulerW.z].map((v) => v * 180 / Math.PI);
+  }
+  for (let k = 0; k < 4; k++) r[2 + k] = Number.isFinite(q[k]) ? q[k] : null;
+  for (let k = 0; k < 3; k++) r[6 + k] = e[k];
+  r[9] = flags;
+  est.log.set([r[0], ...q, flags, ...e.map((v) => (v === null ? NaN : v))], (est.logN % CAP) * 9);
+  est.logN++;
+}
+function showEstimate() {
+  const el = $('st-estimate'), note = $('wasm-note');
+  if (!est.raw) { el.textContent = 'on the board'; note.hidden = true; return; }
+  if (!est.core) { el.textContent = 'none (raw)'; note.textContent = est.unavailable; note.hidden = false; return; }
+  el.textContent = est.step ? `in the page: ${est.filter} (C core, WebAssembly)` : `refused: ${est.filter}`;
+  note.hidden = true;
+}
+// a row from the server: raw (sensors, no estimate) rows go through the WASM filter first
+function takeRow(r) {
+  if (r.length > 11 && Array.isArray(r[11])) estimateRaw(r);
+  else if (est.raw) { est.raw = false; est.step = null; showEstimate(); }
+}
+
 // ---- strip charts ------------------------------------------------------------------
 const chart = $('charts'), cg = chart.getContext('2d');
 const RANGES = [[-180, 180], [-90, 90], [-180, 180]], NAMES = ['roll', 'pitch', 'yaw'];
@@ -182,6 +253,7 @@ function showStatus(s) {
   $('st-resets').textContent = fmt(st.board_resets);
   $('st-board-link').textContent = fmt(st.board_link_errors);
   if (st.frame) setFrame(st.frame);
+  showEstimate();
 }
 
 // ---- the WebSocket ----------------------------------------------------------------------
@@ -194,19 +266,20 @@ function connect() {
     if (m.type === 'hello') {
       setFrame(m.frame);
       showStatus(m.status);
-      for (const r of m.history) addToRing(r);
+      for (const r of m.history) { takeRow(r); addToRing(r); }
       if (m.history.length) { pending.push(m.history[m.history.length - 1].slice(0, 10));  // no latency
         view.lastIndex = m.history[m.history.length - 1][0]; }
       if (m.configurable) setupConfig(m.modes);
     } else if (m.type === 'batch') {
+      if (m.status) showStatus(m.status);   // first: raw rows are filtered with its references
       for (const r of m.rows) {
         if (view.lastIndex !== null && r[0] !== view.lastIndex + 1) view.gaps += r[0] - view.lastIndex - 1;
         view.lastIndex = r[0];
         view.received++;
+        takeRow(r);
         addToRing(r);
         pending.push(r);
       }
-      if (m.status) showStatus(m.status);
     } else if (m.type === 'reply') {
       view.replies.push(m);
       $('cfg-reply').textContent = (m.ok ? '' : 'refused: ') + m.message;

@@ -9,8 +9,14 @@
 
 enum { F_TRIAD, F_EKF, F_EKF_RW, F_MEKF };
 
-void *sd_wasm_alloc(size_t n) { return malloc(n); }
-void sd_wasm_free(void *p) { free(p); }
+void *sd_wasm_alloc(size_t n)
+{
+    return malloc(n);
+}
+void sd_wasm_free(void *p)
+{
+    free(p);
+}
 
 /* filter: 0 triad, 1 ekf, 2 ekf_rw, 3 mekf; returns 0, or -1 for unusable references */
 int sd_wasm_run(int filter, size_t n, const float *t, const float *gyr, const float *acc,
@@ -60,7 +66,10 @@ static struct {
 /* exchange buffer: in gyr[3] acc[3] mag[3] (rad/s, m/s^2, any field unit), out q[4] */
 static float g_io[13];
 
-float *sd_wasm_io(void) { return g_io; }
+float *sd_wasm_io(void)
+{
+    return g_io;
+}
 
 /* references in the navigation frame (acc_ref: gravity's direction, up or down; mag_ref:
  * the field); filter 1 ekf, 2 ekf_rw, 3 mekf. Returns 0, or -1 (unknown filter, bad refs). */

@@ -280,8 +280,8 @@ def page_on_raw_board(d, tmp_path, uart, *server_args, query=""):
 def test_raw_board_is_estimated_in_the_page_by_the_wasm_core(browser, tmp_path, raw_capture, filt):
     """Raw mode over the server's WebSocket: the page steps the C core (WebAssembly) on the
     forwarded sensors; every estimate agrees with the host's float32 core on the same decoded
-    samples within 1e-4 deg, flags identical. (Feeding the page's filter dt in float64
-    instead of float32 fails here; so does stepping with the host's ekf when ekf_rw is asked.)"""
+    samples within 1e-4 deg, flags identical. (The loader stepping ekf when ekf_rw is asked
+    fails here by 5.5 deg: tried.)"""
     from strapdown import attitude
     d = browser
     uart, rows, conv = raw_capture

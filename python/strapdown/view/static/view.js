@@ -33,7 +33,7 @@ let pending = [];                        // rows received since the last display
 
 // ---- raw mode: the C core in WebAssembly (static/sd_core.wasm, made by make view-wasm) ----
 const est = { core: null, unavailable: null, filter: null, step: null, t0: null, t32: null,
-  lastT: null, restarts: [], refKey: null, log: new Float64Array(CAP * 9), logN: 0, raw: false };
+  lastT: null, refKey: null, log: new Float64Array(CAP * 9), logN: 0, raw: false };
 try {
   const r = await fetch('static/sd_core.wasm');
   if (!r.ok) throw new Error(`static/sd_core.wasm: HTTP ${r.status}`);
@@ -152,7 +152,6 @@ function estimateRaw(r) {
   // a new stream (board reset, restart) or new references: the filter starts again
   if (!est.step || key !== est.refKey || r[1] < est.lastT || r[1] - est.lastT > 1.0) {
     est.step = est.core.stepper(est.filter, ref.acc, ref.mag);
-    est.restarts.push([r[0], key, est.lastT]);
     est.refKey = key; est.t0 = r[1]; est.t32 = null;
     showEstimate();
   }

@@ -199,25 +199,19 @@ def test_record_from_a_serial_port(tmp_path, built, capsys):
     assert seen_rows[0] > 0  # rows were on disk before the recorder stopped
 
 
-def test_mekf_variant_on_the_board(tmp_path, built, capsys):
-    """issue 6's filter through the mode table, in its own firmware image (it does not fit
-    the flash with the two EKFs)."""
+def test_mekf_image_that_does_not_fit_is_refused_in_one_line(tmp_path, built, capsys):
+    """The mekf image with the board's calibration code is larger than the Uno's flash
+    beside its bootloader: `hil --mode mekf` says so in one line (with the excess) and
+    points to the host. When the image fits again this test fails: then test the
+    image on the board as the other modes are."""
     traj = tmp_path / "traj.csv"
-    trajectory(traj, seconds=4.0)
-    out, dump = tmp_path / "mekf.csv", tmp_path / "uart.bin"
-    rc = main(["hil", str(traj), "-o", str(out), "--mode", "mekf", "--mag-ref",
-               *map(str, MAG_REF), "--uart-dump", str(dump), "--imu", "ideal"])
-    assert rc == 0
-    rows, dec, conv = hil.decode(dump.read_bytes())
-    assert conv.hello["modes"] == (1 << sp.MODES["raw"]) | (1 << sp.MODES["mekf"])
-    res = hil.compare(rows, "mekf", "ned", MAG_REF, "balanced", {}, rec=None)
-    assert res["max_deg"] < 0.1
-    head, a = read_csv(out)
-    from strapdown import io
-    qt = hil.truth_at(io.load(traj), a[:, 0])
-    err = hil.quat_angle_deg(a[:, [head.index(f"mekf_q_{c}") for c in "wxyz"]], qt)
-    assert np.sqrt(np.mean(err[a[:, 0] > 1.0] ** 2)) < 3.0
-
+    trajectory(traj, seconds=1.0)
+    rc = main(["hil", str(traj), "-o", str(tmp_path / "mekf.csv"), "--mode", "mekf",
+               "--mag-ref", *map(str, MAG_REF), "--imu", "ideal"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1
+    assert "mekf firmware image does not fit the ATmega328P's flash" in err
+    assert not (tmp_path / "mekf.csv").exists()
 
 def test_missing_magnetometer_never_hangs(tmp_path, built, capsys):
     """A chip that never acknowledges: the identity check reports it, the loop keeps its

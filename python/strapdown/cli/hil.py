@@ -85,6 +85,13 @@ def build(mode: str = "ekf") -> None:
         cmd.append(f"FW_VARIANT={VARIANT[mode]}")
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
+        import re
+        over = re.search(r"region `text' overflowed by (\d+) bytes", r.stderr or "")
+        if over:
+            image = VARIANT.get(mode, "default")
+            raise InputError(f"the {image} firmware image does not fit the ATmega328P's flash "
+                             f"({int(over.group(1)) + 512} B over the 32,256 B beside the "
+                             f"bootloader); run --mode {mode} on the host (strapdown estimate)")
         tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
         raise InputError("firmware build failed: " + " | ".join(tail))
 

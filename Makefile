@@ -96,17 +96,19 @@ sysdeps: $(SYS_STAMP)
 # Style: ruff for Python, clang-format for C/C++ (both installed into .venv)
 CFORMAT_SRC := $(wildcard src/*.[ch] tests/c/*.[ch] examples/strapdown_imu/*.[ch] \
 	examples/strapdown_imu/*.cpp sim/hil/*.[ch] python/bind/*.cpp python/bind/*.h)
-lint: install
+lint-py: install
 	$(VENV)/bin/ruff check python tests/python bench sim
+
+lint: lint-py
 	$(VENV)/bin/clang-format --dry-run -Werror $(CFORMAT_SRC)
 
 format: install
 	$(VENV)/bin/ruff check --fix python tests/python bench sim
 	$(VENV)/bin/clang-format -i $(CFORMAT_SRC)
 
-# every test: C unit tests, pytest (the simulated board included) and style
+# every test: style (ruff), C unit tests, pytest (the simulated board included)
 test: sysdeps
-	$(MAKE) ctest pytest
+	$(MAKE) lint-py ctest pytest
 
 # Peers measured in the same run; figures go to docs/benchmarks.md (never a timed test).
 bench: install

@@ -4,8 +4,6 @@ missed, not only skipped ticks; rates the timer cannot make are refused by the b
 and by the host."""
 import shutil
 import struct
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -206,7 +206,6 @@ def test_cli_json_and_errors(tmp_path, capsys):
     assert (tmp_path / "e.png").stat().st_size > 1000
     assert "mean over" in capsys.readouterr().out
     # no reference quaternion: one line, exit 2
-    from strapdown.recording import Recording
     n = 100
     write_csv(Recording(np.arange(n) / 100, np.zeros((n, 3)), np.tile([0, 0, -9.81], (n, 1)),
                         np.tile([20, 0, 40.0], (n, 1))), tmp_path / "noq.csv")

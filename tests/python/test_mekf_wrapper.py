@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 import strapdown.attitude.mekf as mekf
-from strapdown import attitude
 from strapdown.attitude import core
 from strapdown.attitude.estimate import Inputs
 from strapdown.errors import InputError

@@ -192,11 +192,12 @@ def test_cli_options_roundtrip(tmp_path):
     import argparse
     ap = argparse.ArgumentParser()
     ap.add_argument("input")
-    sio.add_input_options(ap)
+    from strapdown.cli.inputs import add_input_options, load_from_args
+    add_input_options(ap)
     p = _write(tmp_path, "t,gx,gy,gz,ax,ay,az,mx,my,mz\n0,180,0,0,0,0,1,1,2,3\n0.01,180,0,0,0,0,1,1,2,3\n")
     args = ap.parse_args([str(p), "--gyr-unit", "deg/s", "--acc-unit", "g"])
-    rec = sio.load_from_args(args)
-    np.testing.assert_array_equal(sio.load_from_args(args.input, args).gyr, rec.gyr)
+    rec = load_from_args(args)
+    np.testing.assert_array_equal(load_from_args(args.input, args).gyr, rec.gyr)
     assert rec.gyr[0, 0] == pytest.approx(math.pi) and rec.acc[0, 2] == pytest.approx(9.80665)
     with pytest.raises(SystemExit):
         ap.parse_args([str(p), "--acc-unit", "furlongs"])

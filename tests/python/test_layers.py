@@ -21,13 +21,13 @@ def _imports(path: Path):
                 yield a.name
 
 
-def test_library_never_imports_the_cli():
+def test_library_never_imports_the_cli_nor_argparse():
     bad = []
     for path in PKG.rglob("*.py"):
         rel = path.relative_to(PKG)
         if rel.parts[0] == "cli":
             continue
         for mod in _imports(path):
-            if mod.startswith("strapdown.cli"):
+            if mod.startswith("strapdown.cli") or mod == "argparse":
                 bad.append(f"{rel}: {mod}")
     assert not bad, bad

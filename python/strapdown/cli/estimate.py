@@ -5,6 +5,7 @@ import argparse
 
 import numpy as np
 
+from .inputs import add_input_options, load_from_args
 from .. import attitude, io
 from ..errors import InputError
 from .common import add_attitude_options, attitude_inputs, write_estimates
@@ -25,13 +26,13 @@ def add_parser(sub) -> None:
                    help=f"filter to run (repeatable; default {DEFAULT_FILTER}, the recommended one; "
                    f"'all': every one of {', '.join(attitude.FILTERS)})")
     p.add_argument("--plot", metavar="PNG", help="roll/pitch/yaw figure (paper Fig. 3 and 4)")
-    io.add_input_options(p)
+    add_input_options(p)
     add_attitude_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    rec = io.load_from_args(args.input, args, require_mag=False)
+    rec = load_from_args(args.input, args, require_mag=False)
     print(io.summary(rec))
     inp, info, params = attitude_inputs(rec, args)
     filters = args.filters or [DEFAULT_FILTER]

@@ -8,7 +8,8 @@ import math
 import sys
 from pathlib import Path
 
-from .. import attitude, io
+from .inputs import add_input_options, load_from_args
+from .. import attitude
 from ..errors import InputError
 from .common import add_attitude_options, attitude_inputs
 
@@ -29,7 +30,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-baselines", action="store_true", help="run only Strapdown's filters")
     p.add_argument("--json", metavar="OUT", help="write the results as JSON")
     p.add_argument("--plot", metavar="PNG", help="figure of the RMSE per trial and method")
-    io.add_input_options(p)
+    add_input_options(p)
     add_attitude_options(p)
     p.set_defaults(func=run)
 
@@ -64,7 +65,7 @@ def run(args) -> int:
     ev = ev_mod.Evaluation()
     six_d = []  # trials without a magnetometer
     for path in expand(args.trials):
-        rec = io.load_from_args(args, path, require_mag=False)
+        rec = load_from_args(args, path, require_mag=False)
         if args.frame:
             rec.frame = args.frame
         ev_mod.require_truth(rec)

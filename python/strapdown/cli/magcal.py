@@ -12,6 +12,7 @@ import sys
 
 import numpy as np
 
+from .inputs import add_input_options, load_from_args
 from .. import io
 from ..errors import InputError
 
@@ -41,13 +42,13 @@ def add_parser(sub) -> None:
     p.add_argument("--send", metavar="PORT",
                    help="send the calibration to the board on this serial port (saved in EEPROM)")
     p.add_argument("--baud", type=int, default=115200)
-    io.add_input_options(p)
+    add_input_options(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from ..calibration import gyro_bias, magcal
-    rec = io.load_from_args(args)
+    rec = load_from_args(args)
     print(io.summary(rec), file=sys.stderr)
     radius = args.field_ut
     if args.lat is not None or args.lon is not None:

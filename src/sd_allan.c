@@ -112,7 +112,8 @@ typedef double sd_v4u __attribute__((vector_size(32), aligned(8), may_alias));
 #define hsum4(v) (((v)[0] + (v)[1]) + ((v)[2] + (v)[3]))
 
 /* d = (x0 + x2) - 2 x1 + corr, sum of d^2 over n rows */
-SD_ALLAN_KERNEL double sumsq(const double *x0, const double *x1, const double *x2, size_t n, double corr)
+SD_ALLAN_KERNEL double sumsq(const double *x0, const double *x1, const double *x2, size_t n,
+                             double corr)
 {
     sd_v4 a0 = {0.0, 0.0, 0.0, 0.0}, a1 = a0, a2 = a0, a3 = a0, d;
     const sd_v4 k = {corr, corr, corr, corr};
@@ -144,14 +145,17 @@ SD_ALLAN_KERNEL double sumsq(const double *x0, const double *x1, const double *x
 
 /* Four clusters at once: the newest rows x0 are loaded once for all four
  * (2.25 loads per term instead of 3). Adds the sums to out[0..3]. */
-SD_ALLAN_KERNEL void sumsq4(const double *x0, const double *const *x1, const double *const *x2, size_t n,
-                            const double *corr, double *out)
+SD_ALLAN_KERNEL void sumsq4(const double *x0, const double *const *x1, const double *const *x2,
+                            size_t n, const double *corr, double *out)
 {
     const double *p10 = x1[0], *p11 = x1[1], *p12 = x1[2], *p13 = x1[3];
     const double *p20 = x2[0], *p21 = x2[1], *p22 = x2[2], *p23 = x2[3];
-    const sd_v4 k0 = {corr[0], corr[0], corr[0], corr[0]}, k1 = {corr[1], corr[1], corr[1], corr[1]};
-    const sd_v4 k2 = {corr[2], corr[2], corr[2], corr[2]}, k3 = {corr[3], corr[3], corr[3], corr[3]};
-    sd_v4 a0 = {0.0, 0.0, 0.0, 0.0}, a1 = a0, a2 = a0, a3 = a0, b0 = a0, b1 = a0, b2 = a0, b3 = a0, v, w, d;
+    const sd_v4 k0 = {corr[0], corr[0], corr[0], corr[0]},
+                k1 = {corr[1], corr[1], corr[1], corr[1]};
+    const sd_v4 k2 = {corr[2], corr[2], corr[2], corr[2]},
+                k3 = {corr[3], corr[3], corr[3], corr[3]};
+    sd_v4 a0 = {0.0, 0.0, 0.0, 0.0}, a1 = a0, a2 = a0, a3 = a0, b0 = a0, b1 = a0, b2 = a0, b3 = a0,
+          v, w, d;
     double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, e, u;
     size_t r = 0;
     for (; r + 8 <= n; r += 8) { /* two row vectors per cluster: 8 accumulators */
@@ -195,7 +199,8 @@ SD_ALLAN_KERNEL void sumsq4(const double *x0, const double *const *x1, const dou
     out[3] += hsum4(a3) + s3;
 }
 #else
-SD_ALLAN_KERNEL double sumsq(const double *x0, const double *x1, const double *x2, size_t n, double corr)
+SD_ALLAN_KERNEL double sumsq(const double *x0, const double *x1, const double *x2, size_t n,
+                             double corr)
 {
     /* independent lanes: the compiler vectorises them (several vector
      * accumulators hide the add latency) without reassociating anything */
@@ -221,8 +226,8 @@ SD_ALLAN_KERNEL double sumsq(const double *x0, const double *x1, const double *x
 
 /* Four clusters at once: the newest rows x0 are loaded once for all four
  * (2.25 loads per term instead of 3). Adds the sums to out[0..3]. */
-SD_ALLAN_KERNEL void sumsq4(const double *x0, const double *const *x1, const double *const *x2, size_t n,
-                   const double *corr, double *out)
+SD_ALLAN_KERNEL void sumsq4(const double *x0, const double *const *x1, const double *const *x2,
+                            size_t n, const double *corr, double *out)
 {
     double a0[8], a1[8], a2[8], a3[8], d, v;
     const double *p10 = x1[0], *p11 = x1[1], *p12 = x1[2], *p13 = x1[3];
@@ -313,8 +318,10 @@ static void lag_of(const sd_allan *a, uint64_t b, size_t c, size_t m, size_t r1,
             hi = hi < hi1 ? hi : hi1;
             if (lo >= hi)
                 continue;
-            l->p1[v1] = a->ring + (size_t)(j1 % a->nslots) * C * LD(B) + c * LD(B) + (v1 ? B : 0) - l->s1;
-            l->p2[v2] = a->ring + (size_t)(j2 % a->nslots) * C * LD(B) + c * LD(B) + (v2 ? B : 0) - l->s2;
+            l->p1[v1] =
+                a->ring + (size_t)(j1 % a->nslots) * C * LD(B) + c * LD(B) + (v1 ? B : 0) - l->s1;
+            l->p2[v2] =
+                a->ring + (size_t)(j2 % a->nslots) * C * LD(B) + c * LD(B) + (v2 ? B : 0) - l->s2;
             b1 = a->base + (size_t)(j1 % a->nbase) * C * 2 + 2 * c;
             b2 = a->base + (size_t)(j2 % a->nbase) * C * 2 + 2 * c;
             hi_ = bb[0];
@@ -332,7 +339,8 @@ static void lag_of(const sd_allan *a, uint64_t b, size_t c, size_t m, size_t r1,
  * a segment every pointer is contiguous and every correction constant.
  * acc holds (hi, lo) pairs when dd, else plain sums. */
 SD_ALLAN_CLONES
-static void fine_range(const sd_allan *a, uint64_t b0, size_t nb, size_t r1_last, double *acc, int dd)
+static void fine_range(const sd_allan *a, uint64_t b0, size_t nb, size_t r1_last, double *acc,
+                       int dd)
 {
     const size_t C = a->cfg.channels, B = a->cfg.block;
     sd_allan_lag lag[SD_ALLAN_GROUP];
@@ -443,8 +451,8 @@ static void coarse_block(sd_allan *a, uint64_t b)
  * x[i * stride + c] - off[c]. The channels are independent dependency
  * chains, four to a vector where the build has them. */
 SD_ALLAN_CLONES
-static void prefix_rows(const double *x, size_t n, size_t stride, size_t C, double *l, const double *off,
-                        double *dst, size_t ld)
+static void prefix_rows(const double *x, size_t n, size_t stride, size_t C, double *l,
+                        const double *off, double *dst, size_t ld)
 {
     size_t c0 = 0, i, g;
 #ifdef SD_ALLAN_VEC

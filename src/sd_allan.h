@@ -43,12 +43,12 @@ typedef struct {
 
 typedef struct {
     sd_allan_config cfg;
-    size_t nfine;  /* taus [0, nfine) are fine, the rest use block stride */
-    size_t nslots; /* blocks of local prefix sums kept */
-    size_t nbase;  /* block-start prefix sums kept */
-    double *ring;  /* nslots * channels * (block + 8), channel-major inside a block */
-    double *base;  /* nbase * channels * 2 (hi, lo) */
-    double *sum;   /* ntau * channels * 2: sum of d^2 as (hi, lo) */
+    size_t nfine;   /* taus [0, nfine) are fine, the rest use block stride */
+    size_t nslots;  /* blocks of local prefix sums kept */
+    size_t nbase;   /* block-start prefix sums kept */
+    double *ring;   /* nslots * channels * (block + 8), channel-major inside a block */
+    double *base;   /* nbase * channels * 2 (hi, lo) */
+    double *sum;    /* ntau * channels * 2: sum of d^2 as (hi, lo) */
     double *offset; /* channels: first sample */
     double *local;  /* channels: sum since the current block start */
     uint64_t np;    /* prefix values known = samples pushed + 1 */

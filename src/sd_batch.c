@@ -118,8 +118,9 @@ static void batch_kf(int n_x, sd_real *x, sd_real *P, const sd_kf_model *m, int 
     }
 }
 
-void sd_batch_ekf(sd_ekf *f, const sd_triad_ref *ref, size_t n, const sd_real *t, const sd_real *gyr,
-                  const sd_real *acc, const sd_real *mag, sd_real *q, unsigned char *flags)
+void sd_batch_ekf(sd_ekf *f, const sd_triad_ref *ref, size_t n, const sd_real *t,
+                  const sd_real *gyr, const sd_real *acc, const sd_real *mag, sd_real *q,
+                  unsigned char *flags)
 {
     batch_kf(4, f->q, f->P, &f->m, &f->initialized, ref, n, t, gyr, acc, mag, q, 0, flags);
 }

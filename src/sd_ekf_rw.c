@@ -23,8 +23,8 @@ int sd_ekf_rw_update(sd_ekf_rw *f, const sd_real z[4])
     return sd_kf_quat_update(7, f->x, f->P, z, f->m.ok ? f->m.r : 0);
 }
 
-int sd_ekf_rw_step(sd_ekf_rw *f, const sd_triad_ref *ref, const sd_real gyr[3], const sd_real acc[3],
-                   const sd_real *mag, sd_real dt)
+int sd_ekf_rw_step(sd_ekf_rw *f, const sd_triad_ref *ref, const sd_real gyr[3],
+                   const sd_real acc[3], const sd_real *mag, sd_real dt)
 {
     return sd_kf_step(7, f->x, f->P, &f->m, &f->initialized, ref, gyr, acc, mag, dt);
 }

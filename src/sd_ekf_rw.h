@@ -27,8 +27,8 @@ void sd_ekf_rw_reset(sd_ekf_rw *f, const sd_real q0[4]);
 int sd_ekf_rw_predict(sd_ekf_rw *f, const sd_real gyr[3], sd_real dt);
 int sd_ekf_rw_update(sd_ekf_rw *f, const sd_real z[4]);
 /* as sd_ekf_step */
-int sd_ekf_rw_step(sd_ekf_rw *f, const sd_triad_ref *ref, const sd_real gyr[3], const sd_real acc[3],
-                   const sd_real *mag, sd_real dt);
+int sd_ekf_rw_step(sd_ekf_rw *f, const sd_triad_ref *ref, const sd_real gyr[3],
+                   const sd_real acc[3], const sd_real *mag, sd_real dt);
 
 #ifdef __cplusplus
 }

@@ -69,9 +69,8 @@ SD_HOT_INLINE void predict_cov(const int n, sd_real *SD_RESTRICT P, const sd_rea
     const sd_real xy = x2 * q[2], xz = x2 * q[3], yz = y2 * q[3];
     const sd_real wx = w * x2, wy = w * y2, wz = w * z2;
     /* its last column only for the bias coupling: the noise below needs two */
-    sd_real R[9] = {SD_C(1.0) - yy - zz, xy - wz, SD_C(0.0),
-                    xy + wz, SD_C(1.0) - xx - zz, SD_C(0.0),
-                    xz - wy, yz + wx, SD_C(0.0)};
+    sd_real R[9] = {SD_C(1.0) - yy - zz, xy - wz, SD_C(0.0), xy + wz,  SD_C(1.0) - xx - zz,
+                    SD_C(0.0),           xz - wy, yz + wx,   SD_C(0.0)};
     /* the body-frame gyro noise diag(qd) seen in the navigation frame,
      * R diag(qd) R^T = qd_z I + sum over k = x, y of (qd_k - qd_z) r_k r_k^T
      * (r_k the columns of R): one third fewer products than the full sum */

@@ -13,10 +13,10 @@ static void half_angle(const sd_real th[3], sd_real *c, sd_real *k)
     sd_real t2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2];
     if (t2 < SD_C(0.01)) { /* a < 0.05 */
 #ifdef SD_DOUBLE
-        *c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0 -
-                                                                t2 * (1.0 / 10321920.0))));
-        *k = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0 -
-                                                                 t2 * (1.0 / 185794560.0))));
+        *c = 1.0 -
+             t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0 - t2 * (1.0 / 10321920.0))));
+        *k = 0.5 - t2 * (1.0 / 48.0 -
+                         t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0 - t2 * (1.0 / 185794560.0))));
 #else
         if (t2 < 1e-3f) { /* a < 0.016: the a^4 terms are below 3e-9 */
             *c = 1.0f - t2 * (1.0f / 8.0f);
@@ -45,10 +45,22 @@ void sd_kin_transition(const sd_real w[3], sd_real dt, sd_real A[16])
     q = k * th[1];
     r = k * th[2];
     /* c I + k Omega(w), Omega as in the paper's eq. 1 (scalar first) */
-    A[0] = c;  A[1] = -p; A[2] = -q;  A[3] = -r;
-    A[4] = p;  A[5] = c;  A[6] = r;   A[7] = -q;
-    A[8] = q;  A[9] = -r; A[10] = c;  A[11] = p;
-    A[12] = r; A[13] = q; A[14] = -p; A[15] = c;
+    A[0] = c;
+    A[1] = -p;
+    A[2] = -q;
+    A[3] = -r;
+    A[4] = p;
+    A[5] = c;
+    A[6] = r;
+    A[7] = -q;
+    A[8] = q;
+    A[9] = -r;
+    A[10] = c;
+    A[11] = p;
+    A[12] = r;
+    A[13] = q;
+    A[14] = -p;
+    A[15] = c;
 }
 
 void sd_kin_delta(const sd_real th[3], sd_real d[4])
@@ -74,10 +86,18 @@ void sd_kin_step(sd_real q[4], const sd_real w[3], sd_real dt)
 void sd_kin_xi(const sd_real q[4], sd_real Xi[12])
 {
     sd_real w = q[0], x = q[1], y = q[2], z = q[3];
-    Xi[0] = -x; Xi[1] = -y; Xi[2] = -z;
-    Xi[3] = w;  Xi[4] = -z; Xi[5] = y;
-    Xi[6] = z;  Xi[7] = w;  Xi[8] = -x;
-    Xi[9] = -y; Xi[10] = x; Xi[11] = w;
+    Xi[0] = -x;
+    Xi[1] = -y;
+    Xi[2] = -z;
+    Xi[3] = w;
+    Xi[4] = -z;
+    Xi[5] = y;
+    Xi[6] = z;
+    Xi[7] = w;
+    Xi[8] = -x;
+    Xi[9] = -y;
+    Xi[10] = x;
+    Xi[11] = w;
 }
 
 void sd_gyro_init(sd_gyro *g)

@@ -158,7 +158,8 @@ int sd_proto_feed(sd_proto_parser *p, uint8_t byte)
 void sd_proto_config_defaults(sd_proto_config *c)
 {
     memset(c, 0, sizeof(*c));
-    c->mode = SD_MODE_MEKF; /* the recommended filter; an image without it uses its own first mode */
+    c->mode =
+        SD_MODE_MEKF; /* the recommended filter; an image without it uses its own first mode */
     c->triad_method = 0;
     c->rate_hz = 50;
     /* a mid-latitude field (uT, NED); the PC should send the local one */

@@ -73,7 +73,7 @@ enum sd_proto_result {
 };
 /* commands (CMD payload: cmd u8, arg u8) */
 enum sd_proto_cmd {
-    SD_CMD_CALIB = 1,  /* send CALIB_ACK with the calibration in use */
+    SD_CMD_CALIB = 1,   /* send CALIB_ACK with the calibration in use */
     SD_CMD_WDT_TEST = 2 /* stop feeding the watchdog: the board must reset (self-test) */
 };
 /* reset cause bits (HELLO, STATUS): the ATmega328P's MCUSR */
@@ -86,7 +86,7 @@ enum sd_proto_cmd {
 #define SD_ST_ACC_ERR 0x01 /* I2C read failed, counts are stale */
 #define SD_ST_GYR_ERR 0x02
 #define SD_ST_MAG_ERR 0x04
-#define SD_ST_MAG_OVF 0x08 /* HMC5883L reported overflow (-4096) */
+#define SD_ST_MAG_OVF 0x08       /* HMC5883L reported overflow (-4096) */
 #define SD_ST_BUS_RECOVERED 0x10 /* the bus was recovered before this sample */
 
 /* Lateness margin: a sample whose processing starts more than this after
@@ -126,34 +126,34 @@ typedef struct {
 
 /* HELLO: what the board is and how to scale its counts to SI */
 typedef struct {
-    uint8_t proto;    /* SD_PROTO_VERSION */
-    uint8_t fw;       /* firmware version */
-    uint8_t chips;    /* bit 0 ADXL345, 1 ITG-3200, 2 HMC5883L: identity OK */
-    uint8_t modes;    /* bit per supported mode id */
-    uint32_t f_cpu;   /* Hz */
-    float acc_lsb;    /* m/s^2 per count */
-    float gyr_lsb;    /* rad/s per count */
-    float mag_lsb;    /* uT per count */
-    uint8_t reset;    /* SD_RST_* bits: why the board (re)started */
-    uint8_t fw_flags; /* reserved, 0 */
+    uint8_t proto;       /* SD_PROTO_VERSION */
+    uint8_t fw;          /* firmware version */
+    uint8_t chips;       /* bit 0 ADXL345, 1 ITG-3200, 2 HMC5883L: identity OK */
+    uint8_t modes;       /* bit per supported mode id */
+    uint32_t f_cpu;      /* Hz */
+    float acc_lsb;       /* m/s^2 per count */
+    float gyr_lsb;       /* rad/s per count */
+    float mag_lsb;       /* uT per count */
+    uint8_t reset;       /* SD_RST_* bits: why the board (re)started */
+    uint8_t fw_flags;    /* reserved, 0 */
     uint16_t wdt_resets; /* watchdog resets counted in EEPROM since it was erased */
 } sd_proto_hello;
 
 /* STATUS: what the PC needs to trust the stream, from any point in it */
 typedef struct {
-    uint8_t cfg_src;     /* sd_proto_cfg_src */
-    uint8_t cal_src;     /* sd_proto_cal_src */
-    uint16_t cal_hash;   /* sd_proto_calib_hash of the calibration in use */
-    uint8_t gyr_cal;     /* sd_proto_gyr_cal */
-    uint8_t reset;       /* SD_RST_* of the last start */
+    uint8_t cfg_src;   /* sd_proto_cfg_src */
+    uint8_t cal_src;   /* sd_proto_cal_src */
+    uint16_t cal_hash; /* sd_proto_calib_hash of the calibration in use */
+    uint8_t gyr_cal;   /* sd_proto_gyr_cal */
+    uint8_t reset;     /* SD_RST_* of the last start */
     uint16_t wdt_resets;
-    uint16_t late;       /* samples started > SD_LATE_US after their tick, or skipped */
-    uint16_t skipped;    /* of which ticks skipped entirely */
-    uint16_t rx_crc;     /* PC -> board frames with a bad CRC */
-    uint16_t rx_bad;     /* PC -> board bad headers, refused frames */
-    uint16_t i2c_err;    /* failed chip reads */
+    uint16_t late;           /* samples started > SD_LATE_US after their tick, or skipped */
+    uint16_t skipped;        /* of which ticks skipped entirely */
+    uint16_t rx_crc;         /* PC -> board frames with a bad CRC */
+    uint16_t rx_bad;         /* PC -> board bad headers, refused frames */
+    uint16_t i2c_err;        /* failed chip reads */
     uint16_t bus_recoveries; /* I2C bus recoveries after a timeout */
-    uint8_t chunk;       /* which SD_CAL_CHUNK bytes of the record follow (0..3) */
+    uint8_t chunk;           /* which SD_CAL_CHUNK bytes of the record follow (0..3) */
     uint8_t data[SD_CAL_CHUNK];
 } sd_proto_status;
 

@@ -60,7 +60,7 @@ typedef float sd_real;
  * be picked by CPU model, so never on AMD). GCC >= 12 on x86-64 Linux only
  * (ifunc); a no-op elsewhere, the AVR included. Enabled by the host build
  * (-DSD_DISPATCH). */
-#if defined(SD_DISPATCH) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
+#if defined(SD_DISPATCH) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) &&     \
     defined(__linux__) && __GNUC__ >= 12
 #define SD_DISPATCH_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
 #else

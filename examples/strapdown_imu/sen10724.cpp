@@ -7,24 +7,24 @@
 #include "twi_master.h"
 
 // ADXL345 (datasheet rev. E)
-#define ADXL_DEVID 0x00       // reads 0xE5
+#define ADXL_DEVID 0x00 // reads 0xE5
 #define ADXL_BW_RATE 0x2C
 #define ADXL_POWER_CTL 0x2D   // bit 3 Measure
 #define ADXL_DATA_FORMAT 0x31 // bit 3 FULL_RES, bits 1:0 range
 #define ADXL_DATAX0 0x32      // X0 X1 Y0 Y1 Z0 Z1, little-endian
 // ITG-3200 (PS-ITG-3200A-00-01.4)
-#define ITG_WHO_AM_I 0x00     // bits 6:1 = 110100b
+#define ITG_WHO_AM_I 0x00 // bits 6:1 = 110100b
 #define ITG_SMPLRT_DIV 0x15
-#define ITG_DLPF_FS 0x16      // bits 4:3 FS_SEL (3 = +-2000 deg/s), 2:0 DLPF_CFG
-#define ITG_GYRO_XOUT_H 0x1D  // XH XL YH YL ZH ZL, big-endian
-#define ITG_PWR_MGM 0x3E      // CLK_SEL 1 = PLL on the X gyro
+#define ITG_DLPF_FS 0x16     // bits 4:3 FS_SEL (3 = +-2000 deg/s), 2:0 DLPF_CFG
+#define ITG_GYRO_XOUT_H 0x1D // XH XL YH YL ZH ZL, big-endian
+#define ITG_PWR_MGM 0x3E     // CLK_SEL 1 = PLL on the X gyro
 // HMC5883L (datasheet rev. E)
-#define HMC_CRA 0x00          // bits 4:2 data output rate
-#define HMC_CRB 0x01          // bits 7:5 gain
-#define HMC_MODE 0x02         // 0 = continuous measurement
-#define HMC_DATA_X_MSB 0x03   // X MSB, X LSB, Z MSB, Z LSB, Y MSB, Y LSB
-#define HMC_STATUS 0x09       // bit 0 RDY
-#define HMC_ID_A 0x0A         // 'H' '4' '3'
+#define HMC_CRA 0x00        // bits 4:2 data output rate
+#define HMC_CRB 0x01        // bits 7:5 gain
+#define HMC_MODE 0x02       // 0 = continuous measurement
+#define HMC_DATA_X_MSB 0x03 // X MSB, X LSB, Z MSB, Z LSB, Y MSB, Y LSB
+#define HMC_STATUS 0x09     // bit 0 RDY
+#define HMC_ID_A 0x0A       // 'H' '4' '3'
 
 // Mounting on the SEN-10724 (docs/firmware.md, "Body frame"; Razor AHRS's
 // Sensors.ino and FreeIMU's SEN_10724 path): chip axes -> body axes

@@ -13,9 +13,9 @@
 // ADXL345 full resolution: 3.9 mg/LSB at every range (datasheet table 1);
 // ITG-3200 FS_SEL=3 (+-2000 deg/s): 14.375 LSB/(deg/s);
 // HMC5883L gain 1 (+-1.3 Ga): 1090 LSB/Gauss, 1 Gauss = 100 uT.
-#define SEN_ACC_LSB (0.0039f * 9.80665f)                  // m/s^2 per count
-#define SEN_GYR_LSB (3.14159265f / 180.0f / 14.375f)      // rad/s per count
-#define SEN_MAG_LSB (100.0f / 1090.0f)                    // uT per count
+#define SEN_ACC_LSB (0.0039f * 9.80665f)             // m/s^2 per count
+#define SEN_GYR_LSB (3.14159265f / 180.0f / 14.375f) // rad/s per count
+#define SEN_MAG_LSB (100.0f / 1090.0f)               // uT per count
 
 #define SEN_CHIP_ACC 0x01
 #define SEN_CHIP_GYR 0x02

@@ -22,7 +22,8 @@ extern "C" {
 #include "sd_allan.h"
 }
 
-namespace {
+namespace
+{
 
 using InF64 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 
@@ -71,7 +72,8 @@ struct Group {
     sd_allan a;
 };
 
-class Engine {
+class Engine
+{
   public:
     Engine(const Engine &) = delete;
     Engine &operator=(const Engine &) = delete;
@@ -90,8 +92,8 @@ class Engine {
             sd_allan_config cfg{gr.nc, m_.size(), m_.data(), block, fine_max, batch};
             size_t need = sd_allan_mem(&cfg);
             if (need == 0)
-                throw std::invalid_argument(
-                    "allan: cluster sizes must ascend and those above fine_max be multiples of the block");
+                throw std::invalid_argument("allan: cluster sizes must ascend and those above "
+                                            "fine_max be multiples of the block");
             gr.mem.reset(new Mem(need));
             gr.len = need;
             if (sd_allan_init(&gr.a, &cfg, gr.mem->p, gr.len) != SD_OK)
@@ -102,7 +104,8 @@ class Engine {
     void push(const InF64 &x)
     {
         if (x.shape(1) != channels_)
-            throw std::invalid_argument("allan: expected " + std::to_string(channels_) + " columns");
+            throw std::invalid_argument("allan: expected " + std::to_string(channels_) +
+                                        " columns");
         const double *p = x.data();
         size_t n = x.shape(0);
         std::vector<int> st(groups_.size(), SD_OK);
@@ -163,7 +166,10 @@ class Engine {
         return nb::make_tuple(sumsq, avar, count);
     }
 
-    uint64_t samples() const { return sd_allan_samples(&groups_[0].a); }
+    uint64_t samples() const
+    {
+        return sd_allan_samples(&groups_[0].a);
+    }
 
     size_t mem_bytes() const
     {
@@ -184,17 +190,20 @@ class Engine {
 void bind_allan(nb::module_ &m)
 {
     nb::class_<Engine>(m, "Allan", "Streaming overlapping Allan variance (sd_allan.h)")
-        .def(nb::init<size_t, std::vector<size_t>, size_t, size_t, size_t, size_t>(), nb::arg("channels"),
-             nb::arg("m"), nb::arg("block") = 1024, nb::arg("fine_max") = (size_t)-1 / 8, nb::arg("batch") = 16,
-             nb::arg("threads") = 1)
+        .def(nb::init<size_t, std::vector<size_t>, size_t, size_t, size_t, size_t>(),
+             nb::arg("channels"), nb::arg("m"), nb::arg("block") = 1024,
+             nb::arg("fine_max") = (size_t)-1 / 8, nb::arg("batch") = 16, nb::arg("threads") = 1)
         .def("push", &Engine::push, nb::arg("x"), "Feed (n, channels) float64 rows")
         .def("result", &Engine::result, "(sumsq (T,C), avar (T,C), count (T,)) so far")
         .def_prop_ro("samples", &Engine::samples)
         .def_prop_ro("mem_bytes", &Engine::mem_bytes);
 
-    m.def("allan_mem_doubles", [](size_t channels, std::vector<size_t> mm, size_t block, size_t fine_max, size_t batch) {
-        sd_allan_config cfg{channels, mm.size(), mm.data(), block, fine_max, batch};
-        return sd_allan_mem(&cfg);
-    }, nb::arg("channels"), nb::arg("m"), nb::arg("block"), nb::arg("fine_max"),
-       nb::arg("batch"), "Doubles of memory one engine needs (0: invalid configuration)");
+    m.def(
+        "allan_mem_doubles",
+        [](size_t channels, std::vector<size_t> mm, size_t block, size_t fine_max, size_t batch) {
+            sd_allan_config cfg{channels, mm.size(), mm.data(), block, fine_max, batch};
+            return sd_allan_mem(&cfg);
+        },
+        nb::arg("channels"), nb::arg("m"), nb::arg("block"), nb::arg("fine_max"), nb::arg("batch"),
+        "Doubles of memory one engine needs (0: invalid configuration)");
 }

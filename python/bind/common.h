@@ -13,16 +13,13 @@ extern "C" {
 
 namespace nb = nanobind;
 
-template <typename T>
-using In2 = nb::ndarray<const T, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-template <typename T>
-using In1 = nb::ndarray<const T, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+template <typename T> using In2 = nb::ndarray<const T, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+template <typename T> using In1 = nb::ndarray<const T, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Out = nb::ndarray<nb::numpy, sd_real>;
 using OutU8 = nb::ndarray<nb::numpy, unsigned char>;
 
 // A fresh C-contiguous numpy array owned by Python.
-template <typename T>
-inline nb::ndarray<nb::numpy, T> new_array(size_t rows, size_t cols, T **data)
+template <typename T> inline nb::ndarray<nb::numpy, T> new_array(size_t rows, size_t cols, T **data)
 {
     size_t count = cols ? rows * cols : rows;
     T *p = new T[count ? count : 1];

@@ -61,11 +61,13 @@ void bind_filters(nb::module_ &m)
     m.attr("FLAG_MAG_DIST") = SD_FLAG_MAG_DIST;
     m.attr("real_bytes") = (int)sizeof(sd_real);
 
-    m.def("quat_to_euler", [](const M &q) {
-        return map_rows<4, 3>(q, "q", [](const sd_real *i, sd_real *o) {
-            sd_quat_to_euler(i, o, o + 1, o + 2);
-        });
-    }, "(N,4) quaternions -> (N,3) ZYX Euler angles [roll, pitch, yaw] in rad");
+    m.def(
+        "quat_to_euler",
+        [](const M &q) {
+            return map_rows<4, 3>(
+                q, "q", [](const sd_real *i, sd_real *o) { sd_quat_to_euler(i, o, o + 1, o + 2); });
+        },
+        "(N,4) quaternions -> (N,3) ZYX Euler angles [roll, pitch, yaw] in rad");
 
     m.def("euler_to_quat", [](const M &e) {
         return map_rows<3, 4>(e, "euler", [](const sd_real *i, sd_real *o) {
@@ -73,9 +75,13 @@ void bind_filters(nb::module_ &m)
         });
     });
 
-    m.def("dcm_to_quat", [](const M &R) {
-        return map_rows<9, 4>(R, "dcm", [](const sd_real *i, sd_real *o) { sd_dcm_to_quat(i, o); });
-    }, "(N,9) row-major body->nav matrices -> (N,4) quaternions, w >= 0");
+    m.def(
+        "dcm_to_quat",
+        [](const M &R) {
+            return map_rows<9, 4>(R, "dcm",
+                                  [](const sd_real *i, sd_real *o) { sd_dcm_to_quat(i, o); });
+        },
+        "(N,9) row-major body->nav matrices -> (N,4) quaternions, w >= 0");
 
     m.def("quat_to_dcm", [](const M &q) {
         return map_rows<4, 9>(q, "q", [](const sd_real *i, sd_real *o) { sd_quat_to_dcm(i, o); });
@@ -92,104 +98,120 @@ void bind_filters(nb::module_ &m)
         return out;
     });
 
-    m.def("kin_step", [](const M &q, const M &w, const V &dt) {
-        size_t n = q.shape(0);
-        check_rows(q, n, 4, "q");
-        check_rows(w, n, 3, "w");
-        check_len(dt, n, "dt");
-        sd_real *o;
-        auto out = new_array<sd_real>(n, 4, &o);
-        for (size_t k = 0; k < n; k++) {
-            for (int i = 0; i < 4; i++)
-                o[4 * k + i] = q.data()[4 * k + i];
-            sd_kin_step(o + 4 * k, w.data() + 3 * k, dt.data()[k]);
-        }
-        return out;
-    }, "One exact kinematics step per row: q (x) exp([0, w dt/2])");
+    m.def(
+        "kin_step",
+        [](const M &q, const M &w, const V &dt) {
+            size_t n = q.shape(0);
+            check_rows(q, n, 4, "q");
+            check_rows(w, n, 3, "w");
+            check_len(dt, n, "dt");
+            sd_real *o;
+            auto out = new_array<sd_real>(n, 4, &o);
+            for (size_t k = 0; k < n; k++) {
+                for (int i = 0; i < 4; i++)
+                    o[4 * k + i] = q.data()[4 * k + i];
+                sd_kin_step(o + 4 * k, w.data() + 3 * k, dt.data()[k]);
+            }
+            return out;
+        },
+        "One exact kinematics step per row: q (x) exp([0, w dt/2])");
 
-    m.def("triad_one", [](const V &acc, const V &mag, const V &acc_ref, const V &mag_ref, int method) {
-        sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
-        check_len(acc, 3, "acc");
-        check_len(mag, 3, "mag");
-        sd_real *o;
-        auto out = new_array<sd_real>(4, 0, &o);
-        sd_quat_identity(o);
-        int st = sd_triad(&ref, acc.data(), mag.data(), o);
-        return nb::make_tuple(out, st);
-    }, "Single TRIAD: returns (q, status); status 0 is OK");
+    m.def(
+        "triad_one",
+        [](const V &acc, const V &mag, const V &acc_ref, const V &mag_ref, int method) {
+            sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
+            check_len(acc, 3, "acc");
+            check_len(mag, 3, "mag");
+            sd_real *o;
+            auto out = new_array<sd_real>(4, 0, &o);
+            sd_quat_identity(o);
+            int st = sd_triad(&ref, acc.data(), mag.data(), o);
+            return nb::make_tuple(out, st);
+        },
+        "Single TRIAD: returns (q, status); status 0 is OK");
 
-    m.def("triad", [](const M &acc, const OptM &mag, const V &acc_ref, const V &mag_ref, int method) {
-        size_t n = acc.shape(0);
-        check_rows(acc, n, 3, "acc");
-        if (mag)
-            check_rows(*mag, n, 3, "mag");
-        sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
-        FilterOut out(n, false);
-        {
-            nb::gil_scoped_release nogil;
-            sd_batch_triad(&ref, n, acc.data(), data(mag), out.o, out.fl);
-        }
-        return out.tuple();
-    }, nb::arg("acc"), nb::arg("mag").none(), nb::arg("acc_ref"), nb::arg("mag_ref"),
-       nb::arg("method"));
+    m.def(
+        "triad",
+        [](const M &acc, const OptM &mag, const V &acc_ref, const V &mag_ref, int method) {
+            size_t n = acc.shape(0);
+            check_rows(acc, n, 3, "acc");
+            if (mag)
+                check_rows(*mag, n, 3, "mag");
+            sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
+            FilterOut out(n, false);
+            {
+                nb::gil_scoped_release nogil;
+                sd_batch_triad(&ref, n, acc.data(), data(mag), out.o, out.fl);
+            }
+            return out.tuple();
+        },
+        nb::arg("acc"), nb::arg("mag").none(), nb::arg("acc_ref"), nb::arg("mag_ref"),
+        nb::arg("method"));
 
-    m.def("gyro", [](const V &t, const M &gyr, const M &acc, const OptM &mag, const V &acc_ref,
-                     const V &mag_ref, int method, std::optional<V> q0) {
-        size_t n = inputs(t, gyr, acc, mag);
-        sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
-        if (q0)
-            check_len(*q0, 4, "q0");
-        FilterOut out(n, false);
-        const sd_real *q0p = q0 ? q0->data() : nullptr;
-        {
-            nb::gil_scoped_release nogil;
-            sd_batch_gyro(&ref, q0p, n, t.data(), gyr.data(), acc.data(), data(mag), out.o, out.fl);
-        }
-        return out.tuple();
-    }, nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(), nb::arg("acc_ref"),
-       nb::arg("mag_ref"), nb::arg("method"), nb::arg("q0").none());
+    m.def(
+        "gyro",
+        [](const V &t, const M &gyr, const M &acc, const OptM &mag, const V &acc_ref,
+           const V &mag_ref, int method, std::optional<V> q0) {
+            size_t n = inputs(t, gyr, acc, mag);
+            sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
+            if (q0)
+                check_len(*q0, 4, "q0");
+            FilterOut out(n, false);
+            const sd_real *q0p = q0 ? q0->data() : nullptr;
+            {
+                nb::gil_scoped_release nogil;
+                sd_batch_gyro(&ref, q0p, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
+                              out.fl);
+            }
+            return out.tuple();
+        },
+        nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(), nb::arg("acc_ref"),
+        nb::arg("mag_ref"), nb::arg("method"), nb::arg("q0").none());
 
     // the paper's two EKFs, one entry point: n_x = 4 (ekf) or 7 (ekf_rw,
     // which also returns the bias; ekf returns None there)
-    m.def("kf", [](int n_x, const V &t, const M &gyr, const M &acc, const OptM &mag,
-                   const V &acc_ref, const V &mag_ref, int method, const V &gyr_noise,
-                   const V &bias_rw, const V &meas_var, sd_real p0, sd_real p0_bias,
-                   sd_real gap_noise) {
-        if (n_x != 4 && n_x != 7)
-            throw std::invalid_argument("n_x: 4 (ekf) or 7 (ekf_rw)");
-        size_t n = inputs(t, gyr, acc, mag);
-        sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
-        sd_ekf_params par;
-        copy(par.gyr_noise, gyr_noise, 3, "gyr_noise");
-        copy(par.bias_rw, bias_rw, 3, "bias_rw");
-        copy(par.meas_var, meas_var, 4, "meas_var");
-        par.p0 = p0;
-        par.p0_bias = p0_bias;
-        par.gap_noise = gap_noise;
-        sd_ekf f4;
-        sd_ekf_rw f7;
-        int st = n_x == 4 ? sd_ekf_init(&f4, &par) : sd_ekf_rw_init(&f7, &par);
-        if (st != SD_OK)
-            throw std::invalid_argument("parameters out of range: meas_var > 0, p0 > 0, p0_bias > 0, "
-                                        "gyr_noise, bias_rw, gap_noise finite and >= 0");
-        FilterOut out(n, n_x == 7);
-        {
-            nb::gil_scoped_release nogil;
-            if (n_x == 4)
-                sd_batch_ekf(&f4, &ref, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
-                             out.fl);
-            else
-                sd_batch_ekf_rw(&f7, &ref, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
-                                out.b, out.fl);
-        }
-        nb::object bias = nb::none();
-        if (n_x == 7)
-            bias = nb::cast(out.bias);
-        return nb::make_tuple(out.q, bias, out.flags);
-    }, nb::arg("n_x"), nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(),
-       nb::arg("acc_ref"), nb::arg("mag_ref"), nb::arg("method"), nb::arg("gyr_noise"),
-       nb::arg("bias_rw"), nb::arg("meas_var"), nb::arg("p0"), nb::arg("p0_bias"),
-       nb::arg("gap_noise"));
+    m.def(
+        "kf",
+        [](int n_x, const V &t, const M &gyr, const M &acc, const OptM &mag, const V &acc_ref,
+           const V &mag_ref, int method, const V &gyr_noise, const V &bias_rw, const V &meas_var,
+           sd_real p0, sd_real p0_bias, sd_real gap_noise) {
+            if (n_x != 4 && n_x != 7)
+                throw std::invalid_argument("n_x: 4 (ekf) or 7 (ekf_rw)");
+            size_t n = inputs(t, gyr, acc, mag);
+            sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
+            sd_ekf_params par;
+            copy(par.gyr_noise, gyr_noise, 3, "gyr_noise");
+            copy(par.bias_rw, bias_rw, 3, "bias_rw");
+            copy(par.meas_var, meas_var, 4, "meas_var");
+            par.p0 = p0;
+            par.p0_bias = p0_bias;
+            par.gap_noise = gap_noise;
+            sd_ekf f4;
+            sd_ekf_rw f7;
+            int st = n_x == 4 ? sd_ekf_init(&f4, &par) : sd_ekf_rw_init(&f7, &par);
+            if (st != SD_OK)
+                throw std::invalid_argument(
+                    "parameters out of range: meas_var > 0, p0 > 0, p0_bias > 0, "
+                    "gyr_noise, bias_rw, gap_noise finite and >= 0");
+            FilterOut out(n, n_x == 7);
+            {
+                nb::gil_scoped_release nogil;
+                if (n_x == 4)
+                    sd_batch_ekf(&f4, &ref, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
+                                 out.fl);
+                else
+                    sd_batch_ekf_rw(&f7, &ref, n, t.data(), gyr.data(), acc.data(), data(mag),
+                                    out.o, out.b, out.fl);
+            }
+            nb::object bias = nb::none();
+            if (n_x == 7)
+                bias = nb::cast(out.bias);
+            return nb::make_tuple(out.q, bias, out.flags);
+        },
+        nb::arg("n_x"), nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(),
+        nb::arg("acc_ref"), nb::arg("mag_ref"), nb::arg("method"), nb::arg("gyr_noise"),
+        nb::arg("bias_rw"), nb::arg("meas_var"), nb::arg("p0"), nb::arg("p0_bias"),
+        nb::arg("gap_noise"));
 
     // the augmented filter's final state and covariance after a run with the
     // default parameters: its own frame (P) and the paper's (sd_kf_paper_cov)

@@ -14,11 +14,13 @@ extern "C" {
 using V = In1<sd_real>;
 using M = In2<sd_real>;
 
-#define SD_MEKF_FIELDS(X)                                                                         \
-    X(gyr_noise) X(gyr_scale) X(bias_rw) X(bias_init) X(gravity) X(acc_noise) X(acc_dist)         \
-    X(acc_tau) X(acc_lp_tau) X(acc_lp_zeta) X(mag_dist) X(mag_tau) X(mag_gate) X(mag_gate_dip) X(mag_ref_tau) X(mag_new_time) X(mag_new_gyr)   \
-    X(rest_tau) X(rest_gyr) X(rest_acc) X(rest_time) X(latency) X(sample_delay) X(max_gap)          \
-    X(gyr_hold) X(mag_learn_time) X(head_rw) X(tilt_init) X(heading_init)
+#define SD_MEKF_FIELDS(X)                                                                          \
+    X(gyr_noise)                                                                                   \
+    X(gyr_scale) X(bias_rw) X(bias_init) X(gravity) X(acc_noise) X(acc_dist) X(acc_tau)            \
+        X(acc_lp_tau) X(acc_lp_zeta) X(mag_dist) X(mag_tau) X(mag_gate) X(mag_gate_dip)            \
+            X(mag_ref_tau) X(mag_new_time) X(mag_new_gyr) X(rest_tau) X(rest_gyr) X(rest_acc)      \
+                X(rest_time) X(latency) X(sample_delay) X(max_gap) X(gyr_hold) X(mag_learn_time)   \
+                    X(head_rw) X(tilt_init) X(heading_init)
 
 static nb::dict params_to_dict(const sd_mekf_params &p)
 {
@@ -37,10 +39,10 @@ static sd_mekf_params params_from_dict(const nb::dict &d)
         std::string key = nb::cast<std::string>(item.first);
         double v = nb::cast<double>(item.second);
         bool known = false;
-#define X(name)                                                                                   \
-    if (key == #name) {                                                                           \
-        p.name = (sd_real)v;                                                                      \
-        known = true;                                                                             \
+#define X(name)                                                                                    \
+    if (key == #name) {                                                                            \
+        p.name = (sd_real)v;                                                                       \
+        known = true;                                                                              \
     }
         SD_MEKF_FIELDS(X)
 #undef X
@@ -58,30 +60,34 @@ void bind_mekf(nb::module_ &m)
         return params_to_dict(p);
     });
 
-    m.def("mekf", [](const V &t, const M &gyr, const M &acc, const M &mag, const V &mag_ref, int up,
-                     const nb::dict &params) {
-        size_t n = t.shape(0);
-        check_rows(gyr, n, 3, "gyr");
-        check_rows(acc, n, 3, "acc");
-        check_rows(mag, n, 3, "mag");
-        check_len(mag_ref, 3, "mag_ref");
-        sd_mekf_params par = params_from_dict(params), def;
-        sd_mekf f;
-        sd_mekf_default_params(&def);
-        if (sd_mekf_init(&f, &def, mag_ref.data(), up) != SD_OK)
-            throw std::invalid_argument(
-                "mekf: the reference field needs a horizontal part (and up must be +1 or -1)");
-        if (sd_mekf_init(&f, &par, mag_ref.data(), up) != SD_OK)
-            throw std::invalid_argument(
-                "mekf: a parameter is out of its range (finite; noises, times and thresholds > 0; "
-                "sample_delay in [0, 1]; |latency| <= max_gap)");
-        FilterOut out(n, true);
-        {
-            nb::gil_scoped_release nogil;
-            sd_batch_mekf(&f, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.b, out.fl);
-        }
-        return out.tuple();
-    }, nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag"), nb::arg("mag_ref"),
-       nb::arg("up"), nb::arg("params") = nb::dict(),
-       "Multiplicative EKF over N samples: returns (q (N,4), bias (N,3), flags (N,))");
+    m.def(
+        "mekf",
+        [](const V &t, const M &gyr, const M &acc, const M &mag, const V &mag_ref, int up,
+           const nb::dict &params) {
+            size_t n = t.shape(0);
+            check_rows(gyr, n, 3, "gyr");
+            check_rows(acc, n, 3, "acc");
+            check_rows(mag, n, 3, "mag");
+            check_len(mag_ref, 3, "mag_ref");
+            sd_mekf_params par = params_from_dict(params), def;
+            sd_mekf f;
+            sd_mekf_default_params(&def);
+            if (sd_mekf_init(&f, &def, mag_ref.data(), up) != SD_OK)
+                throw std::invalid_argument(
+                    "mekf: the reference field needs a horizontal part (and up must be +1 or -1)");
+            if (sd_mekf_init(&f, &par, mag_ref.data(), up) != SD_OK)
+                throw std::invalid_argument("mekf: a parameter is out of its range (finite; "
+                                            "noises, times and thresholds > 0; "
+                                            "sample_delay in [0, 1]; |latency| <= max_gap)");
+            FilterOut out(n, true);
+            {
+                nb::gil_scoped_release nogil;
+                sd_batch_mekf(&f, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.b,
+                              out.fl);
+            }
+            return out.tuple();
+        },
+        nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag"), nb::arg("mag_ref"),
+        nb::arg("up"), nb::arg("params") = nb::dict(),
+        "Multiplicative EKF over N samples: returns (q (N,4), bias (N,3), flags (N,))");
 }

@@ -137,7 +137,8 @@ int chip_test(avr_t *avr)
     read_regs(&bus, BOARD_ADXL_ADDR, 0x00, r, 1);
     printf("\"adxl_devid\": %d, ", r[0]);
     read_regs(&bus, BOARD_ADXL_ADDR, 0x32, r, 6);
-    printf("\"adxl_standby\": [%d, %d, %d], ", r[0] | r[1] << 8, r[2] | r[3] << 8, r[4] | r[5] << 8);
+    printf("\"adxl_standby\": [%d, %d, %d], ", r[0] | r[1] << 8, r[2] | r[3] << 8,
+           r[4] | r[5] << 8);
     write_reg(&bus, BOARD_ADXL_ADDR, 0x31, 0x0B);
     write_reg(&bus, BOARD_ADXL_ADDR, 0x2D, 0x08);
     read_regs(&bus, BOARD_ADXL_ADDR, 0x32, r, 6);

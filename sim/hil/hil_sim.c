@@ -157,7 +157,9 @@ static int run_bench(const char *elf)
                 samples[0][n[0]++] = (uint32_t)avr->cycle - start[0];
         }
         if (avr->cycle > 200000000ULL) {
-            fprintf(stderr, "hil_sim: bench did not finish (pc 0x%x, state %d, sections seen %d %d %d)\n", avr->pc, avr->state, seen[1], seen[2], seen[3]);
+            fprintf(stderr,
+                    "hil_sim: bench did not finish (pc 0x%x, state %d, sections seen %d %d %d)\n",
+                    avr->pc, avr->state, seen[1], seen[2], seen[3]);
             return 1;
         }
     }
@@ -170,8 +172,8 @@ static int run_bench(const char *elf)
             continue;
         qsort(s, (size_t)n[id], sizeof(uint32_t), cmp_u32);
         printf("%s\"%s\": {\"n\": %d, \"min\": %.0f, \"median\": %.0f, \"max\": %.0f}",
-               first ? "" : ", ", bench_names[id], n[id], s[0] - overhead,
-               s[n[id] / 2] - overhead, s[n[id] - 1] - overhead);
+               first ? "" : ", ", bench_names[id], n[id], s[0] - overhead, s[n[id] / 2] - overhead,
+               s[n[id] - 1] - overhead);
         first = 0;
     }
     printf("}}\n");
@@ -201,11 +203,14 @@ static int chip_index(const char *w)
 
 static void usage(void)
 {
-    fprintf(stderr, "usage: hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin] "
-                    "[--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S] [--reset-in-read S]\n"
-                    "               [--imu ideal|published|datasheet] [--seed N] [--mag-hard X Y Z]\n"
-                    "               [--mag-soft M11..M33] [--nack acc|gyr|mag T0 T1] [--stuck-bus CLOCKS] [--quiet]\n"
-                    "       hil_sim --bench BENCH.elf\n");
+    fprintf(stderr,
+            "usage: hil_sim --firmware FW.elf --traj TRAJ.csv [--uart-in CFG.bin] "
+            "[--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S] "
+            "[--reset-in-read S]\n"
+            "               [--imu ideal|published|datasheet] [--seed N] [--mag-hard X Y Z]\n"
+            "               [--mag-soft M11..M33] [--nack acc|gyr|mag T0 T1] [--stuck-bus CLOCKS] "
+            "[--quiet]\n"
+            "       hil_sim --bench BENCH.elf\n");
 }
 
 int main(int argc, char **argv)
@@ -236,8 +241,7 @@ int main(int argc, char **argv)
                 return 2;
             avr_init(a);
             return chip_test(a);
-        }
-        else if (!strcmp(argv[i], "--firmware") && i + 1 < argc)
+        } else if (!strcmp(argv[i], "--firmware") && i + 1 < argc)
             elf = argv[++i];
         else if (!strcmp(argv[i], "--traj") && i + 1 < argc)
             traj_path = argv[++i];
@@ -254,23 +258,20 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--reset-in-read") && i + 1 < argc) {
             reset_at = atof(argv[++i]);
             reset_in_read = 1;
-        }
-        else if (!strcmp(argv[i], "--absent") && i + 1 < argc) {
+        } else if (!strcmp(argv[i], "--absent") && i + 1 < argc) {
             if ((k = chip_index(argv[++i])) < 0) {
                 usage();
                 return 2;
             }
             absent[k] = 1;
-        }
-        else if (!strcmp(argv[i], "--nack") && i + 3 < argc) {
+        } else if (!strcmp(argv[i], "--nack") && i + 3 < argc) {
             if ((k = chip_index(argv[++i])) < 0) {
                 usage();
                 return 2;
             }
             nack[k][0] = atof(argv[++i]);
             nack[k][1] = atof(argv[++i]);
-        }
-        else if (!strcmp(argv[i], "--imu") && i + 1 < argc)
+        } else if (!strcmp(argv[i], "--imu") && i + 1 < argc)
             preset = argv[++i];
         else if (!strcmp(argv[i], "--seed") && i + 1 < argc)
             seed = strtoull(argv[++i], NULL, 10);
@@ -281,20 +282,17 @@ int main(int argc, char **argv)
                 return 2;
             }
             real_timing = !strcmp(w, "real");
-        }
-        else if (!strcmp(argv[i], "--stuck-bus") && i + 1 < argc)
+        } else if (!strcmp(argv[i], "--stuck-bus") && i + 1 < argc)
             stuck = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--mag-hard") && i + 3 < argc) {
             for (k = 0; k < 3; k++)
                 hard[k] = atof(argv[++i]);
             have_hard = 1;
-        }
-        else if (!strcmp(argv[i], "--mag-soft") && i + 9 < argc) {
+        } else if (!strcmp(argv[i], "--mag-soft") && i + 9 < argc) {
             for (k = 0; k < 9; k++)
                 soft[k] = atof(argv[++i]);
             have_soft = 1;
-        }
-        else {
+        } else {
             usage();
             return 2;
         }
@@ -408,20 +406,25 @@ int main(int argc, char **argv)
         double wall = (double)(clock() - c0) / CLOCKS_PER_SEC;
         /* RAM ends at 0x8FF; static data from 0x100 up to __heap_start */
         unsigned stack = 0x8FFu - sp_min;
-        fprintf(stderr, "hil_sim: %.3f s simulated in %.2f s, %lu UART bytes, config %s; "
-                        "stack peak %u B (RAM free at the peak %d B, pc 0x%x); "
-                        "I2C reads acc %u gyr %u mag %u, saturated %u/%u/%u\n",
+        fprintf(stderr,
+                "hil_sim: %.3f s simulated in %.2f s, %lu UART bytes, config %s; "
+                "stack peak %u B (RAM free at the peak %d B, pc 0x%x); "
+                "I2C reads acc %u gyr %u mag %u, saturated %u/%u/%u\n",
                 (double)avr->cycle / F_CPU, wall, u.bytes_out,
                 !u.in ? "none" : (u.in_pos == u.in_len ? "sent" : "NOT sent"), stack,
-                (int)sp_min + 1 - (int)(0x100 + fw.datasize + fw.bsssize), pc_min, bus.chips[0].reads, bus.chips[1].reads, bus.chips[2].reads,
-                bus.chips[0].saturated, bus.chips[1].saturated, bus.chips[2].saturated);
+                (int)sp_min + 1 - (int)(0x100 + fw.datasize + fw.bsssize), pc_min,
+                bus.chips[0].reads, bus.chips[1].reads, bus.chips[2].reads, bus.chips[0].saturated,
+                bus.chips[1].saturated, bus.chips[2].saturated);
         /* the bus at its real 400 kHz (2.5 us a bit, 9 a byte) against
          * simavr's TWI, which moves a byte in a few cycles */
-        fprintf(stderr, "hil_sim: I2C %llu transfers, %llu bytes, %llu bit times = %.1f ms at 400 kHz "
-                        "(simulated %.1f ms, %s timing, CPU held %.1f ms); imu %s seed %llu; stuck bus %s\n",
-                (unsigned long long)bus.transfers, (unsigned long long)bus.bytes,
-                (unsigned long long)bus.bits, bus.bits * 2.5e-3, bus.sim_cycles * 1e3 / F_CPU,
-                real_timing ? "real" : "simavr", bus.held_cycles * 1e3 / F_CPU, preset, seed, !stuck ? "none" : (bus.stuck ? "NEVER cleared" : "cleared"));
+        fprintf(
+            stderr,
+            "hil_sim: I2C %llu transfers, %llu bytes, %llu bit times = %.1f ms at 400 kHz "
+            "(simulated %.1f ms, %s timing, CPU held %.1f ms); imu %s seed %llu; stuck bus %s\n",
+            (unsigned long long)bus.transfers, (unsigned long long)bus.bytes,
+            (unsigned long long)bus.bits, bus.bits * 2.5e-3, bus.sim_cycles * 1e3 / F_CPU,
+            real_timing ? "real" : "simavr", bus.held_cycles * 1e3 / F_CPU, preset, seed,
+            !stuck ? "none" : (bus.stuck ? "NEVER cleared" : "cleared"));
         if (awake_from && avr->cycle > awake_from)
             fprintf(stderr, "hil_sim: CPU awake %.2f %% of the time after the first second\n",
                     100.0 * (double)awake / (double)(avr->cycle - awake_from));

@@ -15,8 +15,8 @@
 
 /* ---- trajectory ------------------------------------------------------ */
 
-static const char *COLS[10] = {"t", "gyr_x", "gyr_y", "gyr_z", "acc_x", "acc_y", "acc_z",
-                               "mag_x", "mag_y", "mag_z"};
+static const char *COLS[10] = {"t",     "gyr_x", "gyr_y", "gyr_z", "acc_x",
+                               "acc_y", "acc_z", "mag_x", "mag_y", "mag_z"};
 
 int traj_load(traj_t *tr, const char *path)
 {
@@ -267,7 +267,7 @@ static uint8_t reg_plain(imu_chip *c, uint8_t p)
 static void adxl_latch(imu_chip *c, imu_bus *bus, double t)
 {
     static const double odr_tab[16] = {0.10, 0.20, 0.39, 0.78, 1.56, 3.13, 6.25, 12.5,
-                                       25, 50, 100, 200, 400, 800, 1600, 3200};
+                                       25,   50,   100,  200,  400,  800,  1600, 3200};
     double s[9], a[3], lsb;
     uint8_t fmt = c->regs[0x31];
     int range = fmt & 3, lim, i;
@@ -441,11 +441,11 @@ static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param)
      * hold the CPU for the step's bits (a polling master waits as long for
      * TWINT; simavr adds its own few cycles on top) */
     if (bus->real_timing)
-        hold_until(bus, bus->avr->cycle +
-                            bit_cycles(bus->avr) *
-                                ((v.u.twi.msg & TWI_COND_START ? 10 : 0) +
-                                 (v.u.twi.msg & (TWI_COND_WRITE | TWI_COND_READ) ? 9 : 0) +
-                                 (v.u.twi.msg & TWI_COND_STOP ? 1 : 0)));
+        hold_until(bus,
+                   bus->avr->cycle + bit_cycles(bus->avr) *
+                                         ((v.u.twi.msg & TWI_COND_START ? 10 : 0) +
+                                          (v.u.twi.msg & (TWI_COND_WRITE | TWI_COND_READ) ? 9 : 0) +
+                                          (v.u.twi.msg & TWI_COND_STOP ? 1 : 0)));
     if (v.u.twi.msg & TWI_COND_STOP) {
         bus->bits++;
         if (bus->in_transfer)
@@ -601,7 +601,8 @@ void imu_bus_init(imu_bus *bus, avr_t *avr, traj_t *tr, const imu_imperf *im)
     bus->t0 = tr ? tr->t[0] : 0.0;
     bus->irq = avr_alloc_irq(&avr->irq_pool, 0, 2, irq_names);
     avr_irq_register_notify(bus->irq + TWI_IRQ_OUTPUT, twi_hook, bus);
-    avr_connect_irq(bus->irq + TWI_IRQ_INPUT, avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT));
+    avr_connect_irq(bus->irq + TWI_IRQ_INPUT,
+                    avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT));
     avr_connect_irq(avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT),
                     bus->irq + TWI_IRQ_OUTPUT);
     bus->real_timing = 1;

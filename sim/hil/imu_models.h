@@ -27,16 +27,16 @@ void traj_sample(traj_t *tr, double t, double out[9]);
  * (out = S v_chip + offset + noise), board-level iron in the body frame
  * (m' = soft m + hard, before the mounting). */
 typedef struct {
-    double gyr_zro[3];     /* ITG-3200 zero-rate output, rad/s */
-    double gyr_s[3][3];    /* sensitivity (diagonal) and cross-axis terms */
-    double acc_off[3];     /* ADXL345 0 g offset, m/s^2 */
+    double gyr_zro[3];  /* ITG-3200 zero-rate output, rad/s */
+    double gyr_s[3][3]; /* sensitivity (diagonal) and cross-axis terms */
+    double acc_off[3];  /* ADXL345 0 g offset, m/s^2 */
     double acc_s[3][3];
-    double mag_s[3][3];    /* HMC5883L gain error and cross-axis */
-    double mag_hard[3];    /* board hard iron, uT, body frame */
-    double mag_soft[3][3]; /* board soft iron, body frame */
+    double mag_s[3][3];                     /* HMC5883L gain error and cross-axis */
+    double mag_hard[3];                     /* board hard iron, uT, body frame */
+    double mag_soft[3][3];                  /* board soft iron, body frame */
     double noise_gyr, noise_acc, noise_mag; /* rms per conversion, SI */
-    double temp_c;         /* die temperature (ITG-3200 TEMP_OUT) */
-    uint64_t rng;          /* noise state (xorshift64*) */
+    double temp_c;                          /* die temperature (ITG-3200 TEMP_OUT) */
+    uint64_t rng;                           /* noise state (xorshift64*) */
 } imu_imperf;
 
 /* preset: "ideal" (none: exact chips, for unit tests), "published" (the
@@ -50,19 +50,19 @@ int imu_imperf_preset(imu_imperf *im, const char *preset, uint64_t seed);
 struct imu_bus;
 typedef struct imu_chip {
     const char *name;
-    uint8_t addr;       /* 7-bit */
+    uint8_t addr; /* 7-bit */
     uint8_t regs[64];
-    uint8_t ptr;        /* register pointer */
+    uint8_t ptr; /* register pointer */
     int selected, got_ptr, reading;
     uint32_t reads, writes;
     void (*latch)(struct imu_chip *c, struct imu_bus *bus, double t); /* fill data registers */
     uint8_t (*next_ptr)(struct imu_chip *c, uint8_t ptr);
     uint8_t (*read_reg)(struct imu_chip *c, uint8_t ptr);
     void (*wrote)(struct imu_chip *c, struct imu_bus *bus, uint8_t reg, double t);
-    double t_ready;     /* HMC5883L: first conversion of continuous mode */
-    double t_conv;      /* HMC5883L: time of the conversion in the data registers */
+    double t_ready; /* HMC5883L: first conversion of continuous mode */
+    double t_conv;  /* HMC5883L: time of the conversion in the data registers */
     uint32_t saturated;
-    int absent;         /* never acknowledges: a missing or dead chip */
+    int absent;              /* never acknowledges: a missing or dead chip */
     double nack_t0, nack_t1; /* does not acknowledge in [t0, t1) s (a fault) */
     uint32_t nacked;
 } imu_chip;
@@ -71,7 +71,7 @@ typedef struct imu_bus {
     avr_t *avr;
     avr_irq_t *irq; /* our TWI input/output pair */
     traj_t *tr;
-    double t0;      /* trajectory time at simulated time 0 */
+    double t0; /* trajectory time at simulated time 0 */
     imu_imperf im;
     imu_chip chips[3];
     /* a slave holding SDA low: no chip answers until `stuck` SCL clocks

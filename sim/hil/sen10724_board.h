@@ -20,13 +20,13 @@
 
 /* ADXL345: SDO/ALT ADDRESS low on the stick -> 0x53 (0xA6 write) */
 #define BOARD_ADXL_ADDR 0x53
-#define BOARD_ADXL_DEVID 0xE5          /* register 0x00 */
-#define BOARD_ADXL_LSB_G 0.0039        /* full resolution: 3.9 mg/LSB (typ.) */
+#define BOARD_ADXL_DEVID 0xE5   /* register 0x00 */
+#define BOARD_ADXL_LSB_G 0.0039 /* full resolution: 3.9 mg/LSB (typ.) */
 /* data 0x32..0x37: X0 X1 Y0 Y1 Z0 Z1, little-endian */
 
 /* ITG-3200: AD0 low -> 0x68 */
 #define BOARD_ITG_ADDR 0x68
-#define BOARD_ITG_WHO_AM_I 0x68        /* register 0x00, bits 6:1 = 110100b */
+#define BOARD_ITG_WHO_AM_I 0x68          /* register 0x00, bits 6:1 = 110100b */
 #define BOARD_ITG_LSB_DPS (1.0 / 14.375) /* FS_SEL = 3: 14.375 LSB/(deg/s) */
 /* data 0x1B..0x22: TEMP_OUT, X, Y, Z, big-endian */
 

@@ -14,37 +14,36 @@ static int check_count = 0;
 /* Tolerance scaled to the build: tol64 in double, tol32 in float. */
 #define TOL(tol64, tol32) (sizeof(sd_real) == sizeof(double) ? (tol64) : (tol32))
 
-#define CHECK(cond)                                                                  \
-    do {                                                                             \
-        check_count++;                                                               \
-        if (!(cond)) {                                                               \
-            check_failures++;                                                        \
-            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond); \
-        }                                                                            \
+#define CHECK(cond)                                                                                \
+    do {                                                                                           \
+        check_count++;                                                                             \
+        if (!(cond)) {                                                                             \
+            check_failures++;                                                                      \
+            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond);               \
+        }                                                                                          \
     } while (0)
 
 /* |a - b| <= tol, NaN fails */
-#define CHECK_NEAR(a, b, tol)                                                           \
-    do {                                                                                \
-        double check_a_ = (double)(a), check_b_ = (double)(b), check_t_ = (double)(tol); \
-        check_count++;                                                                  \
-        if (!(fabs(check_a_ - check_b_) <= check_t_)) {                                 \
-            check_failures++;                                                           \
-            fprintf(stderr, "%s:%d: %s = %.17g, %s = %.17g, |diff| %.3g > %.3g\n",      \
-                    __FILE__, __LINE__, #a, check_a_, #b, check_b_,                     \
-                    fabs(check_a_ - check_b_), check_t_);                               \
-        }                                                                               \
+#define CHECK_NEAR(a, b, tol)                                                                      \
+    do {                                                                                           \
+        double check_a_ = (double)(a), check_b_ = (double)(b), check_t_ = (double)(tol);           \
+        check_count++;                                                                             \
+        if (!(fabs(check_a_ - check_b_) <= check_t_)) {                                            \
+            check_failures++;                                                                      \
+            fprintf(stderr, "%s:%d: %s = %.17g, %s = %.17g, |diff| %.3g > %.3g\n", __FILE__,       \
+                    __LINE__, #a, check_a_, #b, check_b_, fabs(check_a_ - check_b_), check_t_);    \
+        }                                                                                          \
     } while (0)
 
-#define CHECK_EQ_INT(a, b)                                                            \
-    do {                                                                              \
-        long check_a_ = (long)(a), check_b_ = (long)(b);                              \
-        check_count++;                                                                \
-        if (check_a_ != check_b_) {                                                   \
-            check_failures++;                                                         \
-            fprintf(stderr, "%s:%d: %s = %ld, expected %s = %ld\n", __FILE__, __LINE__, \
-                    #a, check_a_, #b, check_b_);                                      \
-        }                                                                             \
+#define CHECK_EQ_INT(a, b)                                                                         \
+    do {                                                                                           \
+        long check_a_ = (long)(a), check_b_ = (long)(b);                                           \
+        check_count++;                                                                             \
+        if (check_a_ != check_b_) {                                                                \
+            check_failures++;                                                                      \
+            fprintf(stderr, "%s:%d: %s = %ld, expected %s = %ld\n", __FILE__, __LINE__, #a,        \
+                    check_a_, #b, check_b_);                                                       \
+        }                                                                                          \
     } while (0)
 
 static inline int check_done(const char *name)

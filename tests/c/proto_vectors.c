@@ -34,8 +34,17 @@ static size_t unhex(const char *s, uint8_t *out, size_t max)
 static void frames(void)
 {
     uint8_t pl[SD_PROTO_MAX_PAYLOAD], f[SD_PROTO_MAX_FRAME];
-    sd_proto_hello h = {SD_PROTO_VERSION, 2, 7, 0x0F, 16000000UL, 0.0382f, 0.00121f, 0.0917f,
-                        SD_RST_WATCHDOG | SD_RST_EXTERNAL, 0, 3};
+    sd_proto_hello h = {SD_PROTO_VERSION,
+                        2,
+                        7,
+                        0x0F,
+                        16000000UL,
+                        0.0382f,
+                        0.00121f,
+                        0.0917f,
+                        SD_RST_WATCHDOG | SD_RST_EXTERNAL,
+                        0,
+                        3};
     sd_proto_config c;
     sd_proto_calib k;
     sd_proto_status s;

@@ -40,7 +40,8 @@ static void run(size_t block, size_t fine_max, const size_t *m, size_t ntau, siz
     run_b(block, 3, fine_max, m, ntau, chunk, n);
 }
 
-static void run_b(size_t block, size_t batch, size_t fine_max, const size_t *m, size_t ntau, size_t chunk, size_t n)
+static void run_b(size_t block, size_t batch, size_t fine_max, const size_t *m, size_t ntau,
+                  size_t chunk, size_t n)
 {
     sd_allan a;
     sd_allan_config cfg;
@@ -70,8 +71,8 @@ static void run_b(size_t block, size_t batch, size_t fine_max, const size_t *m, 
         for (c = 0; c < nc; c++) {
             double cnt, ref = direct(x, n, c, m[t], stride, &cnt);
             if ((long)sd_allan_count(&a, t) != (long)cnt)
-                fprintf(stderr, "block %zu batch %zu fine_max %zu m %zu chunk %zu n %zu\n", block, batch,
-                        fine_max, m[t], chunk, n);
+                fprintf(stderr, "block %zu batch %zu fine_max %zu m %zu chunk %zu n %zu\n", block,
+                        batch, fine_max, m[t], chunk, n);
             CHECK_EQ_INT((long)sd_allan_count(&a, t), (long)cnt);
             CHECK_NEAR(s[t * nc + c], ref, 1e-9 * ref + 1e-300);
             if (cnt > 0)
@@ -95,7 +96,8 @@ int main(void)
     /* white noise + a drift + a large offset (sums stay sound) */
     for (i = 0; i < NS; i++)
         for (c = 0; c < NCMAX; c++)
-            x[i * NCMAX + c] = (c == 2 ? 9.81 : 0.0) + 1e-3 * (double)i / NS + check_normal() * (c + 1);
+            x[i * NCMAX + c] =
+                (c == 2 ? 9.81 : 0.0) + 1e-3 * (double)i / NS + check_normal() * (c + 1);
 
     for (i = 0; i < 4; i++) {
         run(blocks[i], 1024, m, nt, 1, NS);

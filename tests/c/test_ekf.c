@@ -20,7 +20,7 @@ static void truth_rate(double t, double w[3])
 }
 
 static const double ZERO3[3] = {0, 0, 0};
-static const double G_NED[3] = {0, 0, -9.81};    /* specific force at rest, NED */
+static const double G_NED[3] = {0, 0, -9.81};      /* specific force at rest, NED */
 static const double M_NED[3] = {19.5, -1.2, 45.0}; /* µT */
 
 static void sensors(const truth *s, const double w[3], const double bias[3], sd_real gyr[3],
@@ -188,8 +188,9 @@ static void test_covariance_long(int augmented)
         if (!cholesky_ok(P, n))
             bad_pd++;
         {
-            if (!all_finite(x, n) || fabs((double)x[0] * x[0] + (double)x[1] * x[1] + (double)x[2] * x[2] +
-                             (double)x[3] * x[3] - 1.0) > TOL(1e-12, 1e-5))
+            if (!all_finite(x, n) ||
+                fabs((double)x[0] * x[0] + (double)x[1] * x[1] + (double)x[2] * x[2] +
+                     (double)x[3] * x[3] - 1.0) > TOL(1e-12, 1e-5))
                 bad_state++;
         }
         if (k > N - N / 10)
@@ -204,8 +205,8 @@ static void test_covariance_long(int augmented)
     CHECK_EQ_INT(rejected, 0);
     /* and it still tracks (measured ~0.006 rad; TRIAD alone ~0.03) */
     if (!(max_err < 0.02))
-        fprintf(stderr, "  %s: max error over the last 10%% %.3g rad\n", augmented ? "ekf_rw" : "ekf",
-                max_err);
+        fprintf(stderr, "  %s: max error over the last 10%% %.3g rad\n",
+                augmented ? "ekf_rw" : "ekf", max_err);
     CHECK(max_err < 0.02);
 }
 
@@ -262,7 +263,8 @@ static void test_nan_acc(void)
     acc[0] = zero / zero;
     CHECK_EQ_INT(sd_ekf_step(&b.f, &b.ref, gyr, acc, mag, dt), SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS);
     CHECK_EQ_INT(b.f.initialized, 0);
-    CHECK_EQ_INT(sd_ekf_rw_step(&b.g, &b.ref, gyr, acc, mag, dt), SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS);
+    CHECK_EQ_INT(sd_ekf_rw_step(&b.g, &b.ref, gyr, acc, mag, dt),
+                 SD_FLAG_NOT_INIT | SD_FLAG_NO_MEAS);
     CHECK_EQ_INT(b.g.initialized, 0);
     /* initialise and run a little */
     for (i = 0; i < 100; i++) {
@@ -384,7 +386,8 @@ static void bias_convergence(double p0_bias, double bias_rw, double gap_dt, doub
     }
     for (i = 0; i < 3; i++) {
         if (!(fabs((double)g.x[4 + i] - bias[i]) < tol))
-            fprintf(stderr, "  p0_bias %g, K %g, gap %g s: bias[%d] estimated %.5f, true %.5f rad/s\n",
+            fprintf(stderr,
+                    "  p0_bias %g, K %g, gap %g s: bias[%d] estimated %.5f, true %.5f rad/s\n",
                     p0_bias, bias_rw, gap_dt, i, (double)g.x[4 + i], bias[i]);
         CHECK_NEAR(g.x[4 + i], bias[i], tol);
     }
@@ -443,7 +446,8 @@ static void test_long_spin_without_mag(int augmented)
     {
         double e = err_to_truth(x, &s);
         if (!(e < 0.05))
-            fprintf(stderr, "  %s after the gap: error %.3g rad\n", augmented ? "ekf_rw" : "ekf", e);
+            fprintf(stderr, "  %s after the gap: error %.3g rad\n", augmented ? "ekf_rw" : "ekf",
+                    e);
         CHECK(e < 0.05);
     }
     {
@@ -508,8 +512,8 @@ static void test_ignored_axes(int augmented)
             if (k > 0)
                 truth_body_vec(s.q, M_TURNED, 0.5, mag);
             filters_step(&b, augmented, gyr, acc, mag, dt);
-            if (!cov_ok(P, n) || !exactly_symmetric(P, n) || P[n + 1] > 1 ||
-                P[2 * n + 2] > 1 || P[3 * n + 3] > 1)
+            if (!cov_ok(P, n) || !exactly_symmetric(P, n) || P[n + 1] > 1 || P[2 * n + 2] > 1 ||
+                P[3 * n + 3] > 1)
                 bad++;
             if (err_to_truth(x, &s) > worst)
                 worst = err_to_truth(x, &s);
@@ -724,15 +728,32 @@ static void test_bad_params(void)
     for (c = 0; c < 9; c++) {
         sd_ekf_default_params(&p);
         switch (c) {
-        case 1: p.meas_var[0] = p.meas_var[1] = p.meas_var[2] = p.meas_var[3] = 0; break;
-        case 2: p.meas_var[2] = -1; break;
-        case 3: p.p0 = SD_C(-0.01); break;
-        case 4: p.p0 = 0; break;
-        case 5: p.gyr_noise[1] = zero_div_nan(); break;
-        case 6: p.gap_noise = -1; break;
-        case 7: p.p0_bias = -1; break; /* ekf ignores it, ekf_rw refuses */
-        case 8: p.meas_var[3] = inf; break;
-        default: break;
+        case 1:
+            p.meas_var[0] = p.meas_var[1] = p.meas_var[2] = p.meas_var[3] = 0;
+            break;
+        case 2:
+            p.meas_var[2] = -1;
+            break;
+        case 3:
+            p.p0 = SD_C(-0.01);
+            break;
+        case 4:
+            p.p0 = 0;
+            break;
+        case 5:
+            p.gyr_noise[1] = zero_div_nan();
+            break;
+        case 6:
+            p.gap_noise = -1;
+            break;
+        case 7:
+            p.p0_bias = -1;
+            break; /* ekf ignores it, ekf_rw refuses */
+        case 8:
+            p.meas_var[3] = inf;
+            break;
+        default:
+            break;
         }
         CHECK_EQ_INT(sd_ekf_init(&f, &p), c == 0 || c >= 7 ? SD_OK : SD_ERR_ARG);
         CHECK_EQ_INT(sd_ekf_rw_init(&g, &p), c == 0 || c == 8 ? SD_OK : SD_ERR_ARG);

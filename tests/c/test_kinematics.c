@@ -45,7 +45,8 @@ static void test_long_constant_rate(void)
         if (k % 2500 == 0) {
             closed_form(q0, w, (double)dt * k, ref);
             CHECK(check_quat_angle(q, ref) <= TOL(1e-12, 2e-4));
-            CHECK_NEAR(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3], 1.0, TOL(1e-14, 1e-6));
+            CHECK_NEAR(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3], 1.0,
+                       TOL(1e-14, 1e-6));
         }
     }
     /* the rate's sign matters: body rates compose on the right (q (x) dq) */
@@ -178,8 +179,8 @@ static void test_batch_gyro(void)
     int k;
     truth_level_samples(&ref, N, acc, mag);
     for (k = 0; k < N; k++)
-        gyr[3 * k + 2] = 1; /* 1 rad/s yaw */
-    acc[0] = zero / zero;   /* sample 0 unusable: no attitude yet */
+        gyr[3 * k + 2] = 1;   /* 1 rad/s yaw */
+    acc[0] = zero / zero;     /* sample 0 unusable: no attitude yet */
     gyr[3 * 3] = zero / zero; /* sample 3: bad gyro */
     /* sample 4: dt = 0 */
     sd_batch_gyro(&ref, NULL, N, t, gyr, acc, mag, q, fl);

@@ -139,11 +139,12 @@ static void test_rotation(void)
         sd_quat_to_dcm(q, R);
         for (i = 0; i < 3; i++)
             for (j = 0; j < 3; j++) {
-                double d = (double)R[i] * R[j] + (double)R[3 + i] * R[3 + j] +
-                           (double)R[6 + i] * R[6 + j];
+                double d =
+                    (double)R[i] * R[j] + (double)R[3 + i] * R[3 + j] + (double)R[6 + i] * R[6 + j];
                 CHECK_NEAR(d, i == j ? 1.0 : 0.0, 4 * tol);
             }
-        CHECK_NEAR((double)R[0] * (R[4] * R[8] - R[5] * R[7]) - (double)R[1] * (R[3] * R[8] - R[5] * R[6]) +
+        CHECK_NEAR((double)R[0] * (R[4] * R[8] - R[5] * R[7]) -
+                       (double)R[1] * (R[3] * R[8] - R[5] * R[6]) +
                        (double)R[2] * (R[3] * R[7] - R[4] * R[6]),
                    1.0, 8 * tol);
         /* R(a b) = R(a) R(b): composition order of Hamilton products */
@@ -192,7 +193,8 @@ static void test_dcm_round_trip(void)
 {
     const double pi = 3.14159265358979323846;
     const double tol = TOL(1e-13, 2e-6);
-    const double axes[7][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {-1, 0, 0}, {1, 1, 0}, {1, -2, 3}, {0, 1, -1}};
+    const double axes[7][3] = {{1, 0, 0}, {0, 1, 0},  {0, 0, 1}, {-1, 0, 0},
+                               {1, 1, 0}, {1, -2, 3}, {0, 1, -1}};
     int a, k;
     for (a = 0; a < 7; a++) {
         /* every angle on a grid over a full turn */
@@ -285,10 +287,11 @@ static void test_gimbal_lock(void)
                 sd_euler_to_quat(rr, pp, yy, q2);
                 e = check_quat_angle(q, q2);
                 if (!(e <= tol))
-                    fprintf(stderr,
-                            "  gimbal lock: pitch %+.0f deg - %g: (r %.6f y %.6f) -> (r %.6f y %.6f), "
-                            "attitude error %.3g rad\n",
-                            s * 90.0, deltas[d], r, y, (double)rr, (double)yy, e);
+                    fprintf(
+                        stderr,
+                        "  gimbal lock: pitch %+.0f deg - %g: (r %.6f y %.6f) -> (r %.6f y %.6f), "
+                        "attitude error %.3g rad\n",
+                        s * 90.0, deltas[d], r, y, (double)rr, (double)yy, e);
                 CHECK(e <= tol);
             }
     /* a slightly non-unit quaternion at 90 deg pitch must not give asin(>1) = NaN */

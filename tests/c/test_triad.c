@@ -21,7 +21,8 @@ static void to_body(const sd_real q[4], const double v[3], double scale, sd_real
     int i;
     sd_quat_to_dcm(q, R);
     for (i = 0; i < 3; i++)
-        out[i] = (sd_real)(scale * ((double)R[i] * v[0] + (double)R[3 + i] * v[1] + (double)R[6 + i] * v[2]));
+        out[i] = (sd_real)(scale * ((double)R[i] * v[0] + (double)R[3 + i] * v[1] +
+                                    (double)R[6 + i] * v[2]));
 }
 
 static void test_exact(sd_triad_method m, sd_frame frame)
@@ -38,8 +39,9 @@ static void test_exact(sd_triad_method m, sd_frame frame)
         sd_triad_ref ref;
         double mr[3];
         for (i = 0; i < 3; i++) {
-            mr[i] = frame == SD_FRAME_ENU ? mags[r][i == 0 ? 1 : (i == 1 ? 0 : 2)] * (i == 2 ? -1 : 1)
-                                          : mags[r][i];
+            mr[i] = frame == SD_FRAME_ENU
+                        ? mags[r][i == 0 ? 1 : (i == 1 ? 0 : 2)] * (i == 2 ? -1 : 1)
+                        : mags[r][i];
             mag_ref[i] = (sd_real)mr[i];
         }
         CHECK_EQ_INT(sd_triad_ref_init(&ref, acc_ref, mag_ref, m), SD_OK);
@@ -53,7 +55,8 @@ static void test_exact(sd_triad_method m, sd_frame frame)
             CHECK_EQ_INT(sd_triad(&ref, acc, mag, est), SD_OK);
             e = check_quat_angle(q, est);
             if (!(e <= TOL(1e-9, 1e-5)))
-                fprintf(stderr, "  triad method %d frame %d: error %.3g rad\n", (int)m, (int)frame, e);
+                fprintf(stderr, "  triad method %d frame %d: error %.3g rad\n", (int)m, (int)frame,
+                        e);
             CHECK(e <= TOL(1e-9, 1e-5));
             CHECK(est[0] >= 0);
             /* unit to round-off: a product of two Shepperd conversions, not
@@ -109,7 +112,8 @@ static void test_methods_differ(void)
             ns += r * r;
         }
         for (i = 0; i < 3; i++)
-            CHECK_NEAR(v[i] / sqrt(nb), (acc_ref[i] + mag_ref[i] / sqrt(0.97)) / sqrt(ns), TOL(1e-12, 3e-6));
+            CHECK_NEAR(v[i] / sqrt(nb), (acc_ref[i] + mag_ref[i] / sqrt(0.97)) / sqrt(ns),
+                       TOL(1e-12, 3e-6));
         /* and the balanced estimate does not keep gravity exact */
         sd_quat_rotate(qb, acc, v);
         CHECK(fabs((double)v[2] + 1.0) > 1e-9 || fabs((double)v[0]) > 1e-6);
@@ -117,7 +121,8 @@ static void test_methods_differ(void)
 }
 
 /* Every unusable measurement: an error code, q untouched. */
-static void check_bad(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3], int expect)
+static void check_bad(const sd_triad_ref *ref, const sd_real acc[3], const sd_real mag[3],
+                      int expect)
 {
     sd_real q[4] = {SD_C(0.1), SD_C(0.2), SD_C(0.3), SD_C(0.4)}, R[9];
     int st = sd_triad(ref, acc, mag, q), i;

@@ -43,7 +43,8 @@ static inline void truth_step(truth *s, double dt, double w[3], truth_rate_fn ra
 }
 
 /* out = R(q)^T v + sigma * N(0, 1) per axis: what a sensor at attitude q reads */
-static inline void truth_body_vec(const double q[4], const double v[3], double sigma, sd_real out[3])
+static inline void truth_body_vec(const double q[4], const double v[3], double sigma,
+                                  sd_real out[3])
 {
     double w = q[0], x = q[1], y = q[2], z = q[3], R[9];
     int i;
@@ -51,7 +52,8 @@ static inline void truth_body_vec(const double q[4], const double v[3], double s
     R[3] = 2 * (x * y + w * z), R[4] = 1 - 2 * (x * x + z * z), R[5] = 2 * (y * z - w * x);
     R[6] = 2 * (x * z - w * y), R[7] = 2 * (y * z + w * x), R[8] = 1 - 2 * (x * x + y * y);
     for (i = 0; i < 3; i++)
-        out[i] = (sd_real)(R[i] * v[0] + R[3 + i] * v[1] + R[6 + i] * v[2] + sigma * check_normal());
+        out[i] =
+            (sd_real)(R[i] * v[0] + R[3 + i] * v[1] + R[6 + i] * v[2] + sigma * check_normal());
 }
 
 /* n samples of a level sensor facing north in NED (acc [0, 0, -9.81],

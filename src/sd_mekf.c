@@ -482,6 +482,7 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
         f->lag[i] = f->lag1[i] = SD_C(0.0);
     f->acc_t = SD_C(0.0);
     f->gyr_out_t = SD_C(0.0);
+    f->nu_lp = SD_C(0.0);
     f->rest_t = SD_C(0.0);
     f->rest = 0;
     f->rest_axis = 0;
@@ -694,30 +695,47 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
         h2 = mn[0] * mn[0] + mn[1] * mn[1];
         if (!(h2 > SD_EPS)) {
             flags |= SD_FLAG_REJECTED; /* field vertical: no heading in it */
-        } else if (f->head_free) {
-            /* first field after a start without one: heading set from it,
-             * the reference learned from here */
-            set_heading(f, wrap_pi(f->head_ref - SD_ATAN2(mn[1], mn[0])));
-            sd_quat_to_dcm(f->q, R);
-            rot(R, mag, mn);
-            f->have_mref = 0;
-            mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
-        } else if (f->acc_t < p->acc_lp_tau) {
-            /* while the tilt is still being averaged from the start (no
-             * rest yet), the heading measured through it is uncertain by
-             * tan(dip) times the tilt error: the heading follows the field
-             * with a gain dt / t, the mean over the start (the first sample
-             * sets it), and is given heading_init when the start ends */
-            mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2);
-            set_heading(f, wrap_pi(f->head_ref - SD_ATAN2(mn[1], mn[0])) * dt / f->acc_t);
-        } else if (mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2)) {
-            /* heading of the field: atan2(mn_y, mn_x) = head_ref - dtheta_z */
-            sd_real nu = wrap_pi(f->head_ref - SD_ATAN2(mn[1], mn[0])) - dx[2];
-            n2 = f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref;
-            r = SD_C(2.0) * p->mag_tau * (p->mag_dist * p->mag_dist * n2 + d2) / (h2 * dt);
-            update_heading(f->P, dx, nu, r);
         } else {
-            flags |= SD_FLAG_REJECTED | SD_FLAG_MAG_DIST;
+            /* heading of the field: atan2(mn_y, mn_x) = head_ref - dtheta_z */
+            sd_real e, nu = wrap_pi(f->head_ref - SD_ATAN2(mn[1], mn[0]));
+            int ok;
+            if (f->head_free) {
+                /* first field after a start without one: heading set from
+                 * it, the reference learned from here */
+                set_heading(f, nu);
+                sd_quat_to_dcm(f->q, R);
+                rot(R, mag, mn);
+                f->have_mref = 0;
+                mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+            } else if (ok = mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2),
+                       f->acc_t < p->acc_lp_tau) {
+                /* while the tilt is still being averaged from the start (no
+                 * rest yet), the heading measured through it is uncertain by
+                 * tan(dip) times the tilt error: the heading follows the
+                 * field with a gain dt / t, the mean over the start (the
+                 * first sample sets it), and is given heading_init when the
+                 * start ends */
+                set_heading(f, nu * dt / f->acc_t);
+            } else if (ok) {
+                nu -= dx[2];
+                n2 = p->mag_dist * p->mag_dist * (f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref);
+                ok = SD_C(4.0) * d2 < n2; /* the field agrees with the reference within mag_dist / 2 */
+                n2 += d2;
+                r = SD_C(2.0) * p->mag_tau * n2 / (h2 * dt);
+                /* A persistent heading innovation e (its mean over 1 s)
+                 * beyond the field's own heading error (sqrt(n2) / h) is a
+                 * heading error the model did not predict (bias step, wrong
+                 * start, drift during an outage): the heading variance grows
+                 * by e^2 per second, so the consistent field pulls it in
+                 * within seconds. */
+                e = f->nu_lp += (nu - f->nu_lp) * dt;
+                e *= e;
+                if (ok && e * h2 > n2 && f->P[IX(2, 2)] < e)
+                    f->P[IX(2, 2)] += e * dt;
+                update_heading(f->P, dx, nu, r);
+            } else {
+                flags |= SD_FLAG_REJECTED | SD_FLAG_MAG_DIST;
+            }
         }
     }
 

@@ -110,6 +110,7 @@ typedef struct {
     int have_mref, mag_ok; /* mag_ok: the last field sample agreed with the reference */
     sd_real acc_t;     /* s since the low-pass (re)started, up to acc_lp_tau: plain mean until then */
     sd_real gyr_out_t; /* s of the current gyro outage */
+    sd_real nu_lp;     /* heading innovation, mean over 1 s, rad */
     int head_free;     /* no field seen since the start: heading from the gyro only */
     int restart;     /* restarting after a gap: keep bias and field reference */
     int initialized;

@@ -42,6 +42,7 @@ typedef struct {
     double gyr_out_from, gyr_out_to; /* s: gyro NaN */
     double gap_at, gap_len;     /* s: no samples at all */
     double gyr_hold;            /* parameter override when > 0 */
+    double bias_step_at;        /* s: from then on every gyro axis biased 1 deg/s more */
 } scen;
 
 typedef struct {
@@ -90,6 +91,8 @@ static res run(const scen *sc, double T)
         t_end = sc->gyr_out_to;
     if (sc->gap_len > 0)
         t_end = sc->gap_at + sc->gap_len;
+    if (sc->bias_step_at > 0)
+        t_end = sc->bias_step_at;
     while (tr.t < T) {
         sd_real g[3], a[3], m[3], dts;
         double t0 = tr.t, e;
@@ -100,7 +103,8 @@ static res run(const scen *sc, double T)
         truth_step(&tr, dt, w, rate_moving);
         dts = (sd_real)(tr.t - t0);
         for (i = 0; i < 3; i++)
-            g[i] = (sd_real)(w[i] + bias[i] + 0.002 * check_normal());
+            g[i] = (sd_real)(w[i] + bias[i] + 0.002 * check_normal() +
+                             (sc->bias_step_at > 0 && tr.t >= sc->bias_step_at ? DEG : 0.0));
         truth_body_vec(tr.q, f_nav, 0.02, a);
         truth_body_vec(tr.q, m_nav, 0.3, m);
         if (tr.t < sc->acc_bad_to) { /* motion acceleration along body x */
@@ -165,10 +169,11 @@ int main(void)
      * tilt if trusted), against the same start without it. Measured (double):
      * tilt below 1 deg after 22.6 s, clean start 18.2 s (both limited by
      * learning the unknown 0.6-1.1 deg/s biases in motion); total below 2 deg
-     * after 67 s (the heading, measured through the wrong tilt during the
-     * start, converges at the gain of a field trusted to mag_dist over
-     * mag_tau). Trusting the first sample (the low-pass started on it, no
-     * plain mean) fails the total checks: 110 s, 1.45 deg (tried). */
+     * after 46 s (the heading, measured through the wrong tilt during the
+     * start; without the innovation-driven heading variance growth 52 s, and
+     * the conv_t < 50 check fails (tried)). Trusting the first sample (the
+     * low-pass started on it, no plain mean) fails the total checks: 110 s,
+     * 1.45 deg (tried). */
     {
         scen sc = base;
         res clean;
@@ -178,7 +183,7 @@ int main(void)
         CHECK(o.finite);
         CHECK(o.conv_tilt < clean.conv_tilt + 6.0);
         CHECK(o.conv_tilt < 30.0);
-        CHECK(o.conv_t < 90.0);
+        CHECK(o.conv_t < 50.0);
         CHECK(o.total_rms_end < 1.0 * DEG);
     }
 
@@ -207,6 +212,22 @@ int main(void)
         CHECK(o.flags_or & SD_FLAG_BAD_DT);
         CHECK(o.conv_t < 10.0);
         CHECK(o.total_rms_end < 1.0 * DEG);
+    }
+
+    /* gyro bias step of 1 deg/s on every axis at 90 s, in motion (no rest):
+     * the heading drifts from the field until the persistent heading
+     * innovation grows the heading variance and the field pulls it back.
+     * Measured (double and float): below 2 deg 118 s after the step (tilt
+     * below 1 deg after 115 s: the bias is learned in motion), 1.34 deg total
+     * over the last 30 s; without the innovation-driven growth 1.53 deg, and
+     * the total check fails (tried). */
+    {
+        scen sc = base;
+        sc.bias_step_at = 90.0;
+        o = run(&sc, 230.0);
+        CHECK(o.finite);
+        CHECK(o.conv_t < 130.0);
+        CHECK(o.total_rms_end < 1.45 * DEG);
     }
 
     /* every parameter validated: NaN or out of range -> SD_ERR_ARG */

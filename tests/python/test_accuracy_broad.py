@@ -4,7 +4,7 @@ with a margin so that a regression fails CI (figures: docs/benchmarks.md,
 reference. Measured at commit time (8 trials, float64): mekf 1.72 / 1.62 / 0.54
 deg total / heading / inclination, VQF 3.14 / 3.06 / 0.64. Three of the
 conditions of bench/bench_conditions.py are pinned too (block means at 50 Hz,
-magnetometer missing for the middle third, 6D)."""
+magnetometer missing for the middle third, 6D, gyro bias step of 1 deg/s)."""
 import json
 from pathlib import Path
 
@@ -107,7 +107,7 @@ def test_parameters_from_the_allan_analysis_are_accepted(broad_dir):
 
 @pytest.fixture(scope="module")
 def conditions(broad_dir):
-    """mekf and VQF per trial under three bench conditions (the bench's own code)."""
+    """mekf and VQF per trial under four bench conditions (the bench's own code)."""
     import sys
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
     import bench_conditions as bc
@@ -115,7 +115,7 @@ def conditions(broad_dir):
     for f in sorted(broad_dir.glob("*.mat")):
         rec = io.load(f)
         inp, _ = attitude.prepare(rec.gyr, rec.acc, rec.mag, t=rec.t, frame=rec.frame)
-        for cond in ("block 50 Hz", "mag missing middle 1/3", "6D"):
+        for cond in ("block 50 Hz", "mag missing middle 1/3", "6D", "bias step 1 deg/s"):
             t, g, a, m, q_ref, mv = bc.apply(rec, cond)
             q = bc.run_mekf(t, g, a, m, np.asarray(inp.mag_ref), 1, {})
             qv = bc.run_vqf(t, g, a, m, cond == "6D")
@@ -151,3 +151,12 @@ def test_6d_inclination_beats_vqf_6d(conditions):
     assert all(r[2] for r in rows)
     assert _cmean(rows, 0, "inclination") < 0.95 * _cmean(rows, 1, "inclination")
     assert _cmean(rows, 0, "inclination") < 0.6
+
+
+def test_gyro_bias_step_heading_pulled_back(conditions):
+    # measured 7.73 vs VQF 6.54 total (1.18 x); without the heading variance growth from a
+    # persistent heading innovation 12.27 (1.88 x), which fails the first check
+    rows = conditions["bias step 1 deg/s"]
+    assert all(r[2] for r in rows)
+    assert _cmean(rows, 0, "total") < 1.3 * _cmean(rows, 1, "total")
+    assert _cmean(rows, 0, "inclination") < _cmean(rows, 1, "inclination")

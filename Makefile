@@ -27,7 +27,7 @@ CTESTS := $(wildcard tests/c/test_*.c)
 # simulated board.
 CORE_PKGS := build-essential cmake pkg-config python3-venv python3-dev
 TEST_PKGS := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libsimavr-examples arduino-core-avr \
-	arduino-builder libelf-dev
+	arduino-builder libelf-dev chromium chromium-driver nodejs clang lld wasi-libc
 CORE_STAMP := build/.sysdeps-core-stamp
 SYS_STAMP := build/.sysdeps-test-stamp
 
@@ -48,6 +48,7 @@ $(BUILD_STAMP): $(STAMP) $(CORE)
 	touch $@
 
 install: $(BUILD_STAMP)
+	@$(MAKE) -s view-wasm-if-clang
 
 demo: install
 	$(VENV)/bin/strapdown demo -o results
@@ -66,7 +67,7 @@ CTEST_BINS := $(foreach t,$(CTESTS:tests/c/%.c=%),build/ctest/$(t)-f32 build/cte
 ctest: $(CTEST_BINS)
 	@fail=0; for b in $(CTEST_BINS); do echo "== $$b"; ./$$b || fail=1; done; exit $$fail
 
-pytest: install
+pytest: install view-wasm
 	$(PY) -m pytest -q
 
 # Installs the missing system packages (apt-get as root, or through sudo);
@@ -95,17 +96,19 @@ sysdeps: $(SYS_STAMP)
 # Style: ruff for Python, clang-format for C/C++ (both installed into .venv)
 CFORMAT_SRC := $(wildcard src/*.[ch] tests/c/*.[ch] examples/strapdown_imu/*.[ch] \
 	examples/strapdown_imu/*.cpp sim/hil/*.[ch] python/bind/*.cpp python/bind/*.h)
-lint: install
+lint-py: install
 	$(VENV)/bin/ruff check python tests/python bench sim
+
+lint: lint-py
 	$(VENV)/bin/clang-format --dry-run -Werror $(CFORMAT_SRC)
 
 format: install
 	$(VENV)/bin/ruff check --fix python tests/python bench sim
 	$(VENV)/bin/clang-format -i $(CFORMAT_SRC)
 
-# every test: C unit tests, pytest (the simulated board included) and style
+# every test: style (ruff), C unit tests, pytest (the simulated board included)
 test: sysdeps
-	$(MAKE) ctest pytest
+	$(MAKE) lint-py ctest pytest
 
 # Peers measured in the same run; figures go to docs/benchmarks.md (never a timed test).
 bench: install

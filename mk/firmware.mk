@@ -9,7 +9,8 @@
 AVR_CORE_DIR ?= /usr/share/arduino/hardware/arduino/avr
 # Variants (each in its own directory): default = ekf + ekf_rw (the paper's
 # two filters); FW_VARIANT=ekf or ekf_rw = that filter alone; FW_VARIANT=mekf =
-# issue 6's filter alone (with the two EKFs it does not fit the 32 KB flash).
+# the multiplicative EKF alone, its default mode (with the calibration code,
+# mekf + ekf is 33.3 KB and all three 35.7 KB: over the Uno's 32,256 B).
 FW_VARIANT ?=
 ifeq ($(FW_VARIANT),mekf)
 FW_DEFS := -DFW_WITH_MEKF -DFW_NO_EKF -DFW_NO_EKF_RW
@@ -18,7 +19,16 @@ FW_DEFS := -DFW_NO_EKF_RW
 else ifeq ($(FW_VARIANT),ekf_rw)
 FW_DEFS := -DFW_NO_EKF
 endif
+# a CALIB frame (122 B) fits the UART's receive buffer whole: it may arrive
+# while the loop runs a filter step (the core's default is 64 B)
+FW_DEFS += -DSERIAL_RX_BUFFER_SIZE=128
 FW_DIR := build/firmware$(if $(FW_VARIANT),-$(FW_VARIANT))
+# objects built with other defines (an older checkout, a command-line FW_DEFS) are
+# stale: the rules only see source changes, so the defines are kept beside them
+ifneq ($(filter firmware firmware-report hil-harness,$(MAKECMDGOALS))$(if $(MAKECMDGOALS),,all),)
+$(shell mkdir -p $(FW_DIR) && (echo '$(FW_DEFS)' | cmp -s - $(FW_DIR)/.defs || \
+	(rm -rf $(FW_DIR)/obj $(FW_DIR)/core.a $(FW_DIR)/*.elf; echo '$(FW_DEFS)' > $(FW_DIR)/.defs)))
+endif
 FW_SKETCH := examples/strapdown_imu
 FW_ELF := $(FW_DIR)/strapdown_imu.elf
 FW_BENCH := $(FW_DIR)/bench.elf

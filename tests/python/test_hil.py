@@ -199,25 +199,19 @@ def test_record_from_a_serial_port(tmp_path, built, capsys):
     assert seen_rows[0] > 0  # rows were on disk before the recorder stopped
 
 
-def test_mekf_variant_on_the_board(tmp_path, built, capsys):
-    """issue 6's filter through the mode table, in its own firmware image (it does not fit
-    the flash with the two EKFs)."""
+def test_mekf_image_that_does_not_fit_is_refused_in_one_line(tmp_path, built, capsys):
+    """The mekf image with the board's calibration code is larger than the Uno's flash
+    beside its bootloader: `hil --mode mekf` says so in one line (with the excess) and
+    points to the host. When the image fits again this test fails: then test the
+    image on the board as the other modes are."""
     traj = tmp_path / "traj.csv"
-    trajectory(traj, seconds=4.0)
-    out, dump = tmp_path / "mekf.csv", tmp_path / "uart.bin"
-    rc = main(["hil", str(traj), "-o", str(out), "--mode", "mekf", "--mag-ref",
-               *map(str, MAG_REF), "--uart-dump", str(dump), "--imu", "ideal"])
-    assert rc == 0
-    rows, dec, conv = hil.decode(dump.read_bytes())
-    assert conv.hello["modes"] == (1 << sp.MODES["raw"]) | (1 << sp.MODES["mekf"])
-    res = hil.compare(rows, "mekf", "ned", MAG_REF, "balanced", {}, rec=None)
-    assert res["max_deg"] < 0.1
-    head, a = read_csv(out)
-    from strapdown import io
-    qt = hil.truth_at(io.load(traj), a[:, 0])
-    err = hil.quat_angle_deg(a[:, [head.index(f"mekf_q_{c}") for c in "wxyz"]], qt)
-    assert np.sqrt(np.mean(err[a[:, 0] > 1.0] ** 2)) < 3.0
-
+    trajectory(traj, seconds=1.0)
+    rc = main(["hil", str(traj), "-o", str(tmp_path / "mekf.csv"), "--mode", "mekf",
+               "--mag-ref", *map(str, MAG_REF), "--imu", "ideal"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1
+    assert "mekf firmware image does not fit the ATmega328P's flash" in err
+    assert not (tmp_path / "mekf.csv").exists()
 
 def test_missing_magnetometer_never_hangs(tmp_path, built, capsys):
     """A chip that never acknowledges: the identity check reports it, the loop keeps its
@@ -260,7 +254,9 @@ def test_config_saved_in_eeprom_survives_a_reset(tmp_path, built):
     acks = [f.fields for f in frames if f.type == sp.CONFIG_ACK]
     assert [a["source"] for a in acks] == ["frame", "eeprom"]
     assert acks[1]["mode"] == "ekf_rw" and acks[1]["rate_hz"] == 40
-    assert np.allclose(acks[1]["mag_offset"], [1.5, -2.0, 0.25])
+    cal_acks = [f.fields for f in frames if f.type == sp.CALIB_ACK]  # calibration: its own frame
+    assert cal_acks[-1]["source"] == "eeprom"
+    assert np.allclose(cal_acks[-1]["mag_offset"], [1.5, -2.0, 0.25])
     assert dec.resets == 1 and dec.dropped == 0
     rows, _, _ = hil.decode(dump.read_bytes())
     t = np.array([r["t"] for r in rows])
@@ -295,7 +291,7 @@ def test_record_sends_the_configuration_after_hello(tmp_path, built):
         while select.select([master], [], [], 5.0)[0]:
             buf += os.read(master, 256)
             frames = sp.Decoder().feed(buf)
-            if frames:
+            if any(f.type == sp.CONFIG for f in frames):
                 got["frames"] = frames
                 break
         for k in range(hello_len, len(data), 200):
@@ -310,10 +306,10 @@ def test_record_sends_the_configuration_after_hello(tmp_path, built):
     os.close(master)
     os.close(slave)
     assert rc == 0
-    f = got["frames"][0]
-    assert f.type == sp.CONFIG
+    cal, f = got["frames"][:2]  # the calibration goes in a CALIB frame before the CONFIG
+    assert cal.type == sp.CALIB and f.type == sp.CONFIG
     assert f.fields["mode"] == "ekf_rw" and f.fields["rate_hz"] == 40
-    assert f.fields["mag_ref"] == [20.0, 1.0, 40.0] and f.fields["mag_offset"] == [3.0, 0.0, -1.0]
+    assert f.fields["mag_ref"] == [20.0, 1.0, 40.0] and cal.fields["mag_offset"] == [3.0, 0.0, -1.0]
     head, a = read_csv(out)
     assert len(a) >= 45
     bad = tmp_path / "bad.json"

@@ -2,7 +2,8 @@
 // display frame (requestAnimationFrame). Rows: [index, t, w, x, y, z, roll, pitch, yaw,
 // flags, sent_ms]; q rotates body -> navigation frame, angles are the C core's ZYX, deg.
 // A board in raw mode sends no estimate: its rows carry a 12th item, the sensors [gyr, acc,
-// mag] (SI), and the page runs the project's C filter compiled to WebAssembly on them.
+// mag] (SI), and the page runs the project's C filter compiled to WebAssembly on them. Over
+// direct Web Serial the page makes those rows itself (sd_protocol.mjs's SampleConverter).
 import * as THREE from './three.module.js';
 import * as proto from './sd_protocol.mjs';
 import { load as loadCore, FILTERS } from './sd_core.mjs';
@@ -338,27 +339,30 @@ function frame() {
 let serial = null;
 function useSerial(name) {
   if (serial) return serial;
-  serial = { dec: new proto.Decoder(), n: 0, wraps: 0, lastT: null, missed: 0, flags: 0 };
+  serial = { dec: new proto.Decoder(), conv: new proto.SampleConverter(), n: 0, missed: 0, flags: 0 };
   ring.n = 0; pending = []; view.lastIndex = null;
   $('config').hidden = true;
   showStatus({ source: `Web Serial ${name}`, state: 'streaming', error: null, mode: null, rate_hz: null,
-    sample_rate: null, cal: null, cal_status: null, board_link_errors: null, counts: {} });
+    sample_rate: null, cal: null, cal_status: null, board_link_errors: null, counts: {},
+    ref: serial.conv.ref() });
   return serial;
 }
+// the SI samples of the last raw frames [index, t, gyr, acc, mag] (tests: window.sdSerial.samples())
+const sensLog = new Float64Array(CAP * 11);
+let sensN = 0;
 const euler = new THREE.Euler(), quat = new THREE.Quaternion();
 const rateWin = [];
 function feedSerial(bytes) {
   const s = useSerial('');
   const now = performance.timeOrigin + performance.now();
   for (const f of s.dec.feed(bytes)) {
+    const si = s.conv.row(f);   // counts -> SI (and the converter learns HELLO, ACKs, calibrations)
     if (f.type === proto.CONFIG_ACK) showStatus({ mode: f.fields.mode, rate_hz: f.fields.rate_hz,
-      frame: f.fields.frame === 1 ? 'enu' : 'ned' });
+      frame: f.fields.frame === 1 ? 'enu' : 'ned', ref: s.conv.ref() });
     if (f.type === proto.STATUS) showStatus({ board_link_errors: f.fields.rx_crc + f.fields.rx_bad,
       cal: `source ${f.fields.cal_src} ${f.fields.cal_hash.toString(16).padStart(4, '0')}, gyro ${f.fields.gyr_cal}` });
-    if (f.type !== proto.EST && f.type !== proto.RAW) continue;
-    if (s.lastT !== null && f.t_us < s.lastT && s.lastT - f.t_us > 2 ** 31) s.wraps++;
-    s.lastT = f.t_us;
-    const t = (f.t_us + s.wraps * 2 ** 32) * 1e-6;
+    if (si === null) continue;
+    const t = si.t;
     const q = f.type === proto.EST ? f.fields.q : [NaN, NaN, NaN, NaN];
     let e = [null, null, null];
     if (q.every(Number.isFinite)) {
@@ -367,7 +371,14 @@ function feedSerial(bytes) {
       e = [euler.x, euler.y, euler.z].map((v) => v * 180 / Math.PI);
     }
     const r = [++s.n, t, ...q.map((v) => (Number.isFinite(v) ? v : null)), ...e, f.fields.flags || 0, now];
-    s.missed = f.fields.missed; s.flags = f.fields.flags || 0;
+    if (f.type === proto.RAW) {
+      // no estimate on the board: the WASM filter's, on the SI samples (as the server's rows)
+      r.push([...si.gyr, ...si.acc, ...si.mag]);
+      sensLog.set([r[0], t, ...r[11]], (sensN % CAP) * 11);
+      sensN++;
+    }
+    takeRow(r);
+    s.missed = f.fields.missed; s.flags = r[9];
     addToRing(r); pending.push(r); view.received++;
     rateWin.push(t); while (rateWin.length > 1 && t - rateWin[0] > 2) rateWin.shift();
   }
@@ -376,7 +387,12 @@ function feedSerial(bytes) {
     board_resets: st.resets, missed: s.missed, rest: !!(s.flags & 0x40), mag_rejected: !!(s.flags & 0xa0),
     sample_rate: rateWin.length > 1 ? (rateWin.length - 1) / (rateWin[rateWin.length - 1] - rateWin[0]) : null });
 }
-window.sdSerial = { feed: (b64) => feedSerial(Uint8Array.from(atob(b64), (c) => c.charCodeAt(0))) };
+window.sdSerial = { feed: (b64) => feedSerial(Uint8Array.from(atob(b64), (c) => c.charCodeAt(0))),
+  samples() { const out = [], n = Math.min(sensN, CAP);
+    for (let j = sensN - n; j < sensN; j++) {
+      out.push(Array.from(sensLog.subarray((j % CAP) * 11, (j % CAP) * 11 + 11), (v) => (Number.isFinite(v) ? v : null)));
+    }
+    return out; } };
 if ('serial' in navigator) {
   $('serial').hidden = false;
   $('serial').addEventListener('click', async () => {

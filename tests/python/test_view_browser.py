@@ -324,3 +324,68 @@ def test_raw_board_without_the_wasm_core_says_so_in_one_line(browser, tmp_path, 
         assert text(d, "st-estimate") == "none (raw)"
         assert text(d, "state") == "streaming"
         assert d.execute_script("return window.sdView.estimates().length") == 0
+
+
+@pytest.fixture(scope="module")
+def raw_calibrated_capture(tmp_path_factory):
+    """The simulated board in raw mode with a hard-iron magnetometer and the calibration
+    for it sent to the board (CALIB: offset and a soft-iron matrix): its frames name that
+    calibration by its hash, announced by a CALIB_ACK and the STATUS chunks."""
+    extra = ["--board-mag-hard", 8, -5, 3, "--mag-offset", 8, -5, 3,
+             "--mag-soft", 1.05, 0.02, 0, 0.02, 0.95, 0, 0, 0, 1.0]
+    _, uart = hil_capture(tmp_path_factory.mktemp("rawcal"), seconds=5.0, rate=50, mode="raw", extra=extra)
+    dec, conv = sp.Decoder(), sp.SampleConverter()
+    rows = [r for r in (conv.row(f) for f in dec.feed(uart)) if r is not None]
+    assert rows and not any("q" in r for r in rows)
+    assert all(r["cal_known"] for r in rows) and rows[0]["cal_hash"] != sp.calib_hash(sp.default_calib())
+    return uart, rows, conv
+
+
+@pytest.mark.hil
+def test_raw_board_over_web_serial_is_estimated_in_the_page(browser, tmp_path, raw_calibrated_capture):
+    """Raw mode over the page's own link (the bytes of a port opened by Web Serial, fed in
+    chunks): the page converts the counts to SI itself (sd_protocol.mjs's SampleConverter) as
+    the Python converter does, to float32 precision, and its WASM mekf's estimates agree with
+    the host's float32 core on Python's samples within 1e-4 deg, flags identical. (A page that
+    leaves out the magnetometer's calibration matrix fails here: tried.)"""
+    from strapdown import attitude
+    d = browser
+    uart, rows, conv = raw_calibrated_capture
+    t = np.array([r["t"] for r in rows])
+    gyr, acc, mag = (np.array([r[k] for r in rows]) for k in ("gyr", "acc", "mag"))
+    mag_ref = (conv.config or sp.default_config())["mag_ref"]
+    inp, _ = attitude.prepare(gyr, acc, mag, t=t, frame="ned", mag_ref=mag_ref, precision="float32")
+    host = attitude.run(inp, ["mekf"])["mekf"]
+    qh = np.asarray(host.q, float)
+    eh = np.degrees(core.core("float64").quat_to_euler(np.ascontiguousarray(qh)))
+    log = tmp_path / "log.csv"
+    turning_log(log, seconds=1.0)
+    with view_server("--replay", log) as (base, token, _):
+        d.get(f"{base}/?token={token}")
+        wait_for(lambda: d.execute_script("return window.sdSerial !== undefined"), 30, "page loaded")
+        for k in range(0, len(uart), 700):
+            d.execute_script("window.sdSerial.feed(arguments[0])", base64.b64encode(uart[k:k + 700]).decode())
+        wait_for(lambda: d.execute_script("return window.sdView.estimates().length") == len(rows), 60,
+                 "every raw sample estimated in the page")
+        est = d.execute_script("return window.sdView.estimates()")
+        smp = d.execute_script("return window.sdSerial.samples()")
+        assert text(d, "st-estimate") == "in the page: mekf (C core, WebAssembly)"
+        assert text(d, "st-mode") == "raw"
+        assert text(d, "source").startswith("Web Serial")
+        k, ang = displayed(d)
+    s = np.array([[np.nan if v is None else v for v in row] for row in smp], float)
+    assert np.array_equal(s[:, 0], np.arange(1, len(rows) + 1))
+    py = np.column_stack([t, gyr, acc, mag])
+    assert np.array_equal(np.isnan(s[:, 1:]), np.isnan(py))
+    ok = ~np.isnan(py)
+    np.testing.assert_allclose(s[:, 1:][ok], py[ok], rtol=float(np.finfo(np.float32).eps), atol=1e-9)
+    e = np.array([[np.nan if v is None else v for v in row] for row in est], float)
+    assert np.array_equal(e[:, 0], np.arange(1, len(rows) + 1))
+    qw = e[:, 1:5]
+    fin = np.all(np.isfinite(qh), axis=1)
+    assert fin.sum() > 0.9 * len(qh)
+    assert np.array_equal(fin, np.all(np.isfinite(qw), axis=1))
+    assert np.array_equal(e[:, 5].astype(int), np.asarray(host.flags, int))
+    assert quat_angle_deg(qw[fin], qh[fin]).max() <= 1e-4, quat_angle_deg(qw[fin], qh[fin]).max()
+    assert angle_err(e[fin, 6:9], eh[fin]).max() <= 1e-4, angle_err(e[fin, 6:9], eh[fin]).max()
+    assert np.all(angle_err(ang, eh[k - 1]) <= 0.01), (ang, eh[k - 1])   # printed with 2 decimals

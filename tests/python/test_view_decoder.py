@@ -156,7 +156,7 @@ def test_js_sample_converter_agrees_with_python(tmp_path, node):
     own gyro offsets, a calibration from a CALIB_ACK, another learned from four STATUS chunks
     (unknown, NaN, until the last), a stale chunk, an unknown hash, sensor error bits, the
     32-bit clock wrapping, a board reset and CONFIG_ACK's field and frame. (A JS converter
-    that leaves out the 3x3 matrices, or takes gyro offsets in rad/s, fails here: tried.)"""
+    that leaves out the 3x3 matrices, or reads gyr_off16 as whole counts, fails here: tried.)"""
     rng = np.random.default_rng(3)
     cal2 = {k: (np.asarray(v) * 0.9).tolist() for k, v in CAL.items()}
     rec1, rec2 = sp.pack_calib(CAL), sp.pack_calib(cal2)

@@ -94,9 +94,10 @@ def host_angles(path, filt="ekf_rw"):
     return q, np.degrees(core.core("float64").quat_to_euler(np.ascontiguousarray(q)))
 
 
-def hil_capture(workdir, seconds=4.0, rate=50, mode="ekf"):
+def hil_capture(workdir, seconds=4.0, rate=50, mode="ekf", extra=()):
     """(trajectory, UART bytes) of `strapdown hil` on a turning log: the simulated
-    board's stream, deterministic (the same run as `strapdown view --hil` makes)."""
+    board's stream, deterministic (the same run as `strapdown view --hil` makes); `extra`:
+    more `strapdown hil` options (e.g. a calibration sent to the board)."""
     import shutil
 
     from strapdown.cli import hil
@@ -108,5 +109,5 @@ def hil_capture(workdir, seconds=4.0, rate=50, mode="ekf"):
     turning_log(traj, seconds=seconds, rate=200.0)
     dump = workdir / "uart.bin"
     assert main(["hil", str(traj), "-o", str(workdir / "h.csv"), "--mode", mode, "--rate", str(rate),
-                 "--uart-dump", str(dump), "--no-build"]) == 0
+                 "--uart-dump", str(dump), "--no-build", *map(str, extra)]) == 0
     return traj, dump.read_bytes()

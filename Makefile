@@ -106,9 +106,9 @@ format: install
 	$(VENV)/bin/ruff check --fix python tests/python bench sim
 	$(VENV)/bin/clang-format -i $(CFORMAT_SRC)
 
-# every test: style (ruff), C unit tests, pytest (the simulated board included)
+# every test: style (ruff, clang-format), C unit tests, pytest (the simulated board included)
 test: sysdeps
-	$(MAKE) lint-py ctest pytest
+	$(MAKE) lint ctest pytest
 
 # Peers measured in the same run; figures go to docs/benchmarks.md (never a timed test).
 bench: install

@@ -17,33 +17,33 @@ void sd_mekf_default_params(sd_mekf_params *p)
 {
     /* Consumer MEMS IMU (datasheet class of the ICM-20x/BMI160 family);
      * reasons for each value in docs/filters.md. */
-    p->gyr_noise = SD_C(1e-4);   /* 0.006 deg/s/sqrt(Hz) */
-    p->gyr_scale = SD_C(0.01);   /* 1 % scale factor / 0.6 deg misalignment */
-    p->bias_rw = SD_C(1e-4);     /* rad/s/sqrt(s), chosen leave-one-group-out (bench/tune_mekf.py) */
-    p->bias_init = SD_C(0.01);   /* 0.6 deg/s */
+    p->gyr_noise = SD_C(1e-4); /* 0.006 deg/s/sqrt(Hz) */
+    p->gyr_scale = SD_C(0.01); /* 1 % scale factor / 0.6 deg misalignment */
+    p->bias_rw = SD_C(1e-4);   /* rad/s/sqrt(s), chosen leave-one-group-out (bench/tune_mekf.py) */
+    p->bias_init = SD_C(0.01); /* 0.6 deg/s */
     p->gravity = SD_C(9.81);
-    p->acc_noise = SD_C(0.004);  /* m/s^2/sqrt(Hz) */
-    p->acc_dist = SD_C(0.02);    /* m/s^2 left after the low-pass */
-    p->acc_tau = SD_C(0.5);      /* s */
-    p->acc_lp_tau = SD_C(3.0);   /* s */
+    p->acc_noise = SD_C(0.004); /* m/s^2/sqrt(Hz) */
+    p->acc_dist = SD_C(0.02);   /* m/s^2 left after the low-pass */
+    p->acc_tau = SD_C(0.5);     /* s */
+    p->acc_lp_tau = SD_C(3.0);  /* s */
     p->acc_lp_zeta = SD_C(0.5);
-    p->mag_dist = SD_C(0.05);    /* indoor field inhomogeneity, 5 % */
-    p->mag_tau = SD_C(10.0);     /* s */
+    p->mag_dist = SD_C(0.05); /* indoor field inhomogeneity, 5 % */
+    p->mag_tau = SD_C(10.0);  /* s */
     p->mag_gate = SD_C(0.1);
     p->mag_gate_dip = SD_C(0.17); /* 10 deg */
     p->mag_ref_tau = SD_C(20.0);
     p->mag_new_time = SD_C(20.0);
     p->mag_new_gyr = SD_C(0.35); /* 20 deg/s */
     p->rest_tau = SD_C(0.5);
-    p->rest_gyr = SD_C(0.035);   /* 2 deg/s */
+    p->rest_gyr = SD_C(0.035); /* 2 deg/s */
     p->rest_acc = SD_C(0.5);
     p->rest_time = SD_C(1.5);
     p->max_gap = SD_C(0.5);
-    p->latency = SD_C(0.004);   /* s, DLPF group delay of a MEMS gyro at ~90 Hz bandwidth */
+    p->latency = SD_C(0.004);    /* s, DLPF group delay of a MEMS gyro at ~90 Hz bandwidth */
     p->sample_delay = SD_C(0.5); /* samples anti-aliased over their step (chip DLPF, averaging) */
     p->gyr_hold = SD_C(1.0);     /* rad/s: rate unknown while the gyro is missing */
     p->mag_learn_time = SD_C(10.0);
-    p->head_rw = SD_C(0.01);     /* rad/sqrt(s), chosen leave-one-group-out */
+    p->head_rw = SD_C(0.01); /* rad/sqrt(s), chosen leave-one-group-out */
     p->tilt_init = SD_C(0.1);
     p->heading_init = SD_C(0.2);
 }
@@ -61,8 +61,8 @@ static int params_ok(const sd_mekf_params *p)
             return 0;
         if (x == &p->latency) /* may be negative (a sensor ahead of its timestamps) */
             continue;
-        if (x == &p->gyr_scale || x == &p->bias_rw || x == &p->mag_new_gyr ||
-            x == &p->head_rw || x == &p->sample_delay) {
+        if (x == &p->gyr_scale || x == &p->bias_rw || x == &p->mag_new_gyr || x == &p->head_rw ||
+            x == &p->sample_delay) {
             if (*x < SD_C(0.0))
                 return 0;
         } else if (!(*x > SD_C(0.0))) {
@@ -174,8 +174,7 @@ static int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[
  * H = e_j + [0 0 0 m] (m NULL: H = e_j); optimal gain; P -= ph ph^T / s. Without the bias
  * term the bias would hardly be observable in motion: the window lags the
  * state by ~2 s. */
-static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real *m, sd_real z,
-                        sd_real r)
+static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real *m, sd_real z, sd_real r)
 {
     sd_real ph[6], s, k, nu = z - dx[j];
     int a, b;
@@ -395,7 +394,8 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
             f->mh_ref += w * (f->mh_lp - f->mh_ref);
             f->mv_ref += w * (f->mv_lp - f->mv_ref);
         }
-        *d2 = field_dist(f->mh_lp, f->mv_lp, f->mh_ref, f->mv_ref, p->mag_gate, p->mag_gate_dip, &ok);
+        *d2 =
+            field_dist(f->mh_lp, f->mv_lp, f->mh_ref, f->mv_ref, p->mag_gate, p->mag_gate_dip, &ok);
         f->mh_cand = f->mh_lp;
         f->mv_cand = f->mv_lp;
         f->cand_t = SD_C(0.0);
@@ -412,8 +412,8 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
      * rotation (a body-fixed disturbance would not stay consistent) */
     field_dist(f->mh_lp, f->mv_lp, f->mh_cand, f->mv_cand, p->mag_gate, p->mag_gate_dip, &cand);
     if (cand) {
-        gl = f->gyr_lp[0] * f->gyr_lp[0] + f->gyr_lp[1] * f->gyr_lp[1] +
-             f->gyr_lp[2] * f->gyr_lp[2];
+        gl =
+            f->gyr_lp[0] * f->gyr_lp[0] + f->gyr_lp[1] * f->gyr_lp[1] + f->gyr_lp[2] * f->gyr_lp[2];
         if (gl >= p->mag_new_gyr * p->mag_new_gyr)
             f->cand_t += dt;
         f->mh_cand += ar * (f->mh_lp - f->mh_cand);
@@ -719,7 +719,8 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             } else if (ok) {
                 nu -= dx[2];
                 n2 = p->mag_dist * p->mag_dist * (f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref);
-                ok = SD_C(4.0) * d2 < n2; /* the field agrees with the reference within mag_dist / 2 */
+                ok = SD_C(4.0) * d2 <
+                     n2; /* the field agrees with the reference within mag_dist / 2 */
                 n2 += d2;
                 r = SD_C(2.0) * p->mag_tau * n2 / (h2 * dt);
                 /* A persistent heading innovation e (its mean over 1 s)

@@ -33,10 +33,10 @@ extern "C" {
 
 typedef struct {
     /* gyro */
-    sd_real gyr_noise;  /* white-noise density N, rad/s/sqrt(Hz) */
-    sd_real gyr_scale;  /* scale-factor/misalignment error (fraction): rate noise s |w| */
-    sd_real bias_rw;    /* bias random-walk density K, rad/s/sqrt(s) */
-    sd_real bias_init;  /* initial bias standard deviation, rad/s */
+    sd_real gyr_noise; /* white-noise density N, rad/s/sqrt(Hz) */
+    sd_real gyr_scale; /* scale-factor/misalignment error (fraction): rate noise s |w| */
+    sd_real bias_rw;   /* bias random-walk density K, rad/s/sqrt(s) */
+    sd_real bias_init; /* initial bias standard deviation, rad/s */
     /* accelerometer: gravity g plus motion acceleration. The specific force
      * is low-passed in the navigation frame (2nd order, acc_lp_tau, damping
      * acc_lp_zeta); what motion acceleration is left (std acc_dist, at least
@@ -50,18 +50,18 @@ typedef struct {
     sd_real acc_lp_zeta;
     /* magnetometer: heading noise from field deviations of std mag_dist
      * (fraction of the field) with correlation time mag_tau */
-    sd_real mag_dist;   /* fraction of |B| */
-    sd_real mag_tau;    /* s */
-    sd_real mag_gate;   /* reject when the field's norm deviates by more than this fraction */
+    sd_real mag_dist;     /* fraction of |B| */
+    sd_real mag_tau;      /* s */
+    sd_real mag_gate;     /* reject when the field's norm deviates by more than this fraction */
     sd_real mag_gate_dip; /* rad, or its dip by more than this (plus 3 tilt std) */
     sd_real mag_ref_tau;  /* s, learning time of the reference field (undisturbed) */
     sd_real mag_new_time; /* s of a consistent new field, while rotating, to adopt it */
     sd_real mag_new_gyr;  /* rad/s, rotation needed to count towards mag_new_time */
     /* rest detection (low-pass tau, thresholds, minimum duration) */
-    sd_real rest_tau;   /* s */
-    sd_real rest_gyr;   /* rad/s */
-    sd_real rest_acc;   /* m/s^2 */
-    sd_real rest_time;  /* s */
+    sd_real rest_tau;  /* s */
+    sd_real rest_gyr;  /* rad/s */
+    sd_real rest_acc;  /* m/s^2 */
+    sd_real rest_time; /* s */
     /* output timing: the state is propagated with the current rate over
      * latency + (sample_delay - 1/2) dt. latency: the sensor's own delay
      * (internal low-pass group delay), s; sample_delay: the delay of a sample
@@ -88,12 +88,12 @@ typedef struct {
 } sd_mekf_params;
 
 typedef struct {
-    sd_real q[4];  /* body -> navigation (filter state) */
+    sd_real q[4];     /* body -> navigation (filter state) */
     sd_real q_out[4]; /* q propagated over par.latency: the estimate to report */
-    sd_real b[3];  /* gyro bias, rad/s */
-    sd_real P[36]; /* 6x6 row-major, symmetric: [dtheta (nav), db] */
+    sd_real b[3];     /* gyro bias, rad/s */
+    sd_real P[36];    /* 6x6 row-major, symmetric: [dtheta (nav), db] */
     sd_mekf_params par;
-    sd_real up;    /* +1 ENU, -1 NED: sign of the specific force's z at rest */
+    sd_real up;       /* +1 ENU, -1 NED: sign of the specific force's z at rest */
     sd_real head_ref; /* atan2(y, x) of the reference field's horizontal part */
     /* rest detection */
     sd_real gyr_lp[3], acc_lp[3];
@@ -107,12 +107,12 @@ typedef struct {
     sd_real mh_ref, mv_ref, mh_lp, mv_lp;
     sd_real mh_cand, mv_cand, cand_t;
     sd_real mref_t, mref_w; /* learning time and summed weight of the reference */
-    int have_mref, mag_ok; /* mag_ok: the last field sample agreed with the reference */
-    sd_real acc_t;     /* s since the low-pass (re)started, up to acc_lp_tau: plain mean until then */
+    int have_mref, mag_ok;  /* mag_ok: the last field sample agreed with the reference */
+    sd_real acc_t; /* s since the low-pass (re)started, up to acc_lp_tau: plain mean until then */
     sd_real gyr_out_t; /* s of the current gyro outage */
     sd_real nu_lp;     /* heading innovation, mean over 1 s, rad */
     int head_free;     /* no field seen since the start: heading from the gyro only */
-    int restart;     /* restarting after a gap: keep bias and field reference */
+    int restart;       /* restarting after a gap: keep bias and field reference */
     int initialized;
 } sd_mekf;
 

@@ -14,13 +14,14 @@ extern "C" {
 using V = In1<sd_real>;
 using M = In2<sd_real>;
 
-#define SD_MEKF_FIELDS(X)                                                                          \
-    X(gyr_noise)                                                                                   \
-    X(gyr_scale) X(bias_rw) X(bias_init) X(gravity) X(acc_noise) X(acc_dist) X(acc_tau)            \
-        X(acc_lp_tau) X(acc_lp_zeta) X(mag_dist) X(mag_tau) X(mag_gate) X(mag_gate_dip)            \
-            X(mag_ref_tau) X(mag_new_time) X(mag_new_gyr) X(rest_tau) X(rest_gyr) X(rest_acc)      \
-                X(rest_time) X(latency) X(sample_delay) X(max_gap) X(gyr_hold) X(mag_learn_time)   \
-                    X(head_rw) X(tilt_init) X(heading_init)
+// clang-format off
+#define SD_MEKF_FIELDS(X) \
+    X(gyr_noise) X(gyr_scale) X(bias_rw) X(bias_init) X(gravity) X(acc_noise) X(acc_dist) \
+    X(acc_tau) X(acc_lp_tau) X(acc_lp_zeta) X(mag_dist) X(mag_tau) X(mag_gate) X(mag_gate_dip) \
+    X(mag_ref_tau) X(mag_new_time) X(mag_new_gyr) X(rest_tau) X(rest_gyr) X(rest_acc) \
+    X(rest_time) X(latency) X(sample_delay) X(max_gap) X(gyr_hold) X(mag_learn_time) X(head_rw) \
+    X(tilt_init) X(heading_init)
+// clang-format on
 
 static nb::dict params_to_dict(const sd_mekf_params &p)
 {

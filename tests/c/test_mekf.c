@@ -9,7 +9,6 @@
 #include "sd_mekf.h"
 #include "sd_quat.h"
 
-
 /* rest for the first 3 s, then smooth motion */
 static void truth_rate(double t, double w[3])
 {
@@ -55,7 +54,7 @@ static int spd(const sd_real P[36])
 
 typedef struct {
     int enu;
-    double dt_jitter;   /* relative random step variation */
+    double dt_jitter;          /* relative random step variation */
     double dist_from, dist_to; /* magnetic disturbance window, s */
     int nan_acc_at, nan_mag_at, nan_gyr_at, bad_dt_at;
     int gap_at; /* a 5 s gap in the data before this sample */

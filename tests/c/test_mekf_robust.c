@@ -37,19 +37,19 @@ static double total_err(const double qt[4], const sd_real qe[4])
 }
 
 typedef struct {
-    int no_mag;                 /* every magnetometer sample NaN */
-    double acc_bad_to;          /* s: a 4 m/s^2 lateral acceleration until then */
+    int no_mag;                      /* every magnetometer sample NaN */
+    double acc_bad_to;               /* s: a 4 m/s^2 lateral acceleration until then */
     double gyr_out_from, gyr_out_to; /* s: gyro NaN */
-    double gap_at, gap_len;     /* s: no samples at all */
-    double gyr_hold;            /* parameter override when > 0 */
-    double bias_step_at;        /* s: from then on every gyro axis biased 1 deg/s more */
+    double gap_at, gap_len;          /* s: no samples at all */
+    double gyr_hold;                 /* parameter override when > 0 */
+    double bias_step_at;             /* s: from then on every gyro axis biased 1 deg/s more */
 } scen;
 
 typedef struct {
     double conv_t;    /* s after the disturbance ends until the error stays below 2 deg */
     double conv_tilt; /* the same for the tilt alone, below 1 deg */
     double tilt_rms_end, total_rms_end; /* last 30 s */
-    double P_tilt_after_out;  /* P_xx at the end of the gyro outage */
+    double P_tilt_after_out;            /* P_xx at the end of the gyro outage */
     int finite, flags_or, not_init_after_first;
 } res;
 
@@ -138,12 +138,14 @@ static res run(const scen *sc, double T)
     o.conv_t = last_bad - t_end;
     o.conv_tilt = last_bad_tilt - t_end;
     if (getenv("MEKF_TEST_VERBOSE"))
-        printf("bias %.4f %.4f %.4f  P_bb %.3g\n", (double)f.b[0], (double)f.b[1], (double)f.b[2], (double)f.P[21]);
+        printf("bias %.4f %.4f %.4f  P_bb %.3g\n", (double)f.b[0], (double)f.b[1], (double)f.b[2],
+               (double)f.P[21]);
     o.tilt_rms_end = sqrt(s_t / n_end);
     o.total_rms_end = sqrt(s_a / n_end);
     if (getenv("MEKF_TEST_VERBOSE"))
-        printf("conv_t %.2f s (tilt %.2f s), tilt %.3f deg, total %.3f deg (last 30 s), P_tilt %.3g\n", o.conv_t, o.conv_tilt,
-               o.tilt_rms_end / DEG, o.total_rms_end / DEG, o.P_tilt_after_out);
+        printf(
+            "conv_t %.2f s (tilt %.2f s), tilt %.3f deg, total %.3f deg (last 30 s), P_tilt %.3g\n",
+            o.conv_t, o.conv_tilt, o.tilt_rms_end / DEG, o.total_rms_end / DEG, o.P_tilt_after_out);
     return o;
 }
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from strapdown.cli import hil
+from strapdown.errors import InputError
 from strapdown.cli.main import main as cli
 from strapdown.io import serial_protocol as sp
 
@@ -95,14 +96,17 @@ def rms(x):
 
 def real_board(a, work: Path) -> None:
     from strapdown import io
-    for v in ("mekf",):
-        hil.build(v)
+    modes = ["ekf", "ekf_rw"]
+    try:
+        hil.build("mekf")
+        modes.append("mekf")
+    except InputError as e:  # the image may not fit the flash: say so, measure the rest
+        print(f"mekf not measured: {e}\n")
     traj = work / "paper.csv"
     with contextlib.redirect_stdout(_io.StringIO()):
         assert cli(["simulate", "--profile", "paper", "--rate", "200", "--duration",
                     str(a.duration), "-o", str(traj)]) == 0
     rec = io.load(traj)
-    modes = ["ekf", "ekf_rw", "mekf"]
     print(f"## The real board: paper motion ({a.duration:.0f} s, 50 Hz), truth RMS after 1 s, deg")
     print(f"{'mode':<8}{'ideal':>8}{'published':>11}{'ratio':>7}{'datasheet s1':>14}")
     for mode in modes:

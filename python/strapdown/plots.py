@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .io.atomic import atomic_path
+from .io.atomic import atomic_path, figure_path
 
 
 def _mpl():
@@ -47,8 +47,9 @@ def attitude_figure(t, euler_deg: dict[str, np.ndarray], path, truth_deg=None, z
     Roll and yaw are unwrapped once, relative to the truth where there is one (else
     to the filter with the most samples), so every line is drawn the same way.
     frame ('ned'/'enu') and reference (e.g. "field 20.0, 0.0, 45.0 uT NED") go
-    into the title."""
+    into the title. Returns the path written (.png added to a name without a suffix)."""
     plt = _mpl()
+    path = figure_path(path)
     t = np.asarray(t, float)
     if zoom is None:  # a window of 1/8 of the record around its middle
         span = (t[-1] - t[0]) / 8 if len(t) > 1 else 1.0
@@ -94,3 +95,4 @@ def attitude_figure(t, euler_deg: dict[str, np.ndarray], path, truth_deg=None, z
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
+    return path

@@ -99,3 +99,23 @@ def test_figure_lines_unwrapped_together():
     yaw = wrap_deg(20 * t)
     far = wrap_deg(yaw + 3.0)
     assert np.allclose(near_reference(far, unwrap_deg(yaw)) - unwrap_deg(yaw), 3.0)
+
+
+def test_plot_name_without_suffix_and_early_filter_check(tmp_path, capsys):
+    # --plot fig writes fig.png and says so; a bad --filter is refused before the
+    # input is read (here the input does not even exist)
+    from strapdown.cli.main import main
+    from strapdown.recording import write_csv
+    from strapdown.sensors import simulate
+    log = tmp_path / "log.csv"
+    write_csv(simulate("paper", rate=50.0, duration=20.0, seed=0), log)
+    assert main(["estimate", str(log), "-o", str(tmp_path / "e.csv"), "--plot",
+                 str(tmp_path / "fig")]) == 0
+    out = capsys.readouterr().out
+    assert f"figure -> {tmp_path / 'fig.png'}" in out
+    assert (tmp_path / "fig.png").stat().st_size > 10000
+    assert not [p for p in os.listdir(tmp_path) if "partial" in p]
+    assert main(["estimate", str(tmp_path / "missing.csv"), "-o", str(tmp_path / "x.csv"),
+                 "--filter", "bogus"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown filter 'bogus'" in err and "mekf" in err and "no such file" not in err

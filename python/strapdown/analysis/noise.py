@@ -34,7 +34,7 @@ from scipy.optimize import nnls
 from ..errors import InputError
 from ..constants import DEFAULT_MAG_REF_NED_UT, G0
 from ..frames import ned_to_frame
-from ..io.atomic import atomic_path, write_text
+from ..io.atomic import atomic_path, figure_path, write_text
 from .allan import AllanResult, edf_simple
 
 TERMS = ("Q", "N", "B", "K", "R")
@@ -371,7 +371,9 @@ def filter_params(noise: dict, rate: float, acc_ref=None, mag_ref=None, frame: s
 def plot(res: AllanResult, noise: dict, path, seed: int = 0) -> None:
     """Log-log Allan deviation per sensor like the paper's Fig. 2: each axis
     with its confidence band, the fitted terms as asymptotes (dashed), and
-    the Allan deviation of noise simulated from the fitted parameters (dotted)."""
+    the Allan deviation of noise simulated from the fitted parameters (dotted).
+    Returns the path written (.png added to a name without a suffix)."""
+    path = figure_path(path)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -412,6 +414,7 @@ def plot(res: AllanResult, noise: dict, path, seed: int = 0) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120)
     plt.close(fig)
+    return path
 
 
 # --- report -----------------------------------------------------------------------------

@@ -86,6 +86,6 @@ def run(args) -> int:
         nz.kalibr_yaml(noise, args.kalibr, inflate=args.inflate, rostopic=args.rostopic)
         print(f"wrote {args.kalibr}")
     if args.plot:
-        nz.plot(nz.refined_intervals(res, noise), noise, args.plot)
-        print(f"wrote {args.plot}")
+        written = nz.plot(nz.refined_intervals(res, noise), noise, args.plot)
+        print(f"wrote {written}")
     return 0

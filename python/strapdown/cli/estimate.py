@@ -32,10 +32,13 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    filters = args.filters or [DEFAULT_FILTER]
+    unknown = [f for f in filters if f != "all" and f not in attitude.FILTERS]
+    if unknown:  # before the input is read: a typo costs no wait
+        raise InputError(f"unknown filter {unknown[0]!r} (known: {', '.join(attitude.FILTERS)}, all)")
     rec = load_from_args(args.input, args, require_mag=False)
     print(io.summary(rec))
     inp, info, params = attitude_inputs(rec, args)
-    filters = args.filters or [DEFAULT_FILTER]
     results = attitude.run(inp, None if "all" in filters else filters, params)
     write_estimates(args.output, rec.t, results)
     n = len(rec)
@@ -65,9 +68,16 @@ def run(args: argparse.Namespace) -> int:
         truth = None
         if rec.q_ref is not None:
             truth = np.degrees(attitude.core.core().quat_to_euler(np.ascontiguousarray(rec.q_ref)))
-        attitude_figure(rec.t - rec.t[0], {k: r.euler_deg for k, r in results.items()}, args.plot,
-                        truth_deg=truth)
-        print(f"figure -> {args.plot}")
+        ref = info["mag_ref_ned"] if inp.has_mag else None
+        written = attitude_figure(
+            rec.t - rec.t[0], {k: r.euler_deg for k, r in results.items()}, args.plot,
+            truth_deg=truth, title=f"Attitude estimation: {rec.meta.get('source', args.input)}",
+            frame=info["frame"],
+            reference=(f"field N E D {ref[0]:.3g}, {ref[1]:.3g}, {ref[2]:.3g}"
+                       + (" (from the first second: heading from magnetic north)"
+                          if "mag_ref_from_data" in info else ""))
+            if ref is not None else "no magnetometer: heading from the gyro")
+        print(f"figure -> {written}")
     if not len(results):
         raise InputError("no filter ran")
     return 0

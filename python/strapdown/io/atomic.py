@@ -40,6 +40,13 @@ def atomic_write(path, mode: str = "w", **kw):
             os.fsync(fh.fileno())
 
 
+def figure_path(path) -> Path:
+    """The file a figure is written to: matplotlib appends .png to a name without a
+    suffix, so the name says so up front (and the rename finds the file)."""
+    path = Path(path)
+    return path if path.suffix else path.with_name(path.name + ".png")
+
+
 def write_text(path, text: str) -> None:
     with atomic_write(path) as fh:
         fh.write(text)

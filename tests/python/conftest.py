@@ -1,6 +1,7 @@
 """Shared fixtures. Real data is read in place from ../shared/data (CI has it
 there too), never copied into the repository."""
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -25,6 +26,17 @@ def broad_dir(shared_data) -> Path:
 @pytest.fixture(scope="session")
 def xio_csv(shared_data) -> Path:
     return shared_data / "xio" / "sensor_data.csv"
+
+
+@pytest.fixture(scope="session")
+def built():
+    """The firmware and the simavr harness, built once for every test of the board."""
+    if shutil.which("avr-gcc") is None:
+        pytest.fail("avr-gcc not installed (apt-get install gcc-avr avr-libc simavr libsimavr-dev "
+                    "arduino-core-avr libelf-dev)")
+    from strapdown.cli import hil
+    hil.build()
+    return True
 
 
 # Markers for a contributor without the AVR toolchain or ../shared

@@ -3,7 +3,6 @@ host's hash of what it sent, a bad CALIB changes nothing, gyro offsets are measu
 at rest, `strapdown calibrate accel --hil` removes accelerometer offsets, and
 `strapdown record` knows every row's calibration even when it starts mid-stream."""
 import csv
-import shutil
 import struct
 
 import numpy as np
@@ -22,15 +21,6 @@ GYR_OFF = np.radians([-2.9, 6.7, -1.3])
 ACC_OFF = np.array([-25.0, 42.0, -125.0]) * 1e-3 * 9.80665
 MAG_CAL = {"mag_offset": [6.0, -4.0, 2.5],  # with a mounting rotation: not symmetric
            "mag_matrix": [0.98, 0.17, 0.0, -0.17, 0.98, 0.0, 0.0, 0.0, 1.02]}
-
-
-@pytest.fixture(scope="module")
-def built():
-    if shutil.which("avr-gcc") is None:
-        pytest.fail("avr-gcc not installed (apt-get install gcc-avr avr-libc simavr libsimavr-dev "
-                    "arduino-core-avr libelf-dev)")
-    hil.build()
-    return True
 
 
 def board(tmp_path, uart_in, seconds=3.0, still_after=0.0, gyr_off=None, mode="ekf", reset_at=None):

@@ -2,7 +2,6 @@
 looping and the reset is reported and counted; every sample started late counts as
 missed, not only skipped ticks; rates the timer cannot make are refused by the board
 and by the host."""
-import shutil
 import struct
 
 import numpy as np
@@ -10,18 +9,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from strapdown.cli import calibrate as C
-from strapdown.cli import hil
 from strapdown.cli.main import main
 from strapdown.io import serial_protocol as sp
-
-
-@pytest.fixture(scope="module")
-def built():
-    if shutil.which("avr-gcc") is None:
-        pytest.fail("avr-gcc not installed (apt-get install gcc-avr avr-libc simavr libsimavr-dev "
-                    "arduino-core-avr libelf-dev)")
-    hil.build()
-    return True
 
 
 def traj(path, seconds, moving=True):

@@ -23,7 +23,7 @@ from strapdown.cli import hil
 from strapdown.cli.main import main
 from strapdown.io import serial_protocol as sp
 
-from test_hil import MAG_REF, G, built, read_csv, trajectory  # noqa: F401 (fixture)
+from test_hil import MAG_REF, G, read_csv, trajectory
 
 LSB = sp.DEFAULT_SCALE
 

@@ -5,7 +5,6 @@ float64 host run of the same C core. Builds the firmware and the harness itself 
 strapdown hil). The virtual chips are imperfect (the harness's default `published`
 preset: offsets, scale and cross-axis errors, noise) unless a test needs exactness
 (`--imu ideal`)."""
-import shutil
 
 import numpy as np
 import pytest
@@ -40,15 +39,6 @@ def trajectory(path, seconds=4.0, rate=400.0, moving=True):
     np.savetxt(path, np.column_stack([t, w, acc, mag, q]), delimiter=",", header=cols,
                comments="", fmt="%.10g")
     return t, w, acc, mag, q
-
-
-@pytest.fixture(scope="module")
-def built():
-    if shutil.which("avr-gcc") is None:
-        pytest.fail("avr-gcc not installed (apt-get install gcc-avr avr-libc simavr libsimavr-dev "
-                    "arduino-core-avr libelf-dev)")
-    hil.build()
-    return True
 
 
 def board_uart(tmp_path, mode, seconds, *extra):

@@ -121,7 +121,8 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
  * usable field (or one parallel to gravity): the shortest rotation taking acc
  * to up, heading left free (f->head_free) until a field sample sets it.
  * Returns 0 or -1 (no usable acc). */
-static int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[3], int mag_ok)
+SD_AVR_NOINLINE int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[3],
+                                     int mag_ok)
 {
     sd_real ar[3], mr[3], q[4], R[9], mn[3], h, c, s, dq[4], n;
     sd_triad_ref ref;
@@ -208,7 +209,7 @@ static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real *m, s
  * For this masked gain K = M p / s (M = diag(0, 0, 1, 1, 1, 1)) the Joseph
  * form P' = (I-KH)P(I-KH)^T + K r K^T expands to P'_ab = P_ab - p_a p_b / s
  * unless both a and b are tilt states (then unchanged). */
-static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
+SD_AVR_NOINLINE void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
 {
     sd_real p[6], s, k;
     int a, b;
@@ -234,7 +235,7 @@ static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
 
 /* Variance of angle state i at most cap: row and column i scaled (D P D
  * keeps P symmetric positive semi-definite). */
-static void cap_angle(sd_real P[36], int i, sd_real cap)
+SD_AVR_NOINLINE void cap_angle(sd_real P[36], int i, sd_real cap)
 {
     sd_real c;
     int j;
@@ -247,7 +248,7 @@ static void cap_angle(sd_real P[36], int i, sd_real cap)
     }
 }
 
-static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
+SD_AVR_NOINLINE void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
 {
     /* Global error: dtheta' = -R db - R n_g. Phi = [[I, -R dt], [0, I]].
      * Ptt' = Ptt - dt (C + C^T) + dt^2 A R^T + Qt,  C = R Pbt, A = R Pbb
@@ -302,7 +303,7 @@ static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
  * linearly, variance (gyr_hold t)^2 after an outage of t: each step adds
  * gyr_hold^2 ((t)^2 - (t - dt)^2) to every angle variance (capped at pi^2,
  * where an angle stops being a small error). */
-static void hold(sd_mekf *f, sd_real dt)
+SD_AVR_NOINLINE void hold(sd_mekf *f, sd_real dt)
 {
     sd_real g2 = f->par.gyr_hold * f->par.gyr_hold, t, q;
     int i;
@@ -315,7 +316,7 @@ static void hold(sd_mekf *f, sd_real dt)
     }
 }
 
-static void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
+SD_AVR_NOINLINE void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
 {
     const sd_mekf_params *p = &f->par;
     sd_real a = dt / (p->rest_tau + dt), dg = SD_C(0.0), da = SD_C(0.0), gl = SD_C(0.0);
@@ -452,7 +453,7 @@ static int vec_ok(const sd_real v[3])
 /* (Re)start from the attitude just set by initial_attitude. After a gap in
  * the data (f->restart) the gyro bias, its covariance and the magnetic
  * reference stay: they do not depend on the lost attitude. */
-static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gyr_ok)
+SD_AVR_NOINLINE void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gyr_ok)
 {
     const sd_mekf_params *p = &f->par;
     sd_real Pbb[9];
@@ -498,7 +499,7 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
  * the middle of the step (sample_delay 1/2), while the prediction, which
  * applies each sample to the whole step ending at it, is dt/2 ahead of the
  * time the sample describes. */
-static void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
+SD_AVR_NOINLINE void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
 {
     const sd_mekf_params *p = &f->par;
     sd_real w[3], h;
@@ -532,7 +533,7 @@ static int start(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
 }
 
 /* (x, y) <- rotation by the angle of (cos, sin) = (c, s) */
-static void rot2(sd_real *x, sd_real *y, sd_real c, sd_real s)
+SD_AVR_NOINLINE void rot2(sd_real *x, sd_real *y, sd_real c, sd_real s)
 {
     sd_real a = *x;
     *x = c * a - s * *y;

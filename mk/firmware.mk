@@ -19,9 +19,6 @@ FW_DEFS := -DFW_NO_EKF_RW
 else ifeq ($(FW_VARIANT),ekf_rw)
 FW_DEFS := -DFW_NO_EKF
 endif
-# a CALIB frame (122 B) fits the UART's receive buffer whole: it may arrive
-# while the loop runs a filter step (the core's default is 64 B)
-FW_DEFS += -DSERIAL_RX_BUFFER_SIZE=128
 FW_DIR := build/firmware$(if $(FW_VARIANT),-$(FW_VARIANT))
 # objects built with other defines (an older checkout, a command-line FW_DEFS) are
 # stale: the rules only see source changes, so the defines are kept beside them

@@ -22,6 +22,7 @@
 
 #include "modes.h"
 #include "sen10724.h"
+#include "uart.h"
 
 #define FW_VERSION 2
 #define BAUD 115200
@@ -104,13 +105,13 @@ static void send_parts(uint8_t type, uint32_t t_us, const struct part *pt, uint8
     sd_proto_put_u16(h + 4, seq++);
     sd_proto_put_u32(h + 6, t_us);
     uint16_t crc = sd_proto_crc16(0xFFFF, h + 2, SD_PROTO_HEADER - 2);
-    Serial.write(h, SD_PROTO_HEADER);
+    uart_write(h, SD_PROTO_HEADER);
     for (i = 0; i < np; i++) {
         crc = sd_proto_crc16(crc, pt[i].p, pt[i].n);
-        Serial.write(pt[i].p, pt[i].n);
+        uart_write(pt[i].p, pt[i].n);
     }
     sd_proto_put_u16(h, crc);
-    Serial.write(h, 2);
+    uart_write(h, 2);
 }
 
 static void send_frame(uint8_t type, uint32_t t_us, const uint8_t *pl, uint8_t len)
@@ -213,15 +214,15 @@ static void on_calib(const uint8_t *pl)
 // Frames from the PC between samples (CONFIG only counts at start-up).
 static void serve_rx()
 {
-    while (Serial.available()) {
-        if (!sd_proto_feed(&rx, (uint8_t)Serial.read()))
+    while (uart_available()) {
+        if (!sd_proto_feed(&rx, (uint8_t)uart_read()))
             continue;
         if (rx.type == SD_PT_CALIB) {
             on_calib(rx.payload);
         } else if (rx.type == SD_PT_CMD && rx.payload[0] == SD_CMD_CALIB) {
             send_calib_ack(SD_RES_OK);
         } else if (rx.type == SD_PT_CMD && rx.payload[0] == SD_CMD_WDT_TEST) {
-            Serial.flush();
+            uart_flush();
             for (;;) // no wdt_reset: the watchdog must restart the board
                 ;
         } else {
@@ -239,8 +240,8 @@ static uint8_t receive_config(sd_proto_config *c, uint8_t *result)
     *result = SD_RES_NONE;
     while (millis() - t0 < CONFIG_WAIT_MS && !(reset_cause & SD_RST_WATCHDOG)) {
         wdt_reset();
-        while (Serial.available()) {
-            if (!sd_proto_feed(&rx, (uint8_t)Serial.read()))
+        while (uart_available()) {
+            if (!sd_proto_feed(&rx, (uint8_t)uart_read()))
                 continue;
             if (rx.type == SD_PT_CALIB) {
                 on_calib(rx.payload);
@@ -323,7 +324,7 @@ void setup()
     uint8_t pl[SD_PL_CONFIG_ACK], result;
     reset_cause = mcusr_at_reset & 0x0F;
     wdt_enable(WDTO_500MS);
-    Serial.begin(BAUD);
+    uart_begin(BAUD);
     sd_proto_parser_init(&rx);
     wdt_resets = eeprom_read_word((const uint16_t *)EE_WDT);
     if (wdt_resets == 0xFFFF) // erased EEPROM
@@ -366,7 +367,7 @@ void setup()
     sd_proto_config_pack(&c, pl + 2);
     send_frame(SD_PT_CONFIG_ACK, micros(), pl, SD_PL_CONFIG_ACK);
     send_calib_ack(SD_RES_OK);
-    Serial.flush();
+    uart_flush();
 
     chips = sen10724_begin(c.rate_hz); // output data rates for this rate
     still_need = c.rate_hz * 8 / 25;   // 0.32 s of samples
@@ -421,7 +422,7 @@ static void wait_tick()
         uint32_t t = micros();
         if ((int32_t)(t - status_at) >= 0 &&
             ((((uint32_t)left << timer_shift) / 2 > STATUS_COST_US &&
-              Serial.availableForWrite() >= SD_PL_STATUS + SD_PROTO_OVERHEAD) ||
+              uart_tx_room() >= SD_PL_STATUS + SD_PROTO_OVERHEAD) ||
              (int32_t)(t - status_at) > 2 * (int32_t)STATUS_PERIOD_US)) {
             send_status();
             status_at = t + STATUS_PERIOD_US;

@@ -13,39 +13,44 @@ static void rot(const sd_real R[9], const sd_real v[3], sd_real out[3])
         out[i] = R[i * 3] * v[0] + R[i * 3 + 1] * v[1] + R[i * 3 + 2] * v[2];
 }
 
-void sd_mekf_default_params(sd_mekf_params *p)
-{
+/* a table (in flash on the AVR: one copy instead of a store per field) */
+static const sd_mekf_params SD_FLASH mekf_defaults = {
     /* Consumer MEMS IMU (datasheet class of the ICM-20x/BMI160 family);
      * reasons for each value in docs/filters.md. */
-    p->gyr_noise = SD_C(1e-4); /* 0.006 deg/s/sqrt(Hz) */
-    p->gyr_scale = SD_C(0.01); /* 1 % scale factor / 0.6 deg misalignment */
-    p->bias_rw = SD_C(1e-4);   /* rad/s/sqrt(s), chosen leave-one-group-out (bench/tune_mekf.py) */
-    p->bias_init = SD_C(0.01); /* 0.6 deg/s */
-    p->gravity = SD_C(9.81);
-    p->acc_noise = SD_C(0.004); /* m/s^2/sqrt(Hz) */
-    p->acc_dist = SD_C(0.02);   /* m/s^2 left after the low-pass */
-    p->acc_tau = SD_C(0.5);     /* s */
-    p->acc_lp_tau = SD_C(3.0);  /* s */
-    p->acc_lp_zeta = SD_C(0.5);
-    p->mag_dist = SD_C(0.05); /* indoor field inhomogeneity, 5 % */
-    p->mag_tau = SD_C(10.0);  /* s */
-    p->mag_gate = SD_C(0.1);
-    p->mag_gate_dip = SD_C(0.17); /* 10 deg */
-    p->mag_ref_tau = SD_C(20.0);
-    p->mag_new_time = SD_C(20.0);
-    p->mag_new_gyr = SD_C(0.35); /* 20 deg/s */
-    p->rest_tau = SD_C(0.5);
-    p->rest_gyr = SD_C(0.035); /* 2 deg/s */
-    p->rest_acc = SD_C(0.5);
-    p->rest_time = SD_C(1.5);
-    p->max_gap = SD_C(0.5);
-    p->latency = SD_C(0.004);    /* s, DLPF group delay of a MEMS gyro at ~90 Hz bandwidth */
-    p->sample_delay = SD_C(0.5); /* samples anti-aliased over their step (chip DLPF, averaging) */
-    p->gyr_hold = SD_C(1.0);     /* rad/s: rate unknown while the gyro is missing */
-    p->mag_learn_time = SD_C(10.0);
-    p->head_rw = SD_C(0.01); /* rad/sqrt(s), chosen leave-one-group-out */
-    p->tilt_init = SD_C(0.1);
-    p->heading_init = SD_C(0.2);
+    .gyr_noise = SD_C(1e-4), /* 0.006 deg/s/sqrt(Hz) */
+    .gyr_scale = SD_C(0.01), /* 1 % scale factor / 0.6 deg misalignment */
+    .bias_rw = SD_C(1e-4),   /* rad/s/sqrt(s), chosen leave-one-group-out (bench/tune_mekf.py) */
+    .bias_init = SD_C(0.01), /* 0.6 deg/s */
+    .gravity = SD_C(9.81),
+    .acc_noise = SD_C(0.004), /* m/s^2/sqrt(Hz) */
+    .acc_dist = SD_C(0.02),   /* m/s^2 left after the low-pass */
+    .acc_tau = SD_C(0.5),     /* s */
+    .acc_lp_tau = SD_C(3.0),  /* s */
+    .acc_lp_zeta = SD_C(0.5),
+    .mag_dist = SD_C(0.05), /* indoor field inhomogeneity, 5 % */
+    .mag_tau = SD_C(10.0),  /* s */
+    .mag_gate = SD_C(0.1),
+    .mag_gate_dip = SD_C(0.17), /* 10 deg */
+    .mag_ref_tau = SD_C(20.0),
+    .mag_new_time = SD_C(20.0),
+    .mag_new_gyr = SD_C(0.35), /* 20 deg/s */
+    .rest_tau = SD_C(0.5),
+    .rest_gyr = SD_C(0.035), /* 2 deg/s */
+    .rest_acc = SD_C(0.5),
+    .rest_time = SD_C(1.5),
+    .max_gap = SD_C(0.5),
+    .latency = SD_C(0.004),    /* s, DLPF group delay of a MEMS gyro at ~90 Hz bandwidth */
+    .sample_delay = SD_C(0.5), /* samples anti-aliased over their step (chip DLPF, averaging) */
+    .gyr_hold = SD_C(1.0),     /* rad/s: rate unknown while the gyro is missing */
+    .mag_learn_time = SD_C(10.0),
+    .head_rw = SD_C(0.01), /* rad/sqrt(s), chosen leave-one-group-out */
+    .tilt_init = SD_C(0.1),
+    .heading_init = SD_C(0.2),
+};
+
+void sd_mekf_default_params(sd_mekf_params *p)
+{
+    SD_FLASH_COPY(p, &mekf_defaults, sizeof *p);
 }
 
 /* every parameter finite and in its range: a NaN or negative noise would
@@ -514,21 +519,27 @@ SD_AVR_NOINLINE void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_rea
     sd_kin_step(f->q_out, w, h);
 }
 
+/* The field's low-pass (and a reference not yet learned) restarted on this
+ * sample, seen through the current attitude */
+static void mag_restart(sd_mekf *f, const sd_real mag[3])
+{
+    sd_real R[9], mn[3], d2;
+    sd_quat_to_dcm(f->q, R);
+    rot(R, mag, mn);
+    mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+}
+
 /* First sample (or first after a gap): attitude, covariance, filter states
  * and the magnetic reference from this acc (+ mag) sample. Returns 1 if started. */
 static int start(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
                  int acc_ok, int mag_ok, int gyr_ok)
 {
-    sd_real R[9], mn[3], d2;
     if (!acc_ok || initial_attitude(f, acc, mag, mag_ok) != 0)
         return 0;
     reset(f, gyr, acc, gyr_ok);
     output(f, gyr, 0, SD_C(0.0));
-    if (!f->head_free) {
-        sd_quat_to_dcm(f->q, R);
-        rot(R, mag, mn);
-        mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
-    }
+    if (!f->head_free)
+        mag_restart(f, mag);
     return 1;
 }
 
@@ -704,10 +715,8 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
                 /* first field after a start without one: heading set from
                  * it, the reference learned from here */
                 set_heading(f, nu);
-                sd_quat_to_dcm(f->q, R);
-                rot(R, mag, mn);
                 f->have_mref = 0;
-                mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+                mag_restart(f, mag);
             } else if (ok = mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2),
                        f->acc_t < p->acc_lp_tau) {
                 /* while the tilt is still being averaged from the start (no

@@ -67,6 +67,18 @@ typedef float sd_real;
 #define SD_DISPATCH_CLONES
 #endif
 
+/* Constant tables: in flash on the AVR (read with memcpy_P; a const table
+ * would otherwise be copied into its 2 KB of RAM at start-up) */
+#if defined(__AVR__)
+#include <avr/pgmspace.h>
+#define SD_FLASH PROGMEM
+#define SD_FLASH_COPY memcpy_P
+#else
+#include <string.h>
+#define SD_FLASH
+#define SD_FLASH_COPY memcpy
+#endif
+
 /* C99 isfinite: an exponent-bit test, far cheaper on the Uno than float
  * arithmetic (avr-libc and glibc both provide it) */
 #define SD_FINITE(x) isfinite(x)

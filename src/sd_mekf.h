@@ -91,8 +91,6 @@ typedef struct {
     sd_real q[4];     /* body -> navigation (filter state) */
     sd_real q_out[4]; /* q propagated over par.latency: the estimate to report */
     sd_real b[3];     /* gyro bias, rad/s */
-    sd_real P[36];    /* 6x6 row-major, symmetric: [dtheta (nav), db] */
-    sd_mekf_params par;
     sd_real up;       /* +1 ENU, -1 NED: sign of the specific force's z at rest */
     sd_real head_ref; /* atan2(y, x) of the reference field's horizontal part */
     /* rest detection */
@@ -114,6 +112,8 @@ typedef struct {
     int head_free;     /* no field seen since the start: heading from the gyro only */
     int restart;       /* restarting after a gap: keep bias and field reference */
     int initialized;
+    sd_real P[36];    /* 6x6 row-major, symmetric: [dtheta (nav), db] */
+    sd_mekf_params par;
 } sd_mekf;
 
 void sd_mekf_default_params(sd_mekf_params *p);

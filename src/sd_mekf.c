@@ -5,10 +5,10 @@
 
 #define IX(i, j) ((i) * 6 + (j))
 
-/* |v|^2 (out of line on the AVR: a call is a fifth of the flash) */
-SD_AVR_NOINLINE sd_real norm2(const sd_real v[3])
+/* a . b (out of line on the AVR: a call is a fifth of the flash) */
+SD_AVR_NOINLINE sd_real dot3(const sd_real a[3], const sd_real b[3])
 {
-    return v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
 
 /* out = R v (R row-major 3x3) */
@@ -163,7 +163,7 @@ SD_AVR_NOINLINE int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_
         return 0;
     }
     /* q = [1 + a.u, a x u] (normalised) rotates the unit acc a onto u = up e_z */
-    n = SD_SQRT(norm2(acc));
+    n = SD_SQRT(dot3(acc, acc));
     if (!(n > SD_EPS))
         return -1;
     f->q[0] = SD_C(1.0) + f->up * acc[2] / n;
@@ -197,8 +197,8 @@ static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real *m, s
     }
     s = ph[j] + r;
     if (m) {
-        s += m[0] * ph[3] + m[1] * ph[4] + m[2] * ph[5];
-        nu -= m[0] * dx[3] + m[1] * dx[4] + m[2] * dx[5];
+        s += dot3(m, ph + 3);
+        nu -= dot3(m, dx + 3);
     }
     if (!(s > SD_C(0.0)))
         return;
@@ -285,7 +285,7 @@ SD_AVR_NOINLINE void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_re
         }
     /* Gyro white noise plus scale-factor/misalignment error s, a rate
      * error ~ s |w| seen as white noise: Qt = (N^2 + s^2 |w|^2) dt I. */
-    wn2 = norm2(w);
+    wn2 = dot3(w, w);
     qt = (f->par.gyr_noise * f->par.gyr_noise + f->par.gyr_scale * f->par.gyr_scale * wn2) * dt;
     qb = f->par.bias_rw * f->par.bias_rw * dt;
     for (i = 0; i < 3; i++)
@@ -424,7 +424,7 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
      * rotation (a body-fixed disturbance would not stay consistent) */
     field_dist(f->mh_lp, f->mv_lp, f->mh_cand, f->mv_cand, p->mag_gate, p->mag_gate_dip, &cand);
     if (cand) {
-        gl = norm2(f->gyr_lp);
+        gl = dot3(f->gyr_lp, f->gyr_lp);
         if (gl >= p->mag_new_gyr * p->mag_new_gyr)
             f->cand_t += dt;
         f->mh_cand += ar * (f->mh_lp - f->mh_cand);
@@ -456,7 +456,7 @@ static void cross_add(const sd_real w[3], sd_real v[3])
 
 static int vec_ok(const sd_real v[3])
 {
-    return SD_FINITE(v[0]) && SD_FINITE(v[1]) && SD_FINITE(v[2]) && norm2(v) > SD_EPS * SD_EPS;
+    return SD_FINITE(v[0]) && SD_FINITE(v[1]) && SD_FINITE(v[2]) && dot3(v, v) > SD_EPS * SD_EPS;
 }
 
 /* (Re)start from the attitude just set by initial_attitude. After a gap in
@@ -485,7 +485,7 @@ SD_AVR_NOINLINE void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3
         f->acc_lp[i] = acc[i];
     }
     f->acc_n[0] = f->acc_n[1] = SD_C(0.0);
-    f->acc_n[2] = f->up * SD_SQRT(norm2(acc));
+    f->acc_n[2] = f->up * SD_SQRT(dot3(acc, acc));
     for (i = 0; i < 3; i++)
         f->acc_n1[i] = SD_C(0.0);
     for (i = 0; i < 6; i++)
@@ -687,7 +687,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
                 f->lag[i] += dt * (R[i] - f->lag1[i]);
             }
         }
-        n = SD_SQRT(norm2(f->acc_n));
+        n = SD_SQRT(dot3(f->acc_n, f->acc_n));
         if (f->rest) {
             /* no motion acceleration at rest: the sensor's own noise is all */
             r = p->acc_noise * p->acc_noise / g2dt;
@@ -779,7 +779,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
          * tilt the corrected bias had added to it over the window (lag db) */
         cross_add(dx, f->acc_n1);
         for (i = 0; i < 2; i++)
-            dx[i] += f->lag[3 * i] * dx[3] + f->lag[3 * i + 1] * dx[4] + f->lag[3 * i + 2] * dx[5];
+            dx[i] += dot3(f->lag + 3 * i, dx + 3);
         cross_add(dx, f->acc_n);
     }
     output(f, gyr, gyr_ok, dt);

@@ -15,6 +15,7 @@ import argparse
 import contextlib
 import io as _io
 import json
+import re
 import subprocess
 import tempfile
 from pathlib import Path
@@ -96,12 +97,13 @@ def rms(x):
 
 def real_board(a, work: Path) -> None:
     from strapdown import io
-    modes = ["ekf", "ekf_rw"]
-    try:
-        hil.build("mekf")
-        modes.append("mekf")
-    except InputError as e:  # the image may not fit the flash: say so, measure the rest
-        print(f"mekf not measured: {e}\n")
+    modes = []
+    for mode in ("mekf", "ekf"):  # the default image, then the paper's (ekf and ekf_rw)
+        try:
+            hil.build(mode)
+            modes += ["ekf", "ekf_rw"] if mode == "ekf" else [mode]
+        except InputError as e:  # an image may not fit the flash: say so, measure the rest
+            print(f"{mode} image not measured: {e}\n")
     traj = work / "paper.csv"
     with contextlib.redirect_stdout(_io.StringIO()):
         assert cli(["simulate", "--profile", "paper", "--rate", "200", "--duration",
@@ -192,12 +194,17 @@ def main() -> int:
         print(f"{name:<20}{s['median']:>10.0f}{s['max']:>10.0f}{1e3 * s['median'] / F_CPU:>11.2f}"
               f"{F_CPU / s['median']:>12.0f}  {mark}")
     print()
-    print(f"flash {rep['flash_bytes']} B (target <= 20480), static RAM {rep['ram_bytes']} B "
-          f"(target <= 1229), of 32256 / 2048")
-    for v in ["ekf", "ekf_rw", "mekf"]:
+    print(f"default image (mekf): flash {rep['flash_bytes']} B (target <= 32256), static RAM "
+          f"{rep['ram_bytes']} B (target <= 1229), of 32256 / 2048")
+    for v in ["paper", "ekf", "ekf_rw", "all"]:
         r = subprocess.run(["make", "-s", "-C", str(REPO), "firmware", f"FW_VARIANT={v}"],
-                           check=True, capture_output=True, text=True)
-        print(f"  variant {v:<7} " + r.stdout.strip().splitlines()[-1])
+                           capture_output=True, text=True)
+        out = (r.stdout + r.stderr).strip().splitlines()
+        line = next((ln for ln in out if ln.startswith("flash ") or "overflowed" in ln), out[-1])
+        over = re.search(r"overflowed by (\d+) bytes", line)
+        if over:  # ld counts from the 32 KB of the chip, the bootloader takes 512 B of it
+            line = f"does not link: {int(over.group(1)) + 512} B over 32256"
+        print(f"  variant {v:<7} " + line)
     print()
     print("## Protocol bandwidth at 115200 baud (11520 B/s, 8N1)")
     for name, ftype, rate in [("RAW", sp.RAW, 50), ("EST", sp.EST, 40), ("EST", sp.EST, 50),

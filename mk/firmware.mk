@@ -1,5 +1,5 @@
 # Firmware for the Arduino Uno (ATmega328P) + SEN-10724, its simavr harness
-# and the cycle/size report (issue 4). Included by the Makefile.
+# and the cycle/size report. Included by the Makefile.
 #   make firmware                  sketch against Debian's Arduino core, avr-size
 #   make firmware-arduino-builder  same sketch through arduino-builder
 #   make hil-harness               build/firmware/hil_sim (simavr, virtual IMU)
@@ -7,17 +7,25 @@
 .PHONY: firmware firmware-arduino-builder hil-harness firmware-report
 
 AVR_CORE_DIR ?= /usr/share/arduino/hardware/arduino/avr
-# Variants (each in its own directory): default = ekf + ekf_rw (the paper's
-# two filters); FW_VARIANT=ekf or ekf_rw = that filter alone; FW_VARIANT=mekf =
-# the multiplicative EKF alone, its default mode (with the calibration code,
-# mekf + ekf is 33.3 KB and all three 35.7 KB: over the Uno's 32,256 B).
+# Images (each in its own directory). Default: mekf, the recommended filter,
+# alone and its default mode (all three filters with the calibration code do
+# not fit the Uno's 32,256 B beside the bootloader: docs/firmware.md);
+# FW_VARIANT=paper: the paper's ekf + ekf_rw (ekf its default mode);
+# FW_VARIANT=ekf or ekf_rw: that filter alone; FW_VARIANT=all: the three
+# (ld reports by how much it overflows the flash).
 FW_VARIANT ?=
-ifeq ($(FW_VARIANT),mekf)
+ifeq ($(FW_VARIANT),)
 FW_DEFS := -DFW_WITH_MEKF -DFW_NO_EKF -DFW_NO_EKF_RW
+else ifeq ($(FW_VARIANT),paper)
+FW_DEFS :=
 else ifeq ($(FW_VARIANT),ekf)
 FW_DEFS := -DFW_NO_EKF_RW
 else ifeq ($(FW_VARIANT),ekf_rw)
 FW_DEFS := -DFW_NO_EKF
+else ifeq ($(FW_VARIANT),all)
+FW_DEFS := -DFW_WITH_MEKF
+else
+$(error FW_VARIANT=$(FW_VARIANT): one of paper, ekf, ekf_rw, all (or none: mekf))
 endif
 FW_DIR := build/firmware$(if $(FW_VARIANT),-$(FW_VARIANT))
 # objects built with other defines (an older checkout, a command-line FW_DEFS) are
@@ -33,7 +41,8 @@ HIL_SIM := $(FW_DIR)/hil_sim
 
 AVR_CC := avr-gcc
 AVR_CXX := avr-g++
-AVR_ARCH := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR $(FW_DEFS)
+AVR_MCU := -mmcu=atmega328p -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR
+AVR_ARCH := $(AVR_MCU) $(FW_DEFS)
 # -mcall-prologues: shared register save/restore, -1.4 KB flash for +0.2 % cycles;
 # -mrelax: the linker shortens calls/jumps in reach to rcall/rjmp (~-250 B)
 # -mstrict-X -fno-move-loop-invariants -fno-split-wide-types: the usual AVR
@@ -93,15 +102,19 @@ $(FW_ELF): $(CORE_OBJ) $(SKETCH_OBJ) $(FW_DIR)/core.a
 	$(AVR_CC) $(AVR_LDFLAGS) -o $@ $(CORE_OBJ) $(SKETCH_OBJ) $(FW_DIR)/core.a -lm
 	avr-objcopy -O ihex -R .eeprom $@ $(@:.elf=.hex)
 
+# an image that links (32 KB) but leaves no room for the Uno's 512 B
+# bootloader fails here, with the excess
 firmware: $(FW_ELF)
 	@avr-size $(FW_ELF)
-	@avr-size $(FW_ELF) | awk 'NR==2 {printf "flash %d bytes (of 32256), static RAM %d bytes (of 2048)\n", $$1+$$2, $$2+$$3}'
+	@avr-size $(FW_ELF) | awk 'NR==2 {printf "flash %d bytes (of 32256), static RAM %d bytes (of 2048)\n", $$1+$$2, $$2+$$3; \
+		if ($$1+$$2 > 32256) {printf "flash over the 32256 beside the bootloader by %d bytes\n", $$1+$$2-32256 > "/dev/stderr"; exit 1}}'
 
 # The same sketch through arduino-builder (the IDE's build): the repository
 # is the library; its library.properties and src/ are copied in as
 # libraries/Strapdown (a copy, not a link: no loop of the repository in build/).
 FW_AB := $(FW_DIR)/arduino-builder
-# the IDE's own -Os -flto plus the size flags of the make build. Debian's
+# the IDE's own -Os -flto plus the size flags and the image's defines of the
+# make build. Debian's
 # arduino-builder keeps its ctags recipe (tools.ctags.*, run on the sketch to
 # generate prototypes) in /usr/share/arduino-builder/platform.txt, which is read
 # only as a -hardware folder: without it, "ctags pattern is missing". The
@@ -115,25 +128,25 @@ firmware-arduino-builder:
 	cp $(FW_SKETCH)/*.ino $(FW_SKETCH)/*.h $(FW_SKETCH)/*.c $(FW_SKETCH)/*.cpp $(FW_AB)/sketch/strapdown_imu/
 	arduino-builder -compile -hardware /usr/share/arduino/hardware -hardware /usr/share/arduino-builder -tools /usr/bin \
 		-libraries $(CURDIR)/$(FW_AB)/libraries -fqbn arduino:avr:uno \
-		-prefs="compiler.cpp.extra_flags=-DDECIMAL_DIG=9 $(AB_FLAGS)" \
-		-prefs="compiler.c.extra_flags=$(AB_FLAGS)" -prefs="compiler.c.elf.extra_flags=-lm $(AB_FLAGS)" \
+		-prefs="compiler.cpp.extra_flags=-DDECIMAL_DIG=9 $(AB_FLAGS) $(FW_DEFS)" \
+		-prefs="compiler.c.extra_flags=$(AB_FLAGS) $(FW_DEFS)" -prefs="compiler.c.elf.extra_flags=-lm $(AB_FLAGS)" \
 		-build-path $(CURDIR)/$(FW_AB)/build $(FW_AB)/sketch/strapdown_imu/strapdown_imu.ino
 	@avr-size $(FW_AB)/build/strapdown_imu.ino.elf
 
 # Bench ELF: the mode table and the core timed between marker calls,
-# interrupts off (no Arduino core: nothing else runs).
+# interrupts off (no Arduino core: nothing else runs); the paper's two modes
+# (their image's table), whatever the image of this directory
 $(FW_BENCH): sim/hil/bench_main.c sim/hil/bench_ids.h $(FW_SKETCH)/modes.c $(CORE_SRC) $(CORE_HDR)
 	@mkdir -p $(FW_DIR)
-	$(AVR_CC) $(AVR_ARCH) $(AVR_OPT) -Wall -Wextra -std=c99 \
+	$(AVR_CC) $(AVR_MCU) $(AVR_OPT) -Wall -Wextra -std=c99 \
 		-Isrc -I$(FW_SKETCH) -Isim/hil -Wl,--gc-sections -o $@ \
 		sim/hil/bench_main.c $(FW_SKETCH)/modes.c $(CORE_SRC) -lm
 
-# the same bench for the mekf mode alone (issue 6's filter; it does not fit
-# the flash together with the two EKFs)
+# the same bench for the mekf mode (the default image's table)
 FW_BENCH_MEKF := $(FW_DIR)/bench_mekf.elf
 $(FW_BENCH_MEKF): sim/hil/bench_main.c sim/hil/bench_ids.h $(FW_SKETCH)/modes.c $(CORE_SRC) $(CORE_HDR)
 	@mkdir -p $(FW_DIR)
-	$(AVR_CC) $(AVR_ARCH) $(AVR_OPT) -DBENCH_MEKF -DFW_WITH_MEKF -DFW_NO_EKF -DFW_NO_EKF_RW \
+	$(AVR_CC) $(AVR_MCU) $(AVR_OPT) -DBENCH_MEKF -DFW_WITH_MEKF -DFW_NO_EKF -DFW_NO_EKF_RW \
 		-Wall -Wextra -std=c99 -Isrc -I$(FW_SKETCH) -Isim/hil -Wl,--gc-sections -o $@ \
 		sim/hil/bench_main.c $(FW_SKETCH)/modes.c $(CORE_SRC) -lm
 

@@ -30,12 +30,14 @@ def xio_csv(shared_data) -> Path:
 
 @pytest.fixture(scope="session")
 def built():
-    """The firmware and the simavr harness, built once for every test of the board."""
+    """The firmware images (the default one with mekf, the paper's with ekf and ekf_rw) and
+    the simavr harness, built once for every test of the board."""
     if shutil.which("avr-gcc") is None:
         pytest.fail("avr-gcc not installed (apt-get install gcc-avr avr-libc simavr libsimavr-dev "
                     "arduino-core-avr libelf-dev)")
     from strapdown.cli import hil
-    hil.build()
+    hil.build("mekf")
+    hil.build("ekf")
     return True
 
 

@@ -60,7 +60,7 @@ def read_csv(path):
     return head, np.array(rows[1:], float)
 
 
-@pytest.mark.parametrize("mode", ["ekf", "ekf_rw"])
+@pytest.mark.parametrize("mode", ["mekf", "ekf", "ekf_rw"])
 def test_board_tracks_truth_and_agrees_with_host(tmp_path, built, mode, capsys):
     traj = tmp_path / "traj.csv"
     _, _, _, _, _ = trajectory(traj)
@@ -69,7 +69,9 @@ def test_board_tracks_truth_and_agrees_with_host(tmp_path, built, mode, capsys):
     assert main(["hil", str(traj), "-o", str(out_p), "--mode", mode, "--mag-ref",
                  *map(str, MAG_REF), "--uart-dump", str(dump_p), "--no-build"]) == 0
     rows_p, _, conv_p = hil.decode(dump_p.read_bytes())
-    res_p = hil.compare(rows_p, mode, "ned", MAG_REF, "balanced", hil.host_params(conv_p.config))
+    # the board's mekf runs with its own defaults, the EKFs with the configuration's
+    host = (lambda conv: {}) if mode == "mekf" else (lambda conv: hil.host_params(conv.config))
+    res_p = hil.compare(rows_p, mode, "ned", MAG_REF, "balanced", host(conv_p))
     assert res_p["max_deg"] < 0.1
     # exact chips: the whole chain (mounting, scales, filter) tracks the truth
     out, dump = tmp_path / "hil.csv", tmp_path / "uart.bin"
@@ -91,8 +93,7 @@ def test_board_tracks_truth_and_agrees_with_host(tmp_path, built, mode, capsys):
     assert conv.config["source"] == "frame" and conv.config["mode"] == mode
     assert np.allclose(conv.config["mag_ref"], MAG_REF, rtol=1e-6)  # reached the board
     assert dec.stats()["corrupted"] == 0 and dec.stats()["dropped"] == 0
-    res = hil.compare(rows, mode, "ned", MAG_REF, "balanced", hil.host_params(conv.config),
-                      rec=None)
+    res = hil.compare(rows, mode, "ned", MAG_REF, "balanced", host(conv), rec=None)
     assert res["n"] == len(rows)
     assert res["max_deg"] < 0.1  # the issue's agreement target, at every sample
 
@@ -189,19 +190,66 @@ def test_record_from_a_serial_port(tmp_path, built, capsys):
     assert seen_rows[0] > 0  # rows were on disk before the recorder stopped
 
 
-def test_mekf_image_that_does_not_fit_is_refused_in_one_line(tmp_path, built, capsys):
-    """The mekf image with the board's calibration code is larger than the Uno's flash
-    beside its bootloader: `hil --mode mekf` says so in one line (with the excess) and
-    points to the host. When the image fits again this test fails: then test the
-    image on the board as the other modes are."""
+def run_image(tmp_path, mode_image, seconds, config=None):
+    """hil_sim on the image that holds `mode_image` (hil.fw_dir), optionally with one
+    CONFIG frame from the PC; the decoded frames of its UART."""
+    import subprocess
     traj = tmp_path / "traj.csv"
-    trajectory(traj, seconds=1.0)
-    rc = main(["hil", str(traj), "-o", str(tmp_path / "mekf.csv"), "--mode", "mekf",
-               "--mag-ref", *map(str, MAG_REF), "--imu", "ideal"])
-    err = capsys.readouterr().err
-    assert rc == 2 and err.count("\n") == 1
-    assert "mekf firmware image does not fit the ATmega328P's flash" in err
-    assert not (tmp_path / "mekf.csv").exists()
+    trajectory(traj, seconds=seconds)
+    d = hil.fw_dir(mode_image)
+    cmd = [str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj", str(traj),
+           "--uart-out", str(tmp_path / "uart.bin"), "--quiet"]
+    if config is not None:
+        (tmp_path / "cfg.bin").write_bytes(sp.config_frame(config))
+        cmd += ["--uart-in", str(tmp_path / "cfg.bin")]
+    subprocess.run(cmd, check=True)
+    data = (tmp_path / "uart.bin").read_bytes()
+    return sp.Decoder().feed(data), data
+
+
+def test_default_image_runs_mekf_without_a_configuration(tmp_path, built):
+    """The default image (make firmware) holds mekf and starts in it when the PC sends
+    nothing: HELLO lists raw + mekf, CONFIG_ACK says 'default' with mode mekf, and the
+    estimates are mekf's, finite once started. (Run on the paper's image, whose first
+    mode is ekf, it fails at the HELLO.)"""
+    frames, _ = run_image(tmp_path, "mekf", 3.0)
+    hello = [f.fields for f in frames if f.type == sp.HELLO]
+    assert len(hello) == 1 and hello[0]["modes"] == (1 << sp.MODES["raw"]) | (1 << sp.MODES["mekf"])
+    ack = [f.fields for f in frames if f.type == sp.CONFIG_ACK]
+    assert len(ack) == 1 and ack[0]["source"] == "default" and ack[0]["mode"] == "mekf"
+    est = [f.fields for f in frames if f.type == sp.EST]
+    assert len(est) > 60 and all(e["mode"] == "mekf" for e in est)
+    assert np.all(np.isfinite([e["q"] for e in est[5:]]))
+
+
+def test_paper_image_runs_both_ekfs_by_configuration(tmp_path, built):
+    """The paper's image (FW_VARIANT=paper) holds ekf (its default mode) and ekf_rw; a
+    CONFIG selects ekf_rw."""
+    frames, _ = run_image(tmp_path, "ekf", 2.5, {"mode": "ekf_rw", "mag_ref": MAG_REF.tolist()})
+    hello = [f.fields for f in frames if f.type == sp.HELLO][0]
+    assert hello["modes"] == sum(1 << sp.MODES[m] for m in ("raw", "ekf", "ekf_rw"))
+    ack = [f.fields for f in frames if f.type == sp.CONFIG_ACK][0]
+    assert ack["source"] == "frame" and ack["result"] == "ok" and ack["mode"] == "ekf_rw"
+    est = [f.fields for f in frames if f.type == sp.EST]
+    assert len(est) > 50 and all(e["mode"] == "ekf_rw" for e in est)
+
+
+def test_mode_absent_from_the_image_is_refused_in_one_line(tmp_path, built, capsys):
+    """A CONFIG for a mode the image does not hold (ekf on the default image): the board
+    says so in CONFIG_ACK and streams raw counts; the recorder says it in one line."""
+    frames, data = run_image(tmp_path, "mekf", 2.0, {"mode": "ekf", "mag_ref": MAG_REF.tolist()})
+    ack = [f.fields for f in frames if f.type == sp.CONFIG_ACK][0]
+    assert ack["result"] == "mode not in this image" and ack["mode"] == "raw"
+    assert not any(f.type == sp.EST for f in frames)
+    assert sum(f.type == sp.RAW for f in frames) > 50
+    out = tmp_path / "rec.csv"
+    assert main(["record", "--input", str(tmp_path / "uart.bin"), "-o", str(out), "--quiet"]) == 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "refused" in ln]
+    assert err == ["strapdown record: warning: the board refused the configuration sent "
+                   "(mode not in this image)"]
+    head, _ = read_csv(out)
+    assert not any(c.endswith("_q_w") for c in head)
+
 
 def test_missing_magnetometer_never_hangs(tmp_path, built, capsys):
     """A chip that never acknowledges: the identity check reports it, the loop keeps its

@@ -21,9 +21,9 @@ from ..errors import InputError
 from ..io import serial_protocol as sp
 
 REPO = Path(__file__).resolve().parents[3]
-# firmware variant per mode (mk/firmware.mk): the default image holds the paper's two
-# filters; mekf does not fit the flash with them and has its own image
-VARIANT = {"mekf": "mekf"}
+# firmware image per mode (mk/firmware.mk): the default image holds mekf (its default
+# mode); the paper's two filters, which do not fit the flash beside it, have their own
+VARIANT = {"ekf": "paper", "ekf_rw": "paper"}
 IMU_PRESETS = ("ideal", "published", "datasheet")
 
 
@@ -87,10 +87,12 @@ def build(mode: str = "ekf") -> None:
     if r.returncode != 0:
         import re
         over = re.search(r"region `text' overflowed by (\d+) bytes", r.stderr or "")
-        if over:
+        near = re.search(r"beside the bootloader by (\d+) bytes", r.stderr or "")
+        if over or near:
             image = VARIANT.get(mode, "default")
+            excess = int(over.group(1)) + 512 if over else int(near.group(1))
             raise InputError(f"the {image} firmware image does not fit the ATmega328P's flash "
-                             f"({int(over.group(1)) + 512} B over the 32,256 B beside the "
+                             f"({excess} B over the 32,256 B beside the "
                              f"bootloader); run --mode {mode} on the host (strapdown estimate)")
         tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
         raise InputError("firmware build failed: " + " | ".join(tail))

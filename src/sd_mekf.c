@@ -1,4 +1,6 @@
 #include "sd_mekf.h"
+
+#include <string.h>
 #include "sd_kinematics.h"
 #include "sd_quat.h"
 #include "sd_triad.h"
@@ -96,7 +98,6 @@ static sd_real wrap_pi(sd_real a)
 
 int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], int up)
 {
-    int i;
     if (up != 1 && up != -1)
         return SD_ERR_ARG;
     if (!p || !params_ok(p))
@@ -104,26 +105,14 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
     if (!(SD_FINITE(mag_ref[0]) && SD_FINITE(mag_ref[1])) ||
         !(mag_ref[0] * mag_ref[0] + mag_ref[1] * mag_ref[1] > SD_EPS * SD_EPS))
         return SD_ERR_ARG;
-    f->par = *p;
+    {
+        const sd_mekf_params par = *p; /* p may point into f */
+        memset(f, 0, sizeof *f);       /* every state and flag 0 (IEEE 0.0: all bits 0) */
+        f->par = par;
+    }
     f->up = up > 0 ? SD_C(1.0) : SD_C(-1.0);
     f->head_ref = SD_ATAN2(mag_ref[1], mag_ref[0]);
     sd_quat_identity(f->q);
-    for (i = 0; i < 3; i++) {
-        f->b[i] = SD_C(0.0);
-        f->gyr_lp[i] = SD_C(0.0);
-        f->acc_lp[i] = SD_C(0.0);
-    }
-    for (i = 0; i < 36; i++)
-        f->P[i] = SD_C(0.0);
-    f->rest_t = SD_C(0.0);
-    f->rest = 0;
-    f->rest_axis = 0;
-    f->mh_ref = f->mv_ref = f->mh_lp = f->mv_lp = SD_C(0.0);
-    f->mh_cand = f->mv_cand = f->cand_t = SD_C(0.0);
-    f->have_mref = 0;
-    f->mag_ok = 0;
-    f->restart = 0;
-    f->initialized = 0;
     return SD_OK;
 }
 

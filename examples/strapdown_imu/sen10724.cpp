@@ -31,7 +31,7 @@
 // (x forward, y right, z down). The ADXL345 and ITG-3200 are parallel:
 // body = (-Y, -X, -Z) of the chip; the HMC5883L is turned 90 degrees about z
 // against them: body = (X, -Y, -Z). Both are rotations (det +1).
-static int16_t neg(int16_t v)
+__attribute__((noinline)) static int16_t neg(int16_t v)
 {
     return v == -32768 ? (int16_t)32767 : (int16_t)-v; // -(-32768) saturates
 }

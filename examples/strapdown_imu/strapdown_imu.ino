@@ -500,6 +500,11 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
     static int16_t lo[6], hi[6], ref16[3];
     static uint16_t n;
     static bool first_done;
+#ifdef FW_NO_EKF
+    // every mode of this image estimates the gyro bias: no refresh at rest
+    if (first_done)
+        return;
+#endif
     if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR)) {
         n = 0;
         return;

@@ -172,7 +172,7 @@ def test_bad_input(tmp_path):
         allan_deviation(noisy(100), FS, taus="weekly")
     with pytest.raises(InputError, match="unknown file type"):
         open_source(tmp_path / "x.xyz") if (tmp_path / "x.xyz").write_text("1") else None
-    with pytest.raises(InputError, match="--channels"):
+    with pytest.raises(InputError, match="channels=C"):
         open_source("-", fmt="f32le", rate=FS)
 
 

@@ -255,7 +255,11 @@ def test_unit_hints(tmp_path, good, capsys):
     assert code == 0 and "drop --acc-unit g" in out
     p = tmp_path / "deg.csv"
     p.write_text(HEAD + "".join(f"{k * 0.01},90,45,30,0,0,-9.81,20,0,40\n" for k in range(50)))
-    assert any("--gyr-unit deg/s" in w for w in sio.load(p).meta["warnings"])
+    # the library names its own keyword, the command line its flag (no CLI text in the library)
+    ws = sio.load(p).meta["warnings"]
+    assert any("pass gyr_unit=deg/s" in w for w in ws) and not any("--" in w for w in ws), ws
+    code, out, _ = run(capsys, "estimate", p, "-o", tmp_path / "o.csv")
+    assert code == 0 and "if it is in deg/s, pass --gyr-unit deg/s" in out, out
     static = tmp_path / "static_g.csv"
     rec = simulate("static", rate=100, duration=30, seed=2)
     rec.acc = rec.acc / 9.80665

@@ -81,7 +81,7 @@ def test_decimal_year():
 @pytest.mark.parametrize("kw, match", [
     (dict(lat=91, lon=0), "latitude"),
     (dict(lat=0, lon=0, alt_km=1500), r"altitude .* km"),
-    (dict(lat=0, lon=0, date="2035-01-01"), r"outside the IGRF validity 1900-2030 \(--allow-outside"),
+    (dict(lat=0, lon=0, date="2035-01-01"), "outside the IGRF validity 1900-2030: extrapolate with allow_outside"),
     (dict(lat=0, lon=0, date="2035-01-01", model="wmm"), "outside the WMM validity"),
     (dict(lat=0, lon=0, date="yesterday"), "bad date"),
     (dict(lat=0, lon=0, model="emm"), "unknown field model"),

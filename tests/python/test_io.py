@@ -205,7 +205,7 @@ def test_cli_options_roundtrip(tmp_path):
 
 def test_unit_hint_warning(tmp_path):
     rec = sio.load(_write(tmp_path, HDR + "0,0,0,0,0,0,1,20,0,40\n0.01,0,0,0,0,0,1,20,0,40\n"))
-    assert any("--acc-unit g" in w for w in rec.meta["warnings"])
+    assert any("pass acc_unit=g" in w for w in rec.meta["warnings"])
 
 
 def test_recorder_log(tmp_path):
@@ -291,11 +291,11 @@ def test_plausibility_gyro_in_deg_s_and_time_in_ms(tmp_path, capsys):
     deg = tmp_path / "deg.csv"
     write_csv(Recording(rec.t, np.degrees(rec.gyr), rec.acc, rec.mag), deg)
     w = [w for w in sio.load(deg).meta["warnings"] if "gyroscope turns" in w]
-    assert len(w) == 1 and "--gyr-unit deg/s" in w[0]
+    assert len(w) == 1 and "pass gyr_unit=deg/s" in w[0]
     assert not [w for w in sio.load(deg, gyr_unit="deg/s").meta["warnings"] if "gyroscope turns" in w]
     ms = tmp_path / "ms.csv"
     write_csv(Recording(rec.t * 1000.0, rec.gyr, rec.acc, rec.mag), ms)
     w = [w for w in sio.load(ms).meta["warnings"] if "time step" in w]
-    assert len(w) == 1 and "--time-unit ms" in w[0] and "(0.1 Hz)" in w[0]
+    assert len(w) == 1 and "pass t_unit=ms" in w[0] and "(0.1 Hz)" in w[0]
     assert not [w for w in sio.load(ms).meta["warnings"] if "gyroscope turns" in w]
     assert not [w for w in sio.load(ms, t_unit="ms").meta["warnings"] if "time step" in w]

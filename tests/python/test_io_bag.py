@@ -85,7 +85,7 @@ def test_bag_topic_choice(tmp_path):
         sio.load(path)
     rec = sio.load(path, topic=["/imu/b", "/imu/mag"])
     assert rec.meta["imu_topic"] == "/imu/b"
-    with pytest.raises(InputError, match="none of --topic /nope"):
+    with pytest.raises(InputError, match="none of the topics /nope.*choose with topic"):
         sio.load(path, topic="/nope")
 
 

@@ -98,7 +98,7 @@ def test_refuses_a_blob_from_too_little_rotation():
 def test_refuses_wrong_unit():
     rng = np.random.default_rng(10)
     raw = _raw(R * _dirs(1000, rng), rng) * 1000  # nT taken as uT
-    with pytest.raises(InputError, match="--mag-unit"):
+    with pytest.raises(InputError, match="unit is wrong: check mag_unit"):
         magcal.fit(raw)
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import special, stats
 
-from ..errors import InputError
+from ..errors import Fix, InputError
 
 ONE_SIGMA = float(special.erf(1 / np.sqrt(2)))  # 0.6827
 BLOCK = 8192           # rows per engine block (also the stride of coarse clusters)
@@ -116,7 +116,7 @@ def tau_grid(n: int | None, rate: float, taus="octave", max_tau: float | None = 
     "K" (K per decade, e.g. 20), or explicit taus in s. n = samples (None:
     unknown length, streams); clusters need 2m + 1 <= n."""
     if rate is None or not np.isfinite(rate) or rate <= 0:
-        raise InputError("a positive sample rate is needed (--rate HZ)")
+        raise InputError("a positive sample rate is needed", Fix("rate", "HZ"))
     m_cap = (n - 1) // 2 if n is not None else UNKNOWN_LENGTH_MAX_M
     if max_tau is not None:
         if not np.isfinite(max_tau) or max_tau <= 0:
@@ -249,11 +249,11 @@ class AllanStream:
         const = np.all(sumsq[keep] == 0, axis=0)
         if const.any():
             names = ", ".join(c for c, k in zip(self.columns, const) if k)
-            hint = ""
+            fix = None
             if not const.all():  # the others can still be analysed
                 rest = ",".join(c for c, k in zip(self.columns, const) if not k)
-                hint = f"; leave it out with --columns {rest}"
-            raise InputError(f"constant channel ({names}): no noise to analyse{hint}")
+                fix = Fix("columns", rest, "leave it out with")
+            raise InputError(f"constant channel ({names}): no noise to analyse", fix)
         m = self.m[keep]
         adev = np.sqrt(avar[keep])
         edf = np.broadcast_to(edf_simple(n + 1, m[:, None], alpha), adev.shape).copy()

@@ -287,7 +287,7 @@ def kalibr_yaml(noise: dict, path, inflate: float = 1.0, rostopic: str = "/imu0"
     """Kalibr imu.yaml: noise densities (N) and random walks (K), worst axis,
     times `inflate`; an absent random walk is written as its upper limit."""
     if not inflate > 0:
-        raise InputError(f"--inflate must be positive, got {inflate}")
+        raise InputError(f"inflate must be positive, got {inflate}")
 
     def worst(g, t):
         d = noise.get(g) or {}

@@ -19,7 +19,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import Fix, InputError
 from ..recording import SENSOR_COLUMNS
 
 SENSORS = SENSOR_COLUMNS[1:]  # gyr_x .. mag_z
@@ -117,7 +117,7 @@ class TimeCheck:
 class Source:
     name: str
     columns: list
-    rate: float | None               # nominal rate known before reading (file or --rate)
+    rate: float | None               # nominal rate known before reading (file or given)
     total: int | None                # samples, when known (progress bar)
     _chunks: Callable[[], Iterator[tuple[np.ndarray, np.ndarray | None]]]
     scale: np.ndarray | None = None  # per-channel factor applied to the deviations (raw counts)
@@ -137,7 +137,7 @@ class Source:
             if nm in ("gyr", "acc", "mag"):
                 got = [i for i, c in enumerate(self.columns) if c.startswith(nm + "_")]
                 if not got:
-                    raise InputError(f"--columns: no {nm} columns in {self.name} "
+                    raise InputError(f"columns: no {nm} columns in {self.name} "
                                      f"(have {', '.join(self.columns)})")
                 idx += got
             elif nm in self.columns:
@@ -145,7 +145,7 @@ class Source:
             elif nm.isdigit() and int(nm) < len(self.columns):
                 idx.append(int(nm))
             else:
-                raise InputError(f"--columns: unknown column {nm!r} in {self.name} "
+                raise InputError(f"columns: unknown column {nm!r} in {self.name} "
                                  f"(have {', '.join(self.columns)})")
         base = self.select_idx if self.select_idx is not None else list(range(len(self.columns)))
         return Source(self.name, [self.columns[i] for i in idx], self.rate, self.total, self._chunks,
@@ -166,7 +166,7 @@ def _sensor_names(names: list[str], given) -> list[str]:
         return default_names(len(names)) if all(n.startswith("ch") for n in names) else names
     given = [s.strip() for s in (given.split(",") if isinstance(given, str) else given)]
     if len(given) != len(names):
-        raise InputError(f"--names: {len(given)} names for {len(names)} channels")
+        raise InputError(f"names: {len(given)} names for {len(names)} channels")
     return given
 
 
@@ -260,7 +260,7 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
             src.rate = float(1.0 / np.median(dt))
         else:
             raise InputError(f"{path.name}: the time column does not advance ({a.size} row(s) at the "
-                             f"start of the file); give --rate HZ or fix the times")
+                             f"start of the file)", Fix("rate", "HZ"))
     return src
 
 
@@ -315,7 +315,8 @@ def _open_npy(path: Path, rate, names, chunk_rows: int) -> Source:
 
 def _open_raw(path: str, fmt: str, channels: int | None, rate, names, chunk_rows: int) -> Source:
     if not channels or channels < 1:
-        raise InputError(f"--format {fmt} needs --channels C (interleaved samples per row)")
+        raise InputError(f"format {fmt} needs the number of interleaved channels per row",
+                         Fix("channels", "C"))
     dt = np.dtype(RAW_FORMATS[fmt])
     row = dt.itemsize * channels
     if path == "-":
@@ -404,14 +405,15 @@ def open_source(path, fmt: str = "auto", channels: int | None = None, rate: floa
         raise InputError(f"unknown format {fmt!r} (known: {', '.join(FORMATS)})")
     if fmt == "auto":
         if path == "-":
-            raise InputError("reading stdin needs --format f32le|f64le|i16le and --channels C")
+            raise InputError("reading stdin needs a raw format and its channels",
+                             Fix("format", "f32le|f64le|i16le (and channels C)"))
         ext = Path(path).suffix.lower()
         fmt = {".csv": "csv", ".txt": "csv", ".tsv": "csv", ".npy": "npy", ".mat": "mat",
                ".hdf5": "mat", ".h5": "mat", ".bag": "mat", ".db3": "mat", ".mcap": "mat",
                ".f32": "f32le", ".f64": "f64le", ".i16": "i16le"}.get(ext)
         if fmt is None:
-            raise InputError(f"{Path(path).name}: unknown file type {ext or '(no extension)'!r}: "
-                             f"give --format ({', '.join(FORMATS[1:])})")
+            raise InputError(f"{Path(path).name}: unknown file type {ext or '(no extension)'!r}",
+                             Fix("format", "|".join(FORMATS[1:])))
     if fmt in RAW_FORMATS:
         src = _open_raw(path, fmt, channels, rate, names, chunk_rows)
     else:
@@ -431,11 +433,11 @@ def open_source(path, fmt: str = "auto", channels: int | None = None, rate: floa
             s = np.atleast_1d(np.asarray([float(v) for v in str(scale).split(",")]
                                          if isinstance(scale, str) else scale, float))
         except ValueError:
-            raise InputError(f"--scale: not a number or comma-separated numbers: {scale!r}") from None
+            raise InputError(f"scale: not a number or comma-separated numbers: {scale!r}") from None
         if s.size == 1:
             s = np.full(len(src.columns), s[0])
         if s.size != len(src.columns) or not np.all(np.isfinite(s)) or np.any(s == 0):
-            raise InputError(f"--scale: give 1 or {len(src.columns)} non-zero factors")
+            raise InputError(f"scale: give 1 or {len(src.columns)} non-zero factors")
         src.scale = s
     return src
 
@@ -483,11 +485,11 @@ class MotionCheck:
 def allan_from_source(src: Source, taus="octave", max_tau=None, *, rate_given: bool = False,
                       progress: bool = True, memory: int | None = None, threads: int = 1):
     """Streams a Source through the Allan engine. Returns (AllanResult, warnings).
-    The rate: --rate if given, else the time column's mean rate, else the file's."""
+    The rate: the one given, else the time column's mean rate, else the file's."""
     from .allan import DEFAULT_MEMORY, AllanStream
 
     if src.rate is None:
-        raise InputError(f"{src.name}: no time column or rate in the file: give --rate HZ")
+        raise InputError(f"{src.name}: no time column or rate in the file", Fix("rate", "HZ"))
     stream = AllanStream(len(src.columns), src.rate, taus, max_tau, n=None if src.total is None or
                          src.name.endswith((".csv", ".txt", ".tsv")) else src.total,
                          columns=src.columns, memory=memory or DEFAULT_MEMORY, threads=threads)

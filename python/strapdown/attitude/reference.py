@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import Fix, InputError
 
 FRAMES = ("ned", "enu")
 
@@ -41,19 +41,19 @@ def mag_ref_from_rest(t: np.ndarray, acc: np.ndarray, mag: np.ndarray, seconds: 
     sel = t <= t[0] + seconds
     ok = sel & np.all(np.isfinite(acc), axis=1) & np.all(np.isfinite(mag), axis=1)
     if ok.sum() < 1:
-        raise InputError("no finite accelerometer/magnetometer sample in the first second: "
-                         "give --mag-ref N E D")
+        raise InputError("no finite accelerometer/magnetometer sample in the first second",
+                         Fix("mag_ref", "N E D"))
     a = acc[ok].mean(axis=0)
     m = mag[ok].mean(axis=0)
     na, nm = np.linalg.norm(a), np.linalg.norm(m)
     if na < 1e-6 or nm < 1e-9:
-        raise InputError("accelerometer or magnetometer reads zero in the first second: "
-                         "give --mag-ref N E D")
+        raise InputError("accelerometer or magnetometer reads zero in the first second",
+                         Fix("mag_ref", "N E D"))
     down = -a / na
     sin_dip = float(np.clip(m @ down / nm, -1.0, 1.0))
     if abs(sin_dip) > 0.999:
         raise InputError("magnetic field parallel to gravity in the first second: no heading "
-                         "reference (give --mag-ref N E D)")
+                         "reference", Fix("mag_ref", "N E D"))
     dip = np.arcsin(sin_dip)
     info = {"dip_deg": float(np.degrees(dip)), "norm_uT": float(nm),
             "acc_spread": float(np.std(np.linalg.norm(acc[ok], axis=1)))}

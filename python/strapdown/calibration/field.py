@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import Fix, InputError
 
 MODELS = ("auto", "wmm", "igrf")
 WMM_VALID = (2025.0, 2030.0)    # WMM2025 lifespan
@@ -91,9 +91,9 @@ def _check(lat, lon, alt_km, year, model, allow_outside):
         raise InputError(f"altitude {alt_km} km is outside -1..850 km (altitude is in km)")
     lo, hi = WMM_VALID if model == "wmm" else IGRF_VALID
     if not (lo <= year <= hi) and not allow_outside:
-        hint = (" (--model igrf covers 1900-2030)" if model == "wmm" and IGRF_VALID[0] <= year <= IGRF_VALID[1]
-                else " (--allow-outside extrapolates)")
-        raise InputError(f"date {year:.3f} is outside the {model.upper()} validity {lo:.0f}-{hi:.0f}{hint}")
+        fix = (Fix("model", "igrf", "IGRF covers 1900-2030: use") if model == "wmm"
+               and IGRF_VALID[0] <= year <= IGRF_VALID[1] else Fix("allow_outside", "", "extrapolate with"))
+        raise InputError(f"date {year:.3f} is outside the {model.upper()} validity {lo:.0f}-{hi:.0f}", fix)
 
 
 def choose_model(year: float) -> str:

@@ -28,10 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import Fix, InputError
 
 MIN_SAMPLES = 30
 PLANAR_REFUSE = 0.10   # smallest/largest spread of the raw points: below this, a circle, not an ellipsoid
+FORCE = Fix("force", "", "or fit anyway with")  # the result is then unreliable
 COVERAGE_REFUSE = 0.15
 COVERAGE_WARN = 0.40
 RADIUS_RANGE_UT = (10.0, 200.0)  # the geomagnetic field is 22-67 uT; allow for soft-iron gain
@@ -208,7 +209,7 @@ def fit(mag: np.ndarray, field_uT: float | None = None, model: str = "ellipsoid"
     if planar < PLANAR_REFUSE and not force:
         raise InputError(f"magnetometer samples lie near a plane (spread ratio {planar:.3f}): "
                          f"the sensor was turned about one axis only; rotate it through all "
-                         f"orientations (or use --force)")
+                         f"orientations", FORCE)
     fitter = _fit_ellipsoid if model == "ellipsoid" else _fit_sphere
     keep = np.ones(len(x), bool)
     res = None
@@ -223,11 +224,20 @@ def fit(mag: np.ndarray, field_uT: float | None = None, model: str = "ellipsoid"
         if new.sum() < MIN_SAMPLES or np.array_equal(new, keep):
             break
         keep = new
+    if res is None and model == "ellipsoid":
+        # quote the coverage the sphere fit reports; forced, that fit is the result
+        alt = fit(mag, field_uT, "sphere", force=True, outlier_sigma=outlier_sigma)
+        cov = alt.quality["coverage"]
+        if not force:
+            raise InputError(f"magnetometer data do not fit an ellipsoid (directions cover {cov:.0%} "
+                             f"of the sphere; too little rotation or strong disturbances): rotate "
+                             f"the sensor through all orientations", Fix("model", "sphere", "or fit"))
+        alt.warnings.insert(0, f"no ellipsoid fits these data (coverage {cov:.0%}): fitted a "
+                               f"sphere (hard iron and one scale) as forced")
+        return alt
     if res is None:
-        cov = coverage(x - x.mean(0))
-        raise InputError(f"magnetometer data do not fit an ellipsoid (directions cover about "
-                         f"{cov:.0%} of the sphere; too little rotation or strong disturbances): "
-                         f"rotate the sensor through all orientations, or fit --model sphere")
+        raise InputError("magnetometer data do not fit a sphere: rotate the sensor through all "
+                         "orientations")
     b, M = res
     raw_radius = float(np.linalg.det(M) ** (-1 / 6))
     lo, hi = RADIUS_RANGE_UT
@@ -235,7 +245,7 @@ def fit(mag: np.ndarray, field_uT: float | None = None, model: str = "ellipsoid"
         # a blob of samples (the sensor hardly turned) fits a small sphere around itself
         raise InputError(f"the fitted field radius is {raw_radius:.3g} uT, not a geomagnetic field "
                          f"({lo:g}-{hi:g} uT): the sensor did not turn enough, or the magnetometer "
-                         f"unit is wrong (--mag-unit)")
+                         f"unit is wrong", Fix("mag_unit", "", "check"))
     W = _sqrtm_spd(M)  # unit sphere
     if field_uT is None:
         field_uT = raw_radius
@@ -258,7 +268,7 @@ def fit(mag: np.ndarray, field_uT: float | None = None, model: str = "ellipsoid"
                          f"or strong disturbances")
     if cov < COVERAGE_REFUSE and not force:
         raise InputError(f"magnetometer samples cover {cov:.0%} of the sphere of directions: too "
-                         f"little to fit; rotate the sensor through all orientations (or use --force)")
+                         f"little to fit; rotate the sensor through all orientations", FORCE)
     if cov < COVERAGE_WARN:
         what = "soft iron" if model == "ellipsoid" else "hard iron"
         warnings.append(f"sphere coverage only {cov:.0%} (aim for > {COVERAGE_WARN:.0%}): the {what} "

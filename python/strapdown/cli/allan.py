@@ -6,6 +6,7 @@ import sys
 
 from ..duration import parse_duration
 from ..errors import InputError
+from .messages import render
 
 EPILOG = """examples:
   strapdown allan static.csv -o allan.json --plot allan.png
@@ -69,7 +70,7 @@ def run(args) -> int:
                                       progress=not args.no_progress, memory=int(args.memory * 2**20),
                                       threads=args.threads)
     for w in warnings:
-        print(f"strapdown allan: warning: {w}", file=sys.stderr)
+        print(f"strapdown allan: warning: {render(w)}", file=sys.stderr)
     noise = nz.identify(res, terms=terms)
     groups = [d for d in noise.values() if isinstance(d, dict) and all(t in d for t in terms)]
     if not any(v is not None for d in groups for t in terms for v in d[t]):

@@ -8,6 +8,7 @@ import numpy as np
 from .inputs import add_input_options, load_from_args
 from .. import attitude, io
 from ..errors import InputError
+from .messages import render
 from .common import add_attitude_options, attitude_inputs, write_estimates
 
 
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         extra = "".join(f", {c} {what}" for c, what in counts if c)
         print(f"  {name:8s} ok{extra}")
     for g in rec.meta.get("warnings", []):
-        print(f"warning: {g}")
+        print(f"warning: {render(g)}")
     if args.plot:
         from ..plots import attitude_figure
         truth = None

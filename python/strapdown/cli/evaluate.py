@@ -11,6 +11,7 @@ from pathlib import Path
 from .inputs import add_input_options, load_from_args
 from .. import attitude
 from ..errors import InputError
+from .messages import render
 from .common import add_attitude_options, attitude_inputs
 
 TRIAL_SUFFIXES = (".mat", ".hdf5", ".h5")
@@ -70,7 +71,7 @@ def run(args) -> int:
             rec.frame = args.frame
         ev_mod.require_truth(rec)
         for w in rec.meta.get("warnings", []):
-            print(f"strapdown evaluate: {Path(path).name}: warning: {w}", file=sys.stderr)
+            print(f"strapdown evaluate: {Path(path).name}: warning: {render(w)}", file=sys.stderr)
         inp, info, params = attitude_inputs(rec, args)
         if not inp.has_mag:
             six_d.append(Path(path).stem)

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from .messages import render
 from ..io import serial_protocol as sp
 
 REPO = Path(__file__).resolve().parents[3]
@@ -264,11 +265,8 @@ def run(args) -> int:
     check_options(args)
     rec, notes = board_samples(io.load(args.trajectory))
     src = rec.meta.get("source", args.trajectory)
-    # hil has no unit options: a unit hint is fixed in the CSV header, e.g. 'acc_x (g)'
-    for w in rec.meta.get("warnings", []):
-        if ": if " in w:
-            w = w.split(": if ")[0] + " (if the unit is wrong, label it in the header: 'acc_x (g)')"
-        print(f"strapdown hil: {src}: warning: {w}", file=sys.stderr)
+    for w in rec.meta.get("warnings", []):  # no unit options: a unit is fixed in the header
+        print(f"strapdown hil: {src}: warning: {render(w, units_in_header=True)}", file=sys.stderr)
     for n in notes:
         print(f"strapdown hil: {src}: {n}", file=sys.stderr)
     args.frame = args.frame or getattr(rec, "frame", None) or "ned"

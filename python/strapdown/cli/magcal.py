@@ -15,6 +15,7 @@ import numpy as np
 from .inputs import add_input_options, load_from_args
 from .. import io
 from ..errors import InputError
+from .messages import render
 
 
 def add_parser(sub) -> None:
@@ -87,7 +88,7 @@ def run(args) -> int:
         print(f"gyro bias     {' '.join(f'{v:8.4f}' for v in b)} deg/s over {g['rest_s']:.2f} s "
               f"of rest")
     for w in cal.warnings:
-        print(f"warning: {w}", file=sys.stderr)
+        print(f"warning: {render(w)}", file=sys.stderr)
     print(f"calibration -> {args.output}")
     if args.header:
         with open(args.header, "w") as fh:

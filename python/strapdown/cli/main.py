@@ -121,7 +121,9 @@ def _main(argv: list[str] | None = None) -> int:
         _check_outputs(args)
         return int(args.func(args) or 0)
     except InputError as e:
-        print(f"strapdown {args.command}: error: {_one_line(str(e))}", file=sys.stderr)
+        from .messages import render
+        msg = render(e, units_in_header=args.command in ("hil", "view"))
+        print(f"strapdown {args.command}: error: {_one_line(msg)}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # `strapdown ... | head`: the reader left; stop quietly, as a shell tool does

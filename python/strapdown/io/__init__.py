@@ -49,13 +49,13 @@ def load(path, columns=None, gyr_unit=None, acc_unit=None, mag_unit=None, **kw) 
     fmt = detect_format(path)
     rate = kw.get("rate")
     if rate is not None and not (isinstance(rate, (int, float)) and 0 < rate < float("inf")):
-        raise InputError(f"--rate must be a positive number of Hz, got {rate}")
+        raise InputError(f"rate must be a positive number of Hz, got {rate}")
     opts = dict(gyr_unit=gyr_unit, acc_unit=acc_unit, mag_unit=mag_unit, **kw)
     if fmt == "csv":
         from .csvfile import read_csv
         return read_csv(path, columns=columns, **opts)
     if columns is not None:
-        raise InputError("--columns applies to CSV files only")
+        raise InputError("columns applies to CSV files only")
     if fmt == "broad":
         from .broad import read_broad
         return read_broad(path, **opts)

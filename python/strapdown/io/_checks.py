@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import Fix, Hint, InputError
 from ..recording import Recording
 
 GAP_FACTOR = 1.5  # a step longer than this times the median step is a gap
@@ -67,8 +67,8 @@ def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="n
     med = float(np.median(dt)) if len(dt) else 0.0
     if n > 50 and med >= 0.5:
         # IMUs sample at 10 Hz and more: a step of seconds is time in ms read as s
-        warnings.append(f"median time step is {med:.4g} s ({1 / med:.3g} Hz): if time is in ms, "
-                        f"pass --time-unit ms")
+        warnings.append(Hint(f"median time step is {med:.4g} s ({1 / med:.3g} Hz)",
+                             "if time is in ms", Fix("t_unit", "ms", "pass")))
     # (time in ms also makes the gyro look wrong: that hint waits for the time's)
     hint = None if n > 50 and med >= 0.5 else gyro_unit_hint(t, arrays["gyr"], arrays["acc"], arrays["mag"])
     if hint:
@@ -118,11 +118,11 @@ def gyro_unit_hint(t, gyr, acc, mag, window: float = 0.2, min_deg: float = 5.0):
         return None
     ratio = float(th[sel].sum() / max(g[sel].sum(), 1e-300))
     if ratio < 0.08:
-        return (f"the gyroscope turns {1 / ratio:.0f}x more than the accelerometer/magnetometer "
-                f"directions do: if it is in deg/s, pass --gyr-unit deg/s")
+        return Hint(f"the gyroscope turns {1 / ratio:.0f}x more than the accelerometer/magnetometer "
+                    "directions do", "if it is in deg/s", Fix("gyr_unit", "deg/s", "pass"))
     if ratio > 5.0:
-        return (f"the gyroscope turns {ratio:.0f}x less than the accelerometer/magnetometer "
-                f"directions do: if it is in rad/s, drop --gyr-unit deg/s")
+        return Hint(f"the gyroscope turns {ratio:.0f}x less than the accelerometer/magnetometer "
+                    "directions do", "if it is in rad/s", Fix("gyr_unit", "deg/s", "drop"))
     return None
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import Fix, InputError
 from . import units
 from ._checks import finish
 
@@ -53,12 +53,13 @@ def read_bag(path: str | Path, topic=None, gyr_unit=None, acc_unit=None, mag_uni
             if topics:
                 chosen = [c for c in cands if c.topic in topics]
                 if not chosen and cands and required:
-                    raise InputError(f"{src}: none of --topic {', '.join(topics)} is a {what} "
-                                     f"topic (topics: {listing})")
+                    raise InputError(f"{src}: none of the topics {', '.join(topics)} is a {what} "
+                                     f"topic (topics: {listing})", Fix("topic", "NAME", "choose with"))
                 cands = chosen
             names = sorted({c.topic for c in cands})
             if len(names) > 1:
-                raise InputError(f"{src}: several {what} topics ({', '.join(names)}); choose with --topic")
+                raise InputError(f"{src}: several {what} topics ({', '.join(names)})",
+                                 Fix("topic", "NAME", "choose with"))
             if not names:
                 if required:
                     raise InputError(f"{src}: no {what} topic (topics: {listing})")

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import Fix, Hint, InputError
 from ..recording import SENSOR_COLUMNS, TRUTH_COLUMNS
-from . import units
+from . import header, units
 from ._checks import finish
 
 CANONICAL = SENSOR_COLUMNS + TRUTH_COLUMNS
@@ -63,17 +63,17 @@ def parse_columns(spec) -> tuple[dict, list | None]:
             try:
                 items = dict(s.split("=", 1) for s in items if s)
             except ValueError:
-                raise InputError(f"--columns: cannot mix 'name=column' and plain names: {spec!r}")
+                raise InputError(f"columns: cannot mix 'name=column' and plain names: {spec!r}")
         else:
             if len(items) not in (10, 14):
-                raise InputError(f"--columns: give 10 (or 14 with q_w..q_z) columns in the order "
+                raise InputError(f"columns: give 10 (or 14 with q_w..q_z) columns in the order "
                                  f"{','.join(CANONICAL)}, or name=column pairs; got {len(items)}")
             items = dict(zip(CANONICAL, items))
     out = {}
     for k, v in items.items():
         k = k.strip()
         if k not in CANONICAL:
-            raise InputError(f"--columns: unknown column {k!r} (known: {', '.join(CANONICAL)})")
+            raise InputError(f"columns: unknown column {k!r} (known: {', '.join(CANONICAL)})")
         v = str(v).strip()
         out[k] = int(v) if v.lstrip("-").isdigit() else v
     return out, None
@@ -142,6 +142,7 @@ def read_csv(path: str | Path, columns=None, gyr_unit=None, acc_unit=None, mag_u
         lines.append(raw)
     if not lines:
         raise InputError(f"{src}: empty file (no header, no data)")
+    header_meta = header.parse(header_meta, src)
     delim = _sniff(lines[0])
     first = [c.strip() for c in _split(lines[0], delim)]
     has_header = not all(_is_number(c) for c in first)
@@ -164,26 +165,30 @@ def read_csv(path: str | Path, columns=None, gyr_unit=None, acc_unit=None, mag_u
         if len(names) in (10, 14):
             index = {c: i for i, c in enumerate(CANONICAL[:len(names)])}
         else:
-            raise InputError(f"{src}: no header and {len(names)} columns; name them with --columns "
-                             f"(canonical order: {','.join(CANONICAL)})")
+            raise InputError(f"{src}: no header and {len(names)} columns (canonical order: "
+                             f"{','.join(CANONICAL)})", Fix("columns", "", "name them with"))
     for c, v in user_map.items():
         if isinstance(v, int):
             if not 0 <= v < len(names):
-                raise InputError(f"--columns: {c}={v} is outside the file's {len(names)} columns")
+                raise InputError(f"columns: {c}={v} is outside the file's {len(names)} columns")
             index[c] = v
         else:
             hits = [i for i, n in enumerate(names) if n == v or split_header(n)[0] == v]
             if not hits:
-                raise InputError(f"--columns: {c}={v!r} not in the header ({', '.join(names)})")
+                raise InputError(f"columns: {c}={v!r} not in the header ({', '.join(names)})")
             index[c] = hits[0]
         col_units[c] = split_header(names[index[c]])[1] if has_header else None
 
+    if rate is None and "t" not in index and "rate" in header_meta:
+        rate = header_meta["rate"]
     need = ["t"] * (rate is None) + CANONICAL[1:7] + (CANONICAL[7:10] if require_mag else [])
     missing = [c for c in need if c not in index]
     if missing:
         found = ", ".join(names[:16]) + (", ..." if len(names) > 16 else "")
-        raise InputError(f"{src}: missing column(s) {', '.join(missing)} (found: {found}); "
-                         f"name them with --columns")
+        if missing == ["t"]:  # a log without time stamps: its rate gives them
+            raise InputError(f"{src}: no time column (found: {found})", Fix("rate", "HZ"))
+        raise InputError(f"{src}: missing column(s) {', '.join(missing)} (found: {found})",
+                         Fix("columns", "", "name them with"))
     has_q = all(c in index for c in TRUTH_COLUMNS)
 
     wanted = [c for c in CANONICAL if c in index and (c in SENSOR_COLUMNS or has_q)]
@@ -203,7 +208,7 @@ def read_csv(path: str | Path, columns=None, gyr_unit=None, acc_unit=None, mag_u
             hdr = {col_units.get(c) for c in cols} - {None}
             if len(hdr) > 1:
                 raise InputError(f"{src}: {kind} columns disagree on units ({', '.join(sorted(hdr))})")
-            u = hdr.pop() if hdr else None
+            u = hdr.pop() if hdr else header_meta.get("units", {}).get(kind)
         f = units.factor(kind, u)
         for c in cols:
             col[c] = col[c] * f
@@ -215,6 +220,8 @@ def read_csv(path: str | Path, columns=None, gyr_unit=None, acc_unit=None, mag_u
     q = np.column_stack([col[c] for c in TRUTH_COLUMNS]) if has_q else None
     meta = {"format": "csv", "path": str(path), "units": used, "warnings": warnings,
             "header": header_meta, "columns": {c: names[index[c]] for c in wanted}}
+    if "mag_ref_ned" in header_meta:
+        meta["mag_ref_ned"] = header_meta["mag_ref_ned"]
     if not require_mag and "mag_x" not in index:
         warnings.append("no magnetometer columns (mag is NaN)")
     _plausibility(gyr, acc, mag, used, given, meta)
@@ -267,15 +274,17 @@ def _plausibility(gyr, acc, mag, used, given, meta):
         # a repeating magnetometer (slower than the IMU, sample-and-hold) is normal; note its rate
         same = np.all(mag[1:] == mag[:-1], axis=1)
     if np.isfinite(an) and 0.5 < an < 1.5 and used["acc"] == "m/s2":
-        w.append(f"accelerometer norm is {an:.2f} m/s2: if it is in g, pass --acc-unit g")
+        w.append(Hint(f"accelerometer norm is {an:.2f} m/s2", "if it is in g", Fix("acc_unit", "g", "pass")))
     if np.isfinite(an) and an > 50 and used["acc"] == "g":
-        w.append(f"accelerometer norm is {an / units.G0:.1f} g: if it is in m/s2, drop --acc-unit g")
+        w.append(Hint(f"accelerometer norm is {an / units.G0:.1f} g", "if it is in m/s2",
+                      Fix("acc_unit", "g", "drop")))
     if np.isfinite(gn) and gn > 5 and used["gyr"] == "rad/s":
-        w.append(f"gyroscope median rate is {gn:.3g} rad/s: if it is in deg/s, pass --gyr-unit deg/s")
+        w.append(Hint(f"gyroscope median rate is {gn:.3g} rad/s", "if it is in deg/s",
+                      Fix("gyr_unit", "deg/s", "pass")))
     if np.isfinite(mn) and mn > 1000 and used["mag"] == "uT":
-        w.append(f"magnetometer norm is {mn:.0f} uT: if it is in nT, pass --mag-unit nT")
+        w.append(Hint(f"magnetometer norm is {mn:.0f} uT", "if it is in nT", Fix("mag_unit", "nT", "pass")))
     if np.isfinite(mn) and mn < 2 and used["mag"] == "uT":
-        w.append(f"magnetometer norm is {mn:.3g} uT: if it is in gauss, pass --mag-unit G")
+        w.append(Hint(f"magnetometer norm is {mn:.3g} uT", "if it is in gauss", Fix("mag_unit", "G", "pass")))
     if len(same):
         frac = float(same.mean())
         meta["mag_repeat_fraction"] = frac

@@ -104,10 +104,11 @@ $(FW_ELF): $(CORE_OBJ) $(SKETCH_OBJ) $(FW_DIR)/core.a
 
 # an image that links (32 KB) but leaves no room for the Uno's 512 B
 # bootloader fails here, with the excess
+FW_FLASH_MAX ?= 32256
 firmware: $(FW_ELF)
 	@avr-size $(FW_ELF)
-	@avr-size $(FW_ELF) | awk 'NR==2 {printf "flash %d bytes (of 32256), static RAM %d bytes (of 2048)\n", $$1+$$2, $$2+$$3; \
-		if ($$1+$$2 > 32256) {printf "flash over the 32256 beside the bootloader by %d bytes\n", $$1+$$2-32256 > "/dev/stderr"; exit 1}}'
+	@avr-size $(FW_ELF) | awk -v max=$(FW_FLASH_MAX) 'NR==2 {printf "flash %d bytes (of %d), static RAM %d bytes (of 2048)\n", $$1+$$2, max, $$2+$$3; \
+		if ($$1+$$2 > max) {printf "flash over the %d B beside the bootloader by %d bytes\n", max, $$1+$$2-max > "/dev/stderr"; exit 1}}'
 
 # The same sketch through arduino-builder (the IDE's build): the repository
 # is the library; its library.properties and src/ are copied in as

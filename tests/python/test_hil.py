@@ -251,6 +251,26 @@ def test_mode_absent_from_the_image_is_refused_in_one_line(tmp_path, built, caps
     assert not any(c.endswith("_q_w") for c in head)
 
 
+def test_image_that_does_not_fit_is_refused_in_one_line(tmp_path, built, capsys, monkeypatch):
+    """An image past the room beside the bootloader (here the real default image against a
+    room made 2,000 B smaller through make's FW_FLASH_MAX): `hil` says so in one line,
+    with the excess, and points to the host; nothing is written. (With hil not reading
+    make's message, the error is a generic build failure: tried, it fails here.)"""
+    import subprocess
+    size = subprocess.run(["avr-size", str(hil.fw_dir("mekf") / "strapdown_imu.elf")],
+                          capture_output=True, text=True, check=True).stdout.splitlines()[1]
+    text, data = (int(v) for v in size.split()[:2])
+    monkeypatch.setenv("FW_FLASH_MAX", str(text + data - 2000))
+    traj = tmp_path / "traj.csv"
+    trajectory(traj, seconds=1.0)
+    rc = main(["hil", str(traj), "-o", str(tmp_path / "m.csv"), "--mode", "mekf",
+               "--mag-ref", *map(str, MAG_REF), "--imu", "ideal"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1
+    assert "default firmware image does not fit the ATmega328P's flash (2000 B over" in err
+    assert not (tmp_path / "m.csv").exists()
+
+
 def test_missing_magnetometer_never_hangs(tmp_path, built, capsys):
     """A chip that never acknowledges: the identity check reports it, the loop keeps its
     rate (bus error, no hang), the samples are flagged, NaN, and the filter gives the tilt

@@ -87,13 +87,15 @@ def build(mode: str = "ekf") -> None:
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         import re
+        # ld: past the chip's 32 KB; make firmware: past the room beside the bootloader
         over = re.search(r"region `text' overflowed by (\d+) bytes", r.stderr or "")
-        near = re.search(r"beside the bootloader by (\d+) bytes", r.stderr or "")
+        near = re.search(r"over the (\d+) B beside the bootloader by (\d+) bytes", r.stderr or "")
         if over or near:
             image = VARIANT.get(mode, "default")
-            excess = int(over.group(1)) + 512 if over else int(near.group(1))
+            room = int(near.group(1)) if near else 32256
+            excess = int(near.group(2)) if near else int(over.group(1)) + 32768 - room
             raise InputError(f"the {image} firmware image does not fit the ATmega328P's flash "
-                             f"({excess} B over the 32,256 B beside the "
+                             f"({excess} B over the {room:,} B beside the "
                              f"bootloader); run --mode {mode} on the host (strapdown estimate)")
         tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
         raise InputError("firmware build failed: " + " | ".join(tail))

@@ -436,11 +436,11 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
 /* v += w x v */
 static void cross_add(const sd_real w[3], sd_real v[3])
 {
-    sd_real c0 = w[1] * v[2] - w[2] * v[1], c1 = w[2] * v[0] - w[0] * v[2],
-            c2 = w[0] * v[1] - w[1] * v[0];
-    v[0] += c0;
-    v[1] += c1;
-    v[2] += c2;
+    sd_real c[3];
+    int i;
+    sd_cross(w, v, c);
+    for (i = 0; i < 3; i++)
+        v[i] += c[i];
 }
 
 static int vec_ok(const sd_real v[3])

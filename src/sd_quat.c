@@ -6,6 +6,13 @@ void sd_quat_identity(sd_real q[4])
     q[1] = q[2] = q[3] = SD_C(0.0);
 }
 
+void sd_cross(const sd_real a[3], const sd_real b[3], sd_real o[3])
+{
+    o[0] = a[1] * b[2] - a[2] * b[1];
+    o[1] = a[2] * b[0] - a[0] * b[2];
+    o[2] = a[0] * b[1] - a[1] * b[0];
+}
+
 void sd_quat_mul(const sd_real a[4], const sd_real b[4], sd_real out[4])
 {
     sd_real w = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];

@@ -10,6 +10,8 @@
 extern "C" {
 #endif
 
+/* o = a x b (o must not alias a or b) */
+void sd_cross(const sd_real a[3], const sd_real b[3], sd_real o[3]);
 void sd_quat_identity(sd_real q[4]);
 /* out = a (x) b; out may alias a or b */
 void sd_quat_mul(const sd_real a[4], const sd_real b[4], sd_real out[4]);

@@ -9,14 +9,6 @@
 #define SD_TRIAD_RATIO_MIN 1e-36f
 #endif
 
-/* not inlined: two calls, and flash is short on the Uno */
-SD_AVR_NOINLINE void cross(const sd_real a[3], const sd_real b[3], sd_real o[3])
-{
-    o[0] = a[1] * b[2] - a[2] * b[1];
-    o[1] = a[2] * b[0] - a[0] * b[2];
-    o[2] = a[0] * b[1] - a[1] * b[0];
-}
-
 /* Builds the orthonormal triad (columns t1 t2 t3 of T, row-major) from two
  * vectors, u1 = v1 / |v1|, u2 = v2 / |v2|:
  * Balanced:      t1 = (u1+u2)/|.|, t2 = (u2-u1)/|.|, t3 = t1 x t2 (eq. 4)
@@ -74,7 +66,7 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
             t1[i] = v1[i] * a;
             t3[i] = v2[i] * b;
         }
-        cross(t1, t3, t2);
+        sd_cross(t1, t3, t2);
         a = t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2]; /* sin^2 */
         if (!(a > min_sin * min_sin))
             return SD_ERR_PARALLEL;
@@ -82,7 +74,7 @@ static int make_triad(const sd_real v1[3], const sd_real v2[3], sd_triad_method 
         for (i = 0; i < 3; i++)
             t2[i] *= a;
     }
-    cross(t1, t2, t3);
+    sd_cross(t1, t2, t3);
     for (i = 0; i < 3; i++) {
         T[3 * i + 0] = t1[i];
         T[3 * i + 1] = t2[i];
@@ -152,10 +144,10 @@ static void rotate(const sd_real q[4], const sd_real v[3], sd_real out[3])
 {
     sd_real t[3], u[3];
     int i;
-    cross(q + 1, v, t);
+    sd_cross(q + 1, v, t);
     for (i = 0; i < 3; i++)
         t[i] += t[i];
-    cross(q + 1, t, u);
+    sd_cross(q + 1, t, u);
     for (i = 0; i < 3; i++)
         out[i] = v[i] + q[0] * t[i] + u[i];
 }
@@ -166,7 +158,7 @@ static void rotate(const sd_real q[4], const sd_real v[3], sd_real out[3])
 static void rot_between(const sd_real u[3], const sd_real v[3], const sd_real axis[3], sd_real q[4])
 {
     int i;
-    cross(u, v, q + 1);
+    sd_cross(u, v, q + 1);
     q[0] = SD_C(1.0) + u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
     if (!(q[0] > SD_EPS)) {
         q[0] = SD_C(0.0);

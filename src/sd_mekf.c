@@ -255,7 +255,7 @@ SD_AVR_NOINLINE void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_re
      * Ptb' = Ptb - dt A,  Pbb' = Pbb + Qb. */
     sd_real w[3], A[9], C[9], wn2, qt, qb;
     sd_real *P = f->P;
-    int i, j, k;
+    int i, j;
     for (i = 0; i < 3; i++)
         w[i] = gyr[i] - f->b[i];
     /* R at the end of the step (O(w dt) from the start: immaterial for P),
@@ -264,13 +264,9 @@ SD_AVR_NOINLINE void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_re
     sd_quat_to_dcm(f->q, R);
     for (i = 0; i < 3; i++)
         for (j = 0; j < 3; j++) {
-            sd_real sa = SD_C(0.0), sc = SD_C(0.0);
-            for (k = 0; k < 3; k++) {
-                sa += R[i * 3 + k] * P[IX(3 + k, 3 + j)];
-                sc += R[i * 3 + k] * P[IX(3 + k, j)];
-            }
-            A[i * 3 + j] = sa;
-            C[i * 3 + j] = sc;
+            /* columns j of Pbb and Pbt, read as rows (P is symmetric) */
+            A[i * 3 + j] = dot3(R + i * 3, &P[IX(3 + j, 3)]);
+            C[i * 3 + j] = dot3(R + i * 3, &P[IX(j, 3)]);
         }
     /* Gyro white noise plus scale-factor/misalignment error s, a rate
      * error ~ s |w| seen as white noise: Qt = (N^2 + s^2 |w|^2) dt I. */
@@ -279,9 +275,7 @@ SD_AVR_NOINLINE void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_re
     qb = f->par.bias_rw * f->par.bias_rw * dt;
     for (i = 0; i < 3; i++)
         for (j = i; j < 3; j++) {
-            sd_real s = SD_C(0.0);
-            for (k = 0; k < 3; k++)
-                s += A[i * 3 + k] * R[j * 3 + k];
+            sd_real s = dot3(A + i * 3, R + j * 3);
             s = P[IX(i, j)] - dt * (C[i * 3 + j] + C[j * 3 + i]) + dt * dt * s;
             if (i == j)
                 s += i == 2 ? qt + f->par.head_rw * f->par.head_rw * dt : qt;

@@ -105,15 +105,31 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
     if (!(SD_FINITE(mag_ref[0]) && SD_FINITE(mag_ref[1])) ||
         !(mag_ref[0] * mag_ref[0] + mag_ref[1] * mag_ref[1] > SD_EPS * SD_EPS))
         return SD_ERR_ARG;
-    {
-        const sd_mekf_params par = *p; /* p may point into f */
-        memset(f, 0, sizeof *f);       /* every state and flag 0 (IEEE 0.0: all bits 0) */
-        f->par = par;
-    }
+    /* every state and flag 0 (IEEE 0.0: all bits 0); par is the last member,
+     * so p may point to f->par itself */
+    memset(f, 0, offsetof(sd_mekf, par));
+    f->par = *p;
     f->up = up > 0 ? SD_C(1.0) : SD_C(-1.0);
     f->head_ref = SD_ATAN2(mag_ref[1], mag_ref[0]);
     sd_quat_identity(f->q);
     return SD_OK;
+}
+
+/* f->q = q turned about the vertical so that the field's horizontal part
+ * (mag seen through q) points along head_ref. Out of line on the AVR: its
+ * locals stay off the stack of the TRIAD call before it (the image's peak). */
+SD_AVR_NOINLINE void heading_to_ref(sd_mekf *f, const sd_real q[4], const sd_real mag[3])
+{
+    sd_real R[9], mn[3], h, dq[4];
+    sd_quat_to_dcm(q, R);
+    rot(R, mag, mn);
+    /* rotate about nav z by head_ref - h */
+    h = SD_C(0.5) * (f->head_ref - SD_ATAN2(mn[1], mn[0]));
+    dq[0] = SD_COS(h);
+    dq[1] = dq[2] = SD_C(0.0);
+    dq[3] = SD_SIN(h);
+    sd_quat_mul(dq, q, f->q);
+    sd_quat_normalize(f->q);
 }
 
 /* Attitude from one sample: tilt from acc exactly, heading from the
@@ -124,7 +140,7 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
 SD_AVR_NOINLINE int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[3],
                                      int mag_ok)
 {
-    sd_real ar[3], mr[3], q[4], R[9], mn[3], h, c, s, dq[4], n;
+    sd_real ar[3], mr[3], q[4], n;
     sd_triad_ref ref;
     ar[0] = ar[1] = SD_C(0.0);
     ar[2] = f->up;
@@ -134,20 +150,7 @@ SD_AVR_NOINLINE int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_
     mr[2] = SD_C(0.0);
     if (mag_ok && sd_triad_ref_init(&ref, ar, mr, SD_TRIAD_GRAVITY_FIRST) == SD_OK &&
         sd_triad(&ref, acc, mag, q) == SD_OK) {
-        sd_quat_to_dcm(q, R);
-        mn[0] = R[0] * mag[0] + R[1] * mag[1] + R[2] * mag[2];
-        mn[1] = R[3] * mag[0] + R[4] * mag[1] + R[5] * mag[2];
-        h = SD_ATAN2(mn[1], mn[0]);
-        /* rotate about nav z by head_ref - h */
-        h = SD_C(0.5) * (f->head_ref - h);
-        c = SD_COS(h);
-        s = SD_SIN(h);
-        dq[0] = c;
-        dq[1] = SD_C(0.0);
-        dq[2] = SD_C(0.0);
-        dq[3] = s;
-        sd_quat_mul(dq, q, f->q);
-        sd_quat_normalize(f->q);
+        heading_to_ref(f, q, mag);
         f->head_free = 0;
         return 0;
     }

@@ -112,8 +112,8 @@ typedef struct {
     int head_free;     /* no field seen since the start: heading from the gyro only */
     int restart;       /* restarting after a gap: keep bias and field reference */
     int initialized;
-    sd_real P[36];    /* 6x6 row-major, symmetric: [dtheta (nav), db] */
-    sd_mekf_params par;
+    sd_real P[36];      /* 6x6 row-major, symmetric: [dtheta (nav), db] */
+    sd_mekf_params par; /* last: sd_mekf_init zeroes everything before it */
 } sd_mekf;
 
 void sd_mekf_default_params(sd_mekf_params *p);

@@ -66,13 +66,13 @@ static int ekf_rw_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[
  * reference field's horizontal direction as north and learns norm and dip */
 static void mekf_init(fw_filter *f, const sd_proto_config *c)
 {
-    sd_mekf_params p;
     sd_real m[3];
     uint8_t i;
-    sd_mekf_default_params(&p);
+    /* the defaults straight into the filter (no 116-byte copy on the stack) */
+    sd_mekf_default_params(&f->mekf.par);
     for (i = 0; i < 3; i++)
         m[i] = (sd_real)c->mag_ref[i];
-    sd_mekf_init(&f->mekf, &p, m, c->frame ? 1 : -1);
+    sd_mekf_init(&f->mekf, &f->mekf.par, m, c->frame ? 1 : -1);
 }
 
 static int mekf_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[3],

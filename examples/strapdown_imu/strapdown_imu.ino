@@ -52,7 +52,14 @@
 
 static const fw_mode *mode; // NULL: raw streaming
 static fw_filter filt;
-static sd_triad_ref ref;
+#if defined(FW_NO_EKF) && defined(FW_NO_EKF_RW)
+// no mode of this image runs TRIAD per sample: the reference is only checked
+// (in apply_config, on its stack) and the steps get none
+#define FW_REF 0
+#else
+static sd_triad_ref ref; // the reference triad of the EKF modes
+#define FW_REF (&ref)
+#endif
 static sd_proto_calib cal;  // in use: acc/mag applied in to_si
 static int16_t goff16[3];   // gyro offsets in use, 1/16 count
 static uint8_t cal_src, gyr_cal, cfg_src;
@@ -272,6 +279,9 @@ static uint8_t receive_config(sd_proto_config *c, uint8_t *result)
 static void apply_config(sd_proto_config *c, uint8_t *result)
 {
     sd_real acc_ref[3], mag_ref[3];
+#if defined(FW_NO_EKF) && defined(FW_NO_EKF_RW)
+    sd_triad_ref ref;
+#endif
     sd_frame_acc_ref(c->frame ? SD_FRAME_ENU : SD_FRAME_NED, acc_ref);
     for (uint8_t i = 0; i < 3; i++)
         mag_ref[i] = c->mag_ref[i];
@@ -403,7 +413,8 @@ static void send_status()
 // Sleeps until the next timer tick, sending a due STATUS while the UART has
 // room for it (never blocking; after 2 s overdue it is sent anyway). Counts
 // the ticks skipped and the samples started later than SD_LATE_US.
-static void wait_tick()
+// not inlined into loop(): its frame (and send_status's) stays off the step's stack
+__attribute__((noinline)) static void wait_tick()
 {
     static uint16_t last;
     static uint32_t status_at;
@@ -564,7 +575,6 @@ void loop()
     static struct sen10724_raw r;
     static uint32_t t_prev;
     static bool have_prev;
-    uint8_t pl[SD_PL_EST];
 
     wait_tick();
     uint32_t t_us = micros();
@@ -573,20 +583,28 @@ void loop()
         i2c_err++; // the driver recovers the bus itself after a failed transfer
 
     if (!mode) {
+        uint8_t pl[SD_PL_RAW];
         pl[0] = st;
         sd_proto_put_u16(pl + 1, late);
         put_counts(pl + 3, &r);
         put_cal(pl + 21);
         send_frame(SD_PT_RAW, t_us, pl, SD_PL_RAW);
     } else {
-        sd_real v[9], q[4];
+        // the samples, then (once the step has used them) the frame's payload, in
+        // one stack slot: the step's stack peak is the image's
+        union {
+            sd_real v[9];
+            uint8_t pl[SD_PL_EST];
+        } u;
+        sd_real *v = u.v, q[4];
+        uint8_t *pl = u.pl;
         to_si(&r, st, v);
         sd_real dt = have_prev ? (sd_real)(t_us - t_prev) * SD_C(1e-6) : SD_C(0.0);
         t_prev = t_us;
         have_prev = true;
 
         uint32_t c0 = micros();
-        int fl = mode->step(&filt, &ref, v + SEN_GYR, v + SEN_ACC, v + SEN_MAG, dt, q);
+        int fl = mode->step(&filt, FW_REF, v + SEN_GYR, v + SEN_ACC, v + SEN_MAG, dt, q);
         uint32_t busy = micros() - c0;
 
         pl[0] = st;

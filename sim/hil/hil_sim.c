@@ -67,6 +67,20 @@ static void no_sleep(avr_t *avr, avr_cycle_count_t how_long)
     (void)how_long;
 }
 
+/* the flash word at byte address a is `out A, Rr` (1011 1AAr rrrr AAAA) */
+static int is_out(const avr_t *avr, avr_flashaddr_t a, int io)
+{
+    uint16_t w = (uint16_t)(avr->flash[a] | (avr->flash[a + 1] << 8));
+    return (w & 0xF800) == 0xB800 && ((((w >> 5) & 0x30) | (w & 0x0F)) == io);
+}
+
+/* between the two writes of a new SP: `out SPH` just executed, or `out SPL`
+ * next (after the `out SREG` between them) */
+static int sp_half_written(const avr_t *avr)
+{
+    return (avr->pc >= 2 && is_out(avr, avr->pc - 2, 0x3E)) || is_out(avr, avr->pc, 0x3D);
+}
+
 static avr_t *make_avr(const char *elf, elf_firmware_t *fw)
 {
     avr_t *avr;
@@ -368,7 +382,11 @@ int main(int argc, char **argv)
         }
         uint16_t sp = (uint16_t)(avr->data[R_SPL] | (avr->data[R_SPH] << 8));
         imu_bus_poll(&bus);
-        if (sp < sp_min) { /* stack high-water mark, and where */
+        /* stack high-water mark, and where; not between the two writes of a
+         * new SP (out SPH, out SREG, out SPL, as __prologue_saves__ does):
+         * there SP reads the new high byte with the old low one, up to 255 B
+         * too low */
+        if (sp < sp_min && !sp_half_written(avr)) {
             sp_min = sp;
             pc_min = avr->pc;
         }

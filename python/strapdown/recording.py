@@ -46,8 +46,14 @@ class Recording:
                          cut(self.movement), self.frame, dict(self.meta))
 
 
-def write_csv(rec: Recording, path: str | Path, extra: dict[str, np.ndarray] | None = None) -> None:
-    """Writes the canonical CSV layout (SENSOR_COLUMNS, then truth if any, then extra)."""
+def write_csv(rec: Recording, path: str | Path, extra: dict[str, np.ndarray] | None = None,
+              header: bool = True) -> None:
+    """Writes the canonical CSV layout (SENSOR_COLUMNS, then truth if any, then extra),
+    whole or not at all. `header`: first the `# key: value` lines of io/header.py (frame,
+    reference field, units, rate, axes) that the readers use."""
+    from .io.atomic import atomic_write
+    from .io.header import header_lines
+
     cols = list(SENSOR_COLUMNS)
     blocks = [rec.t[:, None], rec.gyr, rec.acc, rec.mag]
     if rec.q_ref is not None:
@@ -59,7 +65,11 @@ def write_csv(rec: Recording, path: str | Path, extra: dict[str, np.ndarray] | N
         cols += [name] if arr.shape[1] == 1 else [f"{name}_{i}" for i in range(arr.shape[1])]
         blocks.append(arr)
     table = np.hstack(blocks)
-    with open(path, "w", newline="") as fh:
+    m = rec.meta
+    with atomic_write(path, newline="") as fh:
+        if header:
+            fh.write(header_lines(frame=rec.frame, mag_ref_ned=m.get("mag_ref_ned"),
+                                  field=m.get("field"), rate=m.get("rate")))
         w = csv.writer(fh)
         w.writerow(cols)
         np.savetxt(fh, table, delimiter=",", fmt="%.10g")

@@ -29,7 +29,10 @@ int traj_load(traj_t *tr, const char *path)
         fprintf(stderr, "hil_sim: cannot open %s\n", path);
         return -1;
     }
-    if (getline(&line, &cap, f) < 0) {
+    /* '# key: value' lines before the column names (io/header.py) carry no samples */
+    while (getline(&line, &cap, f) >= 0 && line[0] == '#')
+        ;
+    if (ferror(f) || feof(f) || line == NULL || line[0] == '#') {
         fprintf(stderr, "hil_sim: %s is empty\n", path);
         fclose(f);
         return -1;

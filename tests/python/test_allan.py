@@ -142,7 +142,8 @@ def test_npy_and_csv_sources(tmp_path):
     src = open_source(tmp_path / "y.csv", chunk_rows=1000)
     assert src.rate == pytest.approx(FS)
     r, warn = allan_from_source(src, progress=False)
-    ref = allan_deviation(np.loadtxt(tmp_path / "y.csv", delimiter=",", skiprows=1)[:, 1:10], FS)
+    rows = [ln for ln in (tmp_path / "y.csv").read_text().splitlines() if not ln.startswith("#")]
+    ref = allan_deviation(np.loadtxt(rows[1:], delimiter=",")[:, 1:10], FS)  # '# ...' lines, columns
     np.testing.assert_allclose(r.adev, ref.adev, rtol=1e-12)
     assert r.rate == pytest.approx(FS, rel=1e-9) and warn == []
 

@@ -183,7 +183,7 @@ def test_calibrate_accel_refuses_bad_poses():
 
 def read_log(path):
     with open(path) as fh:
-        r = list(csv.reader(fh))
+        r = [r for r in csv.reader(fh) if r and not r[0].startswith('#')]  # header lines
     return r[0], np.array(r[1:], float)
 
 

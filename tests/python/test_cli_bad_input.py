@@ -44,18 +44,20 @@ def good(tmp_path_factory):
 
 
 def _variant(tmp_path, good, name, edit):
-    lines = good.read_text().splitlines()
+    text = good.read_text().splitlines()
+    head = [ln for ln in text if ln.startswith("#")]  # the '# key: value' lines stay as they are
+    lines = [ln for ln in text if not ln.startswith("#")]
     rows = [ln.split(",") for ln in lines[1:]]
     edit(rows)
     p = tmp_path / name
-    p.write_text(lines[0] + "\n" + "\n".join(",".join(r) for r in rows) + "\n")
+    p.write_text("\n".join(head + [lines[0]]) + "\n" + "\n".join(",".join(r) for r in rows) + "\n")
     return p
 
 
 # ---- bad files, every command that reads a log ---------------------------------------------
 
 def _bad_files(tmp_path, good):
-    lines = good.read_text().splitlines()
+    lines = [ln for ln in good.read_text().splitlines() if not ln.startswith("#")]
     files = {}
     (tmp_path / "empty.csv").write_text("")
     files["empty"] = tmp_path / "empty.csv"
@@ -104,7 +106,7 @@ def test_directory_and_one_row_messages_name_the_problem(tmp_path, good, capsys)
     assert_one_line_error(code, err, "allan")
     assert "is a directory" in err
     one = tmp_path / "one.csv"
-    one.write_text("\n".join(good.read_text().splitlines()[:2]) + "\n")
+    one.write_text("\n".join([ln for ln in good.read_text().splitlines() if not ln.startswith('#')][:2]) + "\n")
     code, _, err = run(capsys, "allan", one, "--no-progress")
     assert_one_line_error(code, err, "allan")
     assert "does not advance" in err and "--rate" in err
@@ -317,7 +319,7 @@ def test_allan_bad_records_and_options(tmp_path, capsys):
 
 def test_magcal_three_samples(tmp_path, good, capsys):
     p = tmp_path / "three.csv"
-    p.write_text("\n".join(good.read_text().splitlines()[:4]) + "\n")
+    p.write_text("\n".join([ln for ln in good.read_text().splitlines() if not ln.startswith('#')][:4]) + "\n")
     code, _, err = run(capsys, "magcal", p, "-o", tmp_path / "c.json")
     assert_one_line_error(code, err, "magcal")
     assert "at least" in err and not (tmp_path / "c.json").exists()
@@ -384,7 +386,8 @@ def test_hil_nan_rows_end_to_end(tmp_path, good, capsys):
     code, _, err = run(capsys, "hil", p, "-o", out, "--no-build", "--mag-ref", "18", "0", "-14")
     assert code == 0, err
     assert "10 sample(s) with NaN interpolated" in err
-    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    data = np.loadtxt([ln for ln in out.read_text().splitlines() if not ln.startswith("#")][1:],
+                      delimiter=",")
     acc = data[:, 4:7]
     # the board read the interpolated trajectory: never an all-zero (NaN-cast) accelerometer
     assert np.all(np.linalg.norm(acc, axis=1) > 5.0) and np.all(np.isfinite(data))
@@ -417,7 +420,7 @@ def test_same_bad_row_same_words_in_allan_and_estimate(tmp_path, capsys):
     # the file's line number, the 1-based column, the text
     good = tmp_path / "g.csv"
     write_csv(simulate("static", rate=50.0, duration=2.0, seed=0), good)
-    lines = good.read_text().splitlines()
+    lines = [ln for ln in good.read_text().splitlines() if not ln.startswith('#')]
     cells = lines[50].split(",")
     cells[2] = "abc"
     lines[50] = ",".join(cells)

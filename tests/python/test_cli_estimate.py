@@ -131,7 +131,7 @@ def test_estimate_six_axis_log(sim_csv, tmp_path):
     filter that can run without the field gives a finite tilt with yaw 0 at
     the start."""
     path, rec = sim_csv
-    lines = path.read_text().splitlines()
+    lines = [ln for ln in path.read_text().splitlines() if not ln.startswith('#')]
     cols = lines[0].split(",")
     keep = [i for i, c in enumerate(cols) if not c.startswith("mag_")]
     six = tmp_path / "six.csv"

@@ -220,7 +220,7 @@ def test_cli_six_axis_log_says_heading_is_gyro_only(tmp_path, capsys):
     """A log with truth but no magnetometer columns: evaluated (ours and the
     baselines, VQF 6D), said to be gyro-only in heading, inclination small."""
     p = _sim_csv(tmp_path)
-    lines = p.read_text().splitlines()
+    lines = [ln for ln in p.read_text().splitlines() if not ln.startswith('#')]
     cols = lines[0].split(",")
     keep = [i for i, c in enumerate(cols) if not c.startswith("mag_")]
     six = tmp_path / "six.csv"

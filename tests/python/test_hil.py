@@ -55,7 +55,7 @@ def board_uart(tmp_path, mode, seconds, *extra):
 def read_csv(path):
     import csv
     with open(path) as fh:
-        rows = list(csv.reader(fh))
+        rows = [r for r in csv.reader(fh) if r and not r[0].startswith('#')]  # header lines
     head = rows[0]
     return head, np.array(rows[1:], float)
 

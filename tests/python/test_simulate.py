@@ -328,9 +328,12 @@ def test_cli_writes_csv(tmp_path, capsys):
     rc = main(["simulate", "--profile", "static", "--rate", "50", "--duration", "90s", "--seed", "1",
                "-o", str(out)])
     assert rc == 0
-    header = out.read_text().splitlines()[0].split(",")
+    lines = out.read_text().splitlines()
+    meta = [ln for ln in lines if ln.startswith("#")]  # the '# key: value' header (io/header.py)
+    assert meta[0] == "# frame: ned" and any(ln.startswith("# units: t s, gyr rad/s") for ln in meta)
+    header = lines[len(meta)].split(",")
     assert header == SENSOR_COLUMNS + TRUTH_COLUMNS
-    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    data = np.loadtxt(out, delimiter=",", skiprows=len(meta) + 1)
     assert data.shape == (4500, 14)
     np.testing.assert_allclose(data[:, 6].mean(), -G, atol=0.3)   # the paper's z random walk drifts
     ref = simulate("static", rate=50, duration=90, seed=1)
@@ -341,7 +344,8 @@ def test_cli_options_frame_clean_magref(tmp_path):
     out = tmp_path / "s.csv"
     assert main(["simulate", "--profile", "static", "--duration", "2", "--clean", "--frame", "enu",
                  "--mag-ref", "20", "1", "-40", "--hard-iron", "1", "2", "3", "-o", str(out)]) == 0
-    d = np.loadtxt(out, delimiter=",", skiprows=1)
+    d = np.loadtxt([ln for ln in out.read_text().splitlines() if not ln.startswith("#")][1:],
+                   delimiter=",")
     np.testing.assert_allclose(d[0, 4:7], [0, 0, G], atol=1e-8)
     np.testing.assert_allclose(d[0, 7:10], [1 + 1, 2 + 20, 3 + 40], atol=1e-8)
 
@@ -371,7 +375,7 @@ def test_cli_subprocess(tmp_path):
     ok = subprocess.run(cmd + ["simulate", "--profile", "random", "--duration", "5", "-o",
                                str(tmp_path / "r.csv")], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
-    assert len((tmp_path / "r.csv").read_text().splitlines()) == 201
+    assert len([ln for ln in (tmp_path / "r.csv").read_text().splitlines() if not ln.startswith("#")]) == 201
     bad = subprocess.run(cmd + ["simulate", "--rate", "0", "-o", str(tmp_path / "b.csv")],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1

@@ -133,7 +133,7 @@ def test_board_port_records_on_request(tmp_path, hil_uart):
         wait_for(lambda: status(base, token)["samples"] == n_rows, 30, "all samples")
     os.close(master)
     os.close(slave)
-    lines = out.read_text().splitlines()
+    lines = [ln for ln in out.read_text().splitlines() if not ln.startswith("#")]  # header lines
     assert lines[0].startswith("t,gyr_x") and len(lines) == n_rows + 1
 
 

@@ -195,10 +195,11 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
     except OSError as e:
         raise InputError(f"{path}: cannot read ({e.strerror})")
     with fh:
-        head = fh.readline()
+        meta, head, skip = csvfile.read_head(fh, path.name)
         second = fh.readline()
     if not head.strip():
         raise InputError(f"{path.name}: empty file")
+    hunits = meta.get("units", {})
     delim = csvfile._sniff(head)
     cells = csvfile._split(head.strip(), delim)
     has_header = not all(csvfile._is_number(c) for c in cells)
@@ -207,6 +208,8 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
         for i, cell in enumerate(cells):
             canon = csvfile.canonical_name(cell)
             _, unit = csvfile.split_header(cell)
+            if unit is None and canon is not None:  # the '# units:' line, if any
+                unit = hunits.get("t" if canon == "t" else canon[:3])
             if canon == "t":
                 tcol, tfac = i, units.factor("t", unit)
             elif canon in SENSORS:
@@ -228,9 +231,9 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
     fac = np.asarray(factors, float)
     def gen():
         with open(path, "r", encoding="utf-8-sig", errors="replace") as f:
-            if has_header:
+            for _ in range(skip + has_header):
                 f.readline()
-            row0 = 1 if has_header else 0
+            row0 = skip + has_header
             while True:
                 lines = f.readlines(chunk_rows * 16 * ncols)
                 if not lines:
@@ -249,11 +252,13 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
     total = None
     if second.strip():
         total = max(int(size / max(len(second), 1)), 1)  # estimate for the progress bar
+    if rate is None and tcol is None:
+        rate = meta.get("rate")  # the '# rate:' line of a log without time stamps
     src = Source(path.name, names, rate, total, gen, si=has_header)
-    _unit_hint(src, path, has_header, delim, cols, names, factors)
+    _unit_hint(src, path, skip + has_header, delim, cols, names, factors)
     if tcol is not None and rate is None:
         # nominal rate from the head of the file (the grid needs it up front)
-        a = np.loadtxt(_head_lines(path, has_header, 2000), delimiter=delim, usecols=[tcol], ndmin=1)
+        a = np.loadtxt(_head_lines(path, skip + has_header, 2000), delimiter=delim, usecols=[tcol], ndmin=1)
         dt = np.diff(a * tfac)
         dt = dt[dt > 0]
         if dt.size:
@@ -264,13 +269,13 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
     return src
 
 
-def _unit_hint(src: Source, path: Path, has_header, delim, cols, names, factors) -> None:
+def _unit_hint(src: Source, path: Path, skip: int, delim, cols, names, factors) -> None:
     """The CSV reader's hint for an accelerometer in g read as m/s^2 (static log: norm ~1)."""
     acc = [i for i, nm in enumerate(names) if nm.startswith("acc_")]
     if len(acc) != 3 or any(factors[i] != 1.0 for i in acc):
         return
     try:
-        a = np.loadtxt(_head_lines(path, has_header, 200), delimiter=delim,
+        a = np.loadtxt(_head_lines(path, skip, 200), delimiter=delim,
                        usecols=[cols[i] for i in acc], ndmin=2)
     except ValueError:
         return  # the full read names the bad row
@@ -280,13 +285,13 @@ def _unit_hint(src: Source, path: Path, has_header, delim, cols, names, factors)
                          f"are 9.81 times too small (label the header 'acc_x (g)')")
 
 
-def _head_lines(path: Path, skip_header: bool, n: int) -> list[str]:
+def _head_lines(path: Path, skip: int, n: int) -> list[str]:
     with open(path, "r", encoding="utf-8-sig", errors="replace") as f:
-        if skip_header:
+        for _ in range(skip):
             f.readline()
         out = []
         for line in f:
-            if line.strip():
+            if line.strip() and not line.lstrip().startswith("#"):
                 out.append(line)
             if len(out) >= n:
                 break

@@ -83,11 +83,16 @@ def save(cal: MagCal, path) -> None:
 
 
 def from_dict(d: dict) -> MagCal:
+    missing = [k for k in ("hard_iron", "soft_iron") if not isinstance(d, dict) or k not in d]
+    if missing:
+        raise InputError(f"not a magnetometer calibration (no {' or '.join(missing)}: "
+                         f"`strapdown magcal` writes one)")
     try:
         b = np.asarray(d["hard_iron"], float).reshape(3)
         w = np.asarray(d["soft_iron"], float).reshape(3, 3)
-    except (KeyError, ValueError, TypeError) as e:
-        raise InputError(f"magnetometer calibration needs hard_iron (3) and soft_iron (3x3): {e}")
+    except (ValueError, TypeError):
+        raise InputError("magnetometer calibration needs hard_iron as 3 numbers and soft_iron "
+                         "as 3x3 numbers") from None
     if not (np.isfinite(b).all() and np.isfinite(w).all()):
         raise InputError("magnetometer calibration holds non-finite numbers")
     if abs(np.linalg.det(w)) < 1e-12:

@@ -30,16 +30,21 @@ def add_attitude_options(p) -> None:
                    "or zero, as in the paper's Fig. 3")
 
 
-def _mag_ref(args):
+def mag_ref_choice(args, rec=None):
+    """The reference field N E D and where it came from: --mag-ref, else --lat/--lon
+    (and --date) through the geomagnetic model, else the log's header; (None, ...) means
+    the filters take it from the first second of data (heading from magnetic north)."""
     if args.mag_ref is not None:
-        return np.array(args.mag_ref, float)
+        return np.array(args.mag_ref, float), "given"
     if args.lat is not None or args.lon is not None:
         if args.lat is None or args.lon is None:
             raise InputError("--lat and --lon go together")
-        from ..calibration.field import reference_field
+        from ..calibration.field import model_name, reference_field
         f = reference_field(args.lat, args.lon, args.alt, args.date, model=args.model)
-        return f.ned_uT
-    return None
+        return f.ned_uT, f"{model_name(f.model)} at the given place and date"
+    if rec is not None and rec.meta.get("mag_ref_ned") is not None:
+        return np.array(rec.meta["mag_ref_ned"], float), "from the log header"
+    return None, "from the first second: heading from magnetic north"
 
 
 def attitude_inputs(rec, args):
@@ -49,9 +54,14 @@ def attitude_inputs(rec, args):
         from ..calibration import magcal
         mag = magcal.apply(magcal.load(args.mag_cal), mag)
     frame = args.frame or rec.frame or "ned"
-    mag_ref = _mag_ref(args)
+    from ..io._checks import frame_hint
+    hint = frame_hint(rec.t, rec.acc, frame)
+    if hint is not None and hint not in rec.meta.setdefault("warnings", []):
+        rec.meta["warnings"].append(hint)
+    mag_ref, ref_src = mag_ref_choice(args, rec)
     inp, info = attitude.prepare(rec.gyr, rec.acc, mag, t=rec.t, frame=frame, mag_ref=mag_ref,
                                  precision=args.precision, triad=args.triad)
+    info["mag_ref_source"] = ref_src
     params = {"gyro": {"q0": "zero" if getattr(args, "gyro_start", "triad") == "zero" else None}}
     if args.noise:
         from ..analysis.noise import filter_params_for, load_noise

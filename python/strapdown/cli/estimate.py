@@ -46,9 +46,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"{n} samples, {len(results)} filter(s) -> {args.output}")
     if inp.has_mag:
         ref = info["mag_ref_ned"]
-        src = "from the first second" if "mag_ref_from_data" in info else "given"
         print(f"frame {info['frame'].upper()}, reference field N E D = "
-              f"{ref[0]:.4g} {ref[1]:.4g} {ref[2]:.4g} ({src})")
+              f"{ref[0]:.4g} {ref[1]:.4g} {ref[2]:.4g} uT ({info['mag_ref_source']})")
     else:
         print(f"frame {info['frame'].upper()}, no magnetometer: tilt from gravity, heading "
               "from the gyro only (yaw 0 at the start)")
@@ -74,9 +73,8 @@ def run(args: argparse.Namespace) -> int:
             rec.t - rec.t[0], {k: r.euler_deg for k, r in results.items()}, args.plot,
             truth_deg=truth, title=f"Attitude estimation: {rec.meta.get('source', args.input)}",
             frame=info["frame"],
-            reference=(f"field N E D {ref[0]:.3g}, {ref[1]:.3g}, {ref[2]:.3g}"
-                       + (" (from the first second: heading from magnetic north)"
-                          if "mag_ref_from_data" in info else ""))
+            reference=(f"field N E D {ref[0]:.3g}, {ref[1]:.3g}, {ref[2]:.3g} uT "
+                       f"({info['mag_ref_source']})")
             if ref is not None else "no magnetometer: heading from the gyro")
         print(f"figure -> {written}")
     if not len(results):

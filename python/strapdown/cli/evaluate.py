@@ -63,6 +63,10 @@ def run(args) -> int:
         raise InputError(f"baseline(s) not installed: {', '.join(missing)}")
     if baselines is None:
         baselines = ev_mod.available_baselines()
+        absent = [b for b in ev_mod.BASELINES if b not in baselines]
+        if absent:  # said, not silently dropped
+            print(f"strapdown evaluate: baseline(s) not installed, not compared: {', '.join(absent)} "
+                  f"(pip install {' '.join(absent)}; --no-baselines to silence)", file=sys.stderr)
     ev = ev_mod.Evaluation()
     six_d = []  # trials without a magnetometer
     for path in expand(args.trials):
@@ -73,6 +77,11 @@ def run(args) -> int:
         for w in rec.meta.get("warnings", []):
             print(f"strapdown evaluate: {Path(path).name}: warning: {render(w)}", file=sys.stderr)
         inp, info, params = attitude_inputs(rec, args)
+        if inp.has_mag:
+            ref = info["mag_ref_ned"]
+            print(f"strapdown evaluate: {Path(path).name}: frame {info['frame'].upper()}, reference "
+                  f"field N E D = {ref[0]:.4g} {ref[1]:.4g} {ref[2]:.4g} uT "
+                  f"({info['mag_ref_source']})", file=sys.stderr)
         if not inp.has_mag:
             six_d.append(Path(path).stem)
             print(f"strapdown evaluate: {Path(path).name}: no magnetometer: heading is gyro-only "

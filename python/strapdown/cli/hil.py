@@ -8,6 +8,7 @@ same samples at the board's own sample times.
 """
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -21,7 +22,9 @@ from ..errors import InputError
 from .messages import render
 from ..io import serial_protocol as sp
 
-REPO = Path(__file__).resolve().parents[3]
+# the source tree the firmware is built from: this package's own checkout (an editable
+# install), or the one STRAPDOWN_REPO names (an installed package has no firmware sources)
+REPO = Path(os.environ.get("STRAPDOWN_REPO") or Path(__file__).resolve().parents[3])
 # firmware variant per mode (mk/firmware.mk): the default image holds the paper's two
 # filters; mekf does not fit the flash with them and has its own image
 VARIANT = {"mekf": "mekf"}
@@ -76,7 +79,8 @@ def add_parser(sub) -> None:
 def build(mode: str = "ekf") -> None:
     """make firmware hil-harness (incremental); clear errors for missing tools."""
     if not (REPO / "mk" / "firmware.mk").is_file():
-        raise InputError(f"firmware sources not found under {REPO} (needs the repository checkout)")
+        raise InputError(f"firmware sources not found under {REPO}: hil builds the firmware from a "
+                         "source checkout; point STRAPDOWN_REPO at one (or pip install -e it)")
     for tool in ("make", "avr-gcc"):
         if shutil.which(tool) is None:
             raise InputError(f"{tool} not found: apt-get install gcc-avr avr-libc simavr "
@@ -271,11 +275,16 @@ def run(args) -> int:
         print(f"strapdown hil: {src}: {n}", file=sys.stderr)
     args.frame = args.frame or getattr(rec, "frame", None) or "ned"
     if args.mag_ref is not None:
-        mag_ref_ned = np.array(args.mag_ref, float)
+        mag_ref_ned, ref_src = np.array(args.mag_ref, float), "given"
+    elif rec.meta.get("mag_ref_ned") is not None:
+        mag_ref_ned, ref_src = np.array(rec.meta["mag_ref_ned"], float), "from the log header"
     else:
         mag_ref_ned, _ = mag_ref_from_rest(rec.t, rec.acc, rec.mag)
+        ref_src = "from the first second: heading from magnetic north"
     if not np.linalg.norm(mag_ref_ned) > 0:
         raise InputError("--mag-ref must not be zero")
+    print(f"strapdown hil: frame {args.frame.upper()}, reference field N E D = "
+          f"{' '.join(f'{v:.4g}' for v in mag_ref_ned)} uT ({ref_src})")
     if not args.no_build:
         build(args.mode)
     t0 = time.time()

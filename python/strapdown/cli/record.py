@@ -47,7 +47,7 @@ class Recorder:
     def __init__(self, fh, duration=None, progress=True, path=None):
         self.dec = sp.Decoder()
         self.conv = sp.SampleConverter()
-        self.out = sp.LogWriter(fh)
+        self.out = sp.LogWriter(fh, conv=self.conv)
         self.fh = fh
         self.path = None if path is None else Path(path)
         self.files = [self.path] if path is not None else []
@@ -147,7 +147,7 @@ class Recorder:
                   f"{self.conv.cals.get(h) is not None and 'known' or 'unknown'}): continuing in {nxt}")
         self.fh = fh
         self.files.append(nxt)
-        self.out = sp.LogWriter(fh)
+        self.out = sp.LogWriter(fh, conv=self.conv)
 
     def finish(self) -> None:
         self._flush_pending(final=True)
@@ -171,9 +171,15 @@ class Recorder:
         return txt
 
     def show(self, final=False) -> None:
+        # a terminal gets one line redrawn twice a second; a pipe or file plain lines
+        # every 10 s (no carriage returns in a log)
         now = time.monotonic()
-        if self.progress and (final or now - self._last_print > 0.5):
-            print("\r" + self.line(), end="\n" if final else "", file=sys.stderr, flush=True)
+        tty = sys.stderr.isatty()
+        if self.progress and (final or now - self._last_print > (0.5 if tty else 10.0)):
+            if tty:
+                print("\r" + self.line(), end="\n" if final else "", file=sys.stderr, flush=True)
+            elif not final:
+                print(self.line(), file=sys.stderr, flush=True)
             self._last_print = now
 
 

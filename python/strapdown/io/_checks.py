@@ -1,6 +1,8 @@
 """Validation shared by every reader: one place decides what is bad input."""
 from __future__ import annotations
 
+import warnings as pywarnings
+
 import numpy as np
 
 from ..errors import Fix, Hint, InputError
@@ -70,7 +72,8 @@ def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="n
         warnings.append(Hint(f"median time step is {med:.4g} s ({1 / med:.3g} Hz)",
                              "if time is in ms", Fix("t_unit", "ms", "pass")))
     # (time in ms also makes the gyro look wrong: that hint waits for the time's)
-    hint = None if n > 50 and med >= 0.5 else gyro_unit_hint(t, arrays["gyr"], arrays["acc"], arrays["mag"])
+    hint = None if n > 50 and med >= 0.5 else gyro_unit_hint(
+        t, arrays["gyr"], arrays["acc"], arrays["mag"], unit=meta.get("units", {}).get("gyr", "rad/s"))
     if hint:
         warnings.append(hint)
     if q_ref is not None:
@@ -84,7 +87,22 @@ def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="n
     return Recording(t, arrays["gyr"], arrays["acc"], arrays["mag"], q_ref, movement, frame, meta)
 
 
-def gyro_unit_hint(t, gyr, acc, mag, window: float = 0.2, min_deg: float = 5.0):
+def gyro_unit_hint(t, gyr, acc, mag, window: float = 0.2, min_deg: float = 5.0,
+                   unit: str = "rad/s"):
+    """The one check of the gyro's unit: from the data's own rotation (_turn_ratio_hint),
+    else, with too little rotation to judge, a median rate no IMU log has in rad/s."""
+    hint = _turn_ratio_hint(t, gyr, acc, mag, window, min_deg)
+    if hint is None and unit == "rad/s" and len(gyr):
+        with np.errstate(all="ignore"), pywarnings.catch_warnings():
+            pywarnings.simplefilter("ignore", RuntimeWarning)
+            gn = float(np.nanmedian(np.linalg.norm(gyr, axis=1)))
+        if np.isfinite(gn) and gn > 5:
+            hint = Hint(f"gyroscope median rate is {gn:.3g} rad/s", "if it is in deg/s",
+                        Fix("gyr_unit", "deg/s", "pass"))
+    return hint
+
+
+def _turn_ratio_hint(t, gyr, acc, mag, window: float, min_deg: float):
     """A gyro in the wrong unit, from the data itself: over windows of `window` s
     in which the accelerometer's or magnetometer's direction turns by more than
     `min_deg`, the rotation integrated from the gyro is compared with the smaller
@@ -123,6 +141,29 @@ def gyro_unit_hint(t, gyr, acc, mag, window: float = 0.2, min_deg: float = 5.0):
     if ratio > 5.0:
         return Hint(f"the gyroscope turns {ratio:.0f}x less than the accelerometer/magnetometer "
                     "directions do", "if it is in rad/s", Fix("gyr_unit", "deg/s", "drop"))
+    return None
+
+
+def frame_hint(t, acc, frame: str, seconds: float = 1.0) -> Hint | None:
+    """A sensor whose first second reads gravity on +z (z up) in a z-down frame (NED), or
+    on -z in ENU: roll sits at +-180 deg and flips with noise. One line, with the fix."""
+    sel = np.asarray(t) <= t[0] + seconds
+    a = acc[sel][np.all(np.isfinite(acc[sel]), axis=1)]
+    if not len(a):
+        return None
+    m = np.median(a, axis=0)
+    g = float(np.linalg.norm(m))
+    if not g > 0 or abs(m[2]) < 0.9 * g:
+        return None  # not level at the start: nothing to say
+    z_up = m[2] > 0  # specific force points up: +z reads +g when z is up
+    if frame == "ned" and z_up:
+        return Hint("at rest the accelerometer reads +1 g on z: the sensor's z axis points up, "
+                    "so in NED roll sits at +-180 deg", "if the sensor is z-up",
+                    Fix("frame", "enu", "pass"))
+    if frame == "enu" and not z_up:
+        return Hint("at rest the accelerometer reads -1 g on z: the sensor's z axis points down, "
+                    "so in ENU roll sits at +-180 deg", "if the sensor is z-down",
+                    Fix("frame", "ned", "pass"))
     return None
 
 

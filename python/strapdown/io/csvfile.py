@@ -107,6 +107,27 @@ def check_text(path: Path) -> None:
         raise InputError(f"{path.name}: binary data, not a text (CSV) file")
 
 
+def meta_line(line: str, meta: dict) -> None:
+    """A '# key: value' line (io/header.py) into `meta`; other comment lines are ignored."""
+    m = re.match(r"#\s*([A-Za-z_][\w ]*?)\s*[:=]\s*(.*)$", line.strip())
+    if m:
+        meta[m.group(1).strip().lower().replace(" ", "_")] = m.group(2).strip()
+
+
+def read_head(fh, src: str) -> tuple[dict, str, int]:
+    """The leading comment/blank lines of an open CSV: (typed header meta, the first
+    other line, lines consumed before it) for the streaming readers."""
+    meta, n = {}, 0
+    for line in fh:
+        s = line.strip()
+        if s and not s.startswith("#"):
+            return header.parse(meta, src), line, n
+        if s:
+            meta_line(s, meta)
+        n += 1
+    return header.parse(meta, src), "", n
+
+
 def _split(line: str, delim: str | None) -> list[str]:
     if delim is None:
         return line.split()
@@ -129,15 +150,15 @@ def read_csv(path: str | Path, columns=None, gyr_unit=None, acc_unit=None, mag_u
         text = raw.decode("latin-1")  # e.g. 'Gyroscope X (\xb0/s)' from a Windows logger
     header_meta = {}
     lines = []
+    lead = 0  # lines before the first non-comment one: error rows are file line numbers
     for raw in text.splitlines():
         s = raw.strip()
+        if not lines and (not s or s.startswith("#")):
+            lead += 1
         if not s:
             continue
         if s.startswith("#"):
-            # '# key: value' lines (recorder logs) become meta; others are comments
-            m = re.match(r"#\s*([A-Za-z_][\w ]*?)\s*[:=]\s*(.*)$", s)
-            if m:
-                header_meta[m.group(1).strip().lower().replace(" ", "_")] = m.group(2).strip()
+            meta_line(s, header_meta)
             continue
         lines.append(raw)
     if not lines:
@@ -193,7 +214,7 @@ def read_csv(path: str | Path, columns=None, gyr_unit=None, acc_unit=None, mag_u
 
     wanted = [c for c in CANONICAL if c in index and (c in SENSOR_COLUMNS or has_q)]
     usecols = [index[c] for c in wanted]
-    data, warnings = _parse_body(body, delim, usecols, len(names), src, 1 + has_header)
+    data, warnings = _parse_body(body, delim, usecols, len(names), src, 1 + lead + has_header)
     col = {c: data[:, j] for j, c in enumerate(wanted)}
     n = data.shape[0]
 
@@ -269,7 +290,6 @@ def _plausibility(gyr, acc, mag, used, given, meta):
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns are caught later
         an = np.nanmedian(np.linalg.norm(acc, axis=1))
-        gn = np.nanmedian(np.linalg.norm(gyr, axis=1))
         mn = np.nanmedian(np.linalg.norm(mag, axis=1))
         # a repeating magnetometer (slower than the IMU, sample-and-hold) is normal; note its rate
         same = np.all(mag[1:] == mag[:-1], axis=1)
@@ -278,9 +298,6 @@ def _plausibility(gyr, acc, mag, used, given, meta):
     if np.isfinite(an) and an > 50 and used["acc"] == "g":
         w.append(Hint(f"accelerometer norm is {an / units.G0:.1f} g", "if it is in m/s2",
                       Fix("acc_unit", "g", "drop")))
-    if np.isfinite(gn) and gn > 5 and used["gyr"] == "rad/s":
-        w.append(Hint(f"gyroscope median rate is {gn:.3g} rad/s", "if it is in deg/s",
-                      Fix("gyr_unit", "deg/s", "pass")))
     if np.isfinite(mn) and mn > 1000 and used["mag"] == "uT":
         w.append(Hint(f"magnetometer norm is {mn:.0f} uT", "if it is in nT", Fix("mag_unit", "nT", "pass")))
     if np.isfinite(mn) and mn < 2 and used["mag"] == "uT":

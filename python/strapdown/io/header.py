@@ -30,7 +30,7 @@ def header_lines(frame: str | None = None, mag_ref_ned=None, field: str | None =
     if frame is not None:
         out.append(("frame", check_frame(frame)))
     if mag_ref_ned is not None:
-        out.append(("mag_ref_ned", " ".join(f"{float(v):.6g}" for v in mag_ref_ned)))
+        out.append(("mag_ref_ned", " ".join(f"{float(v):.7g}" for v in mag_ref_ned)))
     if field:
         out.append(("field", field))
     out.append(("units", ", ".join(f"{k} {v}" for k, v in (units or SI_UNITS).items())))

@@ -444,6 +444,9 @@ class SampleConverter:
         return r
 
 
+BOARD_AXES = "x forward, y right, z down: the SEN-10724 body frame (docs/firmware.md)"
+
+
 class LogWriter:
     """Rows of RAW/EST frames to a CSV readable by `strapdown estimate`/`allan`:
     t, gyr_*, acc_*, mag_* (SI, calibrated as the board's filter saw them; NaN where
@@ -460,12 +463,27 @@ class LogWriter:
     RAW = ["gyr_raw_x", "gyr_raw_y", "gyr_raw_z", "acc_raw_x", "acc_raw_y", "acc_raw_z",
            "mag_raw_x", "mag_raw_y", "mag_raw_z"]
 
-    def __init__(self, fh, t_offset: float = 0.0):
+    def __init__(self, fh, t_offset: float = 0.0, conv: "SampleConverter | None" = None):
         self.fh = fh
         self.t_offset = t_offset
+        self.conv = conv  # what the board said about itself, for the header lines
         self.mode = None
         self.rows = 0
         self._header = False
+
+    def header(self) -> str:
+        """The io/header.py lines from the board's CONFIG_ACK (frame, field, rate); units
+        and axes are the recorder's own (SI, the SEN-10724 body frame)."""
+        from .header import header_lines
+        cfg = self.conv.config if self.conv is not None else None
+        if not cfg:
+            return header_lines(axes=BOARD_AXES)
+        frame = "enu" if cfg.get("frame") == 1 else "ned"
+        m = [float(v) for v in cfg.get("mag_ref", ())]
+        ned = None if len(m) != 3 else (m if frame == "ned" else [m[1], m[0], -m[2]])
+        return header_lines(frame=frame, mag_ref_ned=ned, rate=cfg.get("rate_hz"),
+                            field=f"the board's configuration ({cfg.get('source', '?')})",
+                            axes=BOARD_AXES)
 
     def write(self, r: dict) -> None:
         if not self._header:
@@ -473,7 +491,7 @@ class LogWriter:
             cols = ["t", "gyr_x", "gyr_y", "gyr_z", "acc_x", "acc_y", "acc_z", "mag_x", "mag_y", "mag_z"]
             if self.mode:
                 cols += [f"{self.mode}_q_{c}" for c in "wxyz"]
-            self.fh.write(",".join(cols + self.META + self.CAL + self.RAW) + "\n")
+            self.fh.write(self.header() + ",".join(cols + self.META + self.CAL + self.RAW) + "\n")
             self._header = True
         vals = [r["t"] + self.t_offset, *r["gyr"], *r["acc"], *r["mag"]]
         if self.mode:

@@ -72,8 +72,10 @@ def simulate(profile: str = "paper", rate: float = 40.0, duration=None, seed: in
         raise InputError(f"duration {duration:g} s at {rate:g} Hz gives fewer than 2 samples")
     if n > 200_000_000:
         raise InputError(f"{n} samples is too many for memory (limit 2e8)")
+    field = "given"
     if mag_ref is None:
         mag_ref = PAPER_MAG_REF_NED
+        field = "WMM2015 at lat -23.66, lon -46.53, 0.76 km, 2015-09-13 (the paper's place and date)"
     mag_ref_ned = np.asarray(mag_ref, float).reshape(-1)
     if mag_ref_ned.shape != (3,) or not np.all(np.isfinite(mag_ref_ned)) \
             or not np.linalg.norm(mag_ref_ned) > 0:
@@ -127,7 +129,7 @@ def simulate(profile: str = "paper", rate: float = 40.0, duration=None, seed: in
     q = traj.q * np.where(traj.q[:, :1] < 0, -1.0, 1.0)     # w >= 0 as the C core returns
     meta = {"source": "strapdown simulate", "profile": profile, "rate": rate, "duration": duration,
             "seed": seed, "frame": frame, "g": tr.G0, "mag_ref_ned": mag_ref_ned.tolist(),
-            "mag_ref": m_nav.tolist(), "attitude_deg": attitude,
+            "mag_ref": m_nav.tolist(), "field": field, "attitude_deg": attitude,
             "lin_acc": lin_acc, "segments": traj.segments, "sensors": sensors.describe(),
             "bias": bias, "a_nav": traj.a_nav}
     return Recording(t, out["gyr"], out["acc"], out["mag"], q, None, frame, meta)

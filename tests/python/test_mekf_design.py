@@ -42,9 +42,11 @@ def test_output_leads_the_state_by_latency_plus_sample_delay_minus_half_step(lat
 def test_the_magnetometer_never_tilts_the_estimate():
     """Paper motion at 50 Hz: one magnetometer sample mid-motion turned by 3 deg about the
     navigation vertical (a pure heading error). The estimate at that sample changes in
-    heading but not in inclination: the heading update has no gain on the tilt states.
-    An ordinary EKF gain (the tilt states' correlation with heading used) tilts it by
-    about 1e-3 deg: this test fails then (tried)."""
+    heading but not in inclination (< 1e-5 deg, round-off): the magnetometer enters as a
+    heading measurement only. A magnetometer update that can tilt the estimate (a vector
+    update of the field direction) fails this. (Masking the heading update's gain on the
+    tilt states, or not, makes no measurable difference on this motion: tried, the
+    filter's tilt-heading covariance stays near zero.)"""
     rec = simulate("paper", rate=50, duration=40, seed=4)
     kw = dict(rate=50, filter="mekf", mag_ref=rec.meta["mag_ref_ned"], latency=0.0,
               sample_delay=0.5)  # h = 0: the output is the state

@@ -302,14 +302,20 @@ def run(args) -> int:
     if not rows:
         raise InputError("the board sent no samples (trajectory shorter than the start-up?)")
     t_off = float(rec.t[0])
-    with open(args.output, "w", newline="") as fh:
-        w = sp.LogWriter(fh, t_offset=t_off)
+    from ..io.atomic import atomic_write
+    with atomic_write(args.output, newline="") as fh:
+        w = sp.LogWriter(fh, t_offset=t_off, conv=conv)
         for r in rows:
             w.write(r)
     t = np.array([r["t"] for r in rows])
     print(f"strapdown hil: {len(rows)} samples in {t[-1] - t[0]:.2f} s at {args.rate} Hz, mode "
           f"{args.mode}; frames {st['frames']}, dropped {st['dropped']}, corrupted "
           f"{st['corrupted']}; missed deadlines {rows[-1]['missed']} ({time.time() - t0:.1f} s wall)")
+    missed = int(rows[-1]["missed"])
+    if missed > max(2, len(rows) // 100):  # more than 1 %: the rate is too high for the mode
+        print(f"strapdown hil: warning: the board missed {missed} of {len(rows)} deadlines at "
+              f"{args.rate} Hz: mode {args.mode}'s sample does not fit its "
+              f"{1e3 / args.rate:.1f} ms period; lower --rate", file=sys.stderr)
     import re
     m = re.search(r"stack peak (\d+) B \(RAM free at the peak (-?\d+) B", sim_log)
     if m:

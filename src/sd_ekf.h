@@ -72,6 +72,16 @@ int sd_ekf_update(sd_ekf *f, const sd_real z[4]);
 int sd_ekf_step(sd_ekf *f, const sd_triad_ref *ref, const sd_real gyr[3], const sd_real acc[3],
                 const sd_real *mag, sd_real dt);
 
+/* What a user reads: the attitude [w, x, y, z], body -> navigation. SD_OK, or
+ * SD_ERR_NOT_INIT before the first usable sample (q is then the identity). */
+static inline int sd_ekf_get_quat(const sd_ekf *f, sd_real q[4])
+{
+    int i;
+    for (i = 0; i < 4; i++)
+        q[i] = f->initialized ? f->q[i] : (i == 0 ? SD_C(1.0) : SD_C(0.0));
+    return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
+}
+
 /* Table 2 of the paper (rad/s, per-sample at 50 Hz), shared with ekf_rw. */
 #define SD_PAPER_RATE_HZ 50
 #define SD_PAPER_SQRT_RATE SD_C(7.0710678118654752) /* sqrt(50): a constant, no libm call */

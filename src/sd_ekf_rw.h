@@ -30,6 +30,24 @@ int sd_ekf_rw_update(sd_ekf_rw *f, const sd_real z[4]);
 int sd_ekf_rw_step(sd_ekf_rw *f, const sd_triad_ref *ref, const sd_real gyr[3],
                    const sd_real acc[3], const sd_real *mag, sd_real dt);
 
+/* The attitude [w, x, y, z] (body -> navigation) and the gyro bias (rad/s, body
+ * frame). SD_OK, or SD_ERR_NOT_INIT before the first usable sample (identity, zero). */
+static inline int sd_ekf_rw_get_quat(const sd_ekf_rw *f, sd_real q[4])
+{
+    int i;
+    for (i = 0; i < 4; i++)
+        q[i] = f->initialized ? f->x[i] : (i == 0 ? SD_C(1.0) : SD_C(0.0));
+    return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
+}
+
+static inline int sd_ekf_rw_get_bias(const sd_ekf_rw *f, sd_real b[3])
+{
+    int i;
+    for (i = 0; i < 3; i++)
+        b[i] = f->initialized ? f->x[4 + i] : SD_C(0.0);
+    return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
+}
+
 #ifdef __cplusplus
 }
 #endif

@@ -130,6 +130,26 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
 int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
                  sd_real dt);
 
+/* What a user reads: the attitude to report [w, x, y, z], body -> navigation, i.e.
+ * the state propagated over the output timing (latency, sample_delay), and the
+ * gyro bias (rad/s, body frame). The raw filter state (f->q) is not the output.
+ * SD_OK, or SD_ERR_NOT_INIT before the first usable sample (identity, zero). */
+static inline int sd_mekf_get_quat(const sd_mekf *f, sd_real q[4])
+{
+    int i;
+    for (i = 0; i < 4; i++)
+        q[i] = f->initialized ? f->q_out[i] : (i == 0 ? SD_C(1.0) : SD_C(0.0));
+    return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
+}
+
+static inline int sd_mekf_get_bias(const sd_mekf *f, sd_real b[3])
+{
+    int i;
+    for (i = 0; i < 3; i++)
+        b[i] = f->initialized ? f->b[i] : SD_C(0.0);
+    return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
+}
+
 /* Batch over n samples (row-major arrays, dt from t). bias may be NULL. */
 void sd_batch_mekf(sd_mekf *f, size_t n, const sd_real *t, const sd_real *gyr, const sd_real *acc,
                    const sd_real *mag, sd_real *q, sd_real *bias, unsigned char *flags);

@@ -78,7 +78,7 @@ int sd_proto_payload_len(uint8_t type)
     case SD_PT_EST:
         return SD_PL_EST;
     default:
-        return -1;
+        return 0;
     }
 }
 
@@ -129,7 +129,7 @@ int sd_proto_feed(sd_proto_parser *p, uint8_t byte)
     p->buf[p->pos++] = byte;
     if (p->pos == 2) {
         int n = sd_proto_payload_len(p->buf[0]);
-        if (n < 0 || n != p->buf[1]) {
+        if (n == 0 || n != p->buf[1]) {
             p->bad_headers++;
             p->state = byte == SD_PROTO_SYNC0 ? ST_SYNC1 : ST_SYNC0;
             return 0;
@@ -210,7 +210,7 @@ int sd_proto_config_unpack(sd_proto_config *c, const uint8_t *in, size_t len)
     const uint8_t *p = in + 6;
     int bad = 0;
     if (len != SD_PL_CONFIG)
-        return -1;
+        return SD_ERR_ARG;
     c->mode = in[0];
     c->triad_method = in[1];
     c->rate_hz = sd_proto_get_u16(in + 2);
@@ -223,8 +223,8 @@ int sd_proto_config_unpack(sd_proto_config *c, const uint8_t *in, size_t len)
     bad |= get_fv(&p, &c->p0, 1);
     bad |= get_fv(&p, &c->p0_bias, 1);
     if (bad || c->mode > 15 || c->triad_method > 1 || c->frame > 1)
-        return -1;
-    return 0;
+        return SD_ERR_ARG;
+    return SD_OK;
 }
 
 void sd_proto_hello_pack(const sd_proto_hello *h, uint8_t out[SD_PL_HELLO])
@@ -245,7 +245,7 @@ void sd_proto_hello_pack(const sd_proto_hello *h, uint8_t out[SD_PL_HELLO])
 int sd_proto_hello_unpack(sd_proto_hello *h, const uint8_t *in, size_t len)
 {
     if (len != SD_PL_HELLO)
-        return -1;
+        return SD_ERR_ARG;
     h->proto = in[0];
     h->fw = in[1];
     h->chips = in[2];
@@ -257,7 +257,7 @@ int sd_proto_hello_unpack(sd_proto_hello *h, const uint8_t *in, size_t len)
     h->reset = in[20];
     h->fw_flags = in[21];
     h->wdt_resets = sd_proto_get_u16(in + 22);
-    return 0;
+    return SD_OK;
 }
 
 int sd_proto_rate_ok(uint16_t rate_hz, uint32_t f_cpu)

@@ -10,6 +10,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "sd_status.h"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -171,7 +173,8 @@ float sd_proto_get_f32(const uint8_t *p);
 size_t sd_proto_encode(uint8_t *out, uint8_t type, uint16_t seq, uint32_t t_us,
                        const uint8_t *payload, uint8_t len);
 
-/* Expected payload length of a frame type, or -1 for an unknown type. */
+/* Expected payload length of a frame type, or 0 for an unknown type (every
+ * known type carries a payload). */
 int sd_proto_payload_len(uint8_t type);
 
 /* Byte-at-a-time decoder (no heap, for the board's start-up and the
@@ -199,10 +202,12 @@ int sd_proto_feed(sd_proto_parser *p, uint8_t byte);
 
 void sd_proto_config_defaults(sd_proto_config *c);
 void sd_proto_config_pack(const sd_proto_config *c, uint8_t out[SD_PL_CONFIG]);
-/* Returns 0, or -1 when a field is out of range (mode, method, rate, NaN). */
+/* SD_OK, or SD_ERR_ARG when the length is wrong or a field is out of range
+ * (mode, method, rate, NaN). */
 int sd_proto_config_unpack(sd_proto_config *c, const uint8_t *in, size_t len);
 
 void sd_proto_hello_pack(const sd_proto_hello *h, uint8_t out[SD_PL_HELLO]);
+/* SD_OK, or SD_ERR_ARG for a wrong length */
 int sd_proto_hello_unpack(sd_proto_hello *h, const uint8_t *in, size_t len);
 
 /* 1 if Timer1 (16 MHz, prescaler 8 or 64) can pace rate_hz to within

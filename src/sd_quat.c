@@ -58,7 +58,7 @@ int sd_quat_normalize(sd_real q[4])
         n = SD_SQRT(s);
         if (!(n > SD_EPS) || !SD_FINITE(n)) {
             sd_quat_identity(q);
-            return -1;
+            return SD_ERR_ARG;
         }
         n = SD_C(1.0) / n;
     }

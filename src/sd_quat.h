@@ -5,6 +5,7 @@
 #define SD_QUAT_H
 
 #include "sd_real.h"
+#include "sd_status.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -16,7 +17,7 @@ void sd_quat_mul(const sd_real a[4], const sd_real b[4], sd_real out[4]);
 void sd_quat_conj(const sd_real q[4], sd_real out[4]);
 /* q or -q, whichever has w >= 0 (the same attitude), in place */
 void sd_quat_positive(sd_real q[4]);
-/* Normalises in place; returns 0, or -1 (q set to identity) when |q| is 0/NaN */
+/* Normalises in place; SD_OK, or SD_ERR_ARG (q set to identity) when |q| is 0/NaN */
 int sd_quat_normalize(sd_real q[4]);
 /* v_nav = R(q) v_body */
 void sd_quat_rotate(const sd_real q[4], const sd_real v[3], sd_real out[3]);

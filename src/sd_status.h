@@ -8,7 +8,8 @@ enum sd_status {
     SD_ERR_ZERO_ACC = 2, /* accelerometer vector (or its reference) has no length */
     SD_ERR_ZERO_MAG = 3, /* magnetometer vector (or its reference) has no length */
     SD_ERR_PARALLEL = 4, /* the two vectors are (anti)parallel: no attitude */
-    SD_ERR_ARG = 5       /* invalid argument (size, method, dt) */
+    SD_ERR_ARG = 5,      /* invalid argument (size, method, dt) */
+    SD_ERR_NOT_INIT = 6  /* no estimate yet (a getter's output is then the identity / zero) */
 };
 
 /* Per-sample flags written by the filters and the batch loops (bit mask). */

@@ -94,15 +94,15 @@ int main(void)
     CHECK(sd_proto_config_unpack(&d, cbuf, SD_PL_CONFIG) == 0);
     CHECK(d.mode == c.mode && d.rate_hz == 100 && d.mag_ref[1] == -6.5f && d.gyr_noise[2] == 3.25f);
     CHECK(d.p0_bias == 1e-4f);
-    CHECK(sd_proto_config_unpack(&d, cbuf, SD_PL_CONFIG - 1) == -1);
+    CHECK(sd_proto_config_unpack(&d, cbuf, SD_PL_CONFIG - 1) == SD_ERR_ARG);
     cbuf[0] = 16; /* no such mode */
-    CHECK(sd_proto_config_unpack(&d, cbuf, SD_PL_CONFIG) == -1);
+    CHECK(sd_proto_config_unpack(&d, cbuf, SD_PL_CONFIG) == SD_ERR_ARG);
     sd_proto_config_pack(&c, cbuf);
     {
         float nan = 0.0f / 0.0f;
         sd_proto_put_f32(cbuf + 6, nan);
     }
-    CHECK(sd_proto_config_unpack(&d, cbuf, SD_PL_CONFIG) == -1);
+    CHECK(sd_proto_config_unpack(&d, cbuf, SD_PL_CONFIG) == SD_ERR_ARG);
 
     /* config frame through the parser (the board's start-up path) */
     sd_proto_config_pack(&c, cbuf);

@@ -98,13 +98,13 @@ static void test_normalize(void)
     CHECK_EQ_INT(sd_quat_normalize(q), 0);
     CHECK_NEAR(q[0], 0.6, TOL(1e-15, 1e-7));
     CHECK_NEAR(q[2], 0.8, TOL(1e-15, 1e-7));
-    CHECK_EQ_INT(sd_quat_normalize(z), -1);
+    CHECK_EQ_INT(sd_quat_normalize(z), SD_ERR_ARG);
     CHECK(z[0] == 1 && z[1] == 0 && z[2] == 0 && z[3] == 0);
     n[0] = zero / zero, n[1] = 0, n[2] = 0, n[3] = 1;
-    CHECK_EQ_INT(sd_quat_normalize(n), -1);
+    CHECK_EQ_INT(sd_quat_normalize(n), SD_ERR_ARG);
     CHECK(n[0] == 1 && n[1] == 0 && n[2] == 0 && n[3] == 0);
     n[0] = 1 / zero, n[1] = 0, n[2] = 0, n[3] = 0;
-    CHECK_EQ_INT(sd_quat_normalize(n), -1);
+    CHECK_EQ_INT(sd_quat_normalize(n), SD_ERR_ARG);
     CHECK(check_quat_finite(n));
 }
 

@@ -58,18 +58,93 @@ def board_run(traj: Path, mode: str, rate: int, work: Path) -> dict:
     return res
 
 
-def harness(traj: Path, mode: str, rate: int, work: Path, *extra: str):
-    """hil_sim directly (the CONFIG frame of `strapdown hil`): rows, decoder, log."""
+def harness(traj: Path, mode: str, rate: int, work: Path, *extra: str, eeprom: Path | None = None,
+            uart_in: bytes | None = None):
+    """hil_sim directly (the CONFIG frame of `strapdown hil`, or uart_in): rows, decoder,
+    converter, log. eeprom: the board's EEPROM image (read at power-on, written back)."""
     d = hil.fw_dir(mode)
     cfg = work / "cfg.bin"
-    cfg.write_bytes(sp.config_frame({"mode": mode, "rate_hz": rate,
+    cfg.write_bytes(uart_in if uart_in is not None else
+                    sp.config_frame({"mode": mode, "rate_hz": rate,
                                      "mag_ref": [float(v) for v in PAPER_MAG_REF]}))
     dump = work / "uart.bin"
+    ee = ["--eeprom", str(eeprom)] if eeprom is not None else []
     r = subprocess.run([str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj",
-                        str(traj), "--uart-in", str(cfg), "--uart-out", str(dump), *extra],
+                        str(traj), "--uart-in", str(cfg), "--uart-out", str(dump), *ee, *extra],
                        capture_output=True, text=True, check=True)
     rows, dec, conv = hil.decode(dump.read_bytes())
     return rows, dec, conv, r.stderr
+
+
+def magcal_motion(path: Path, seed: int = 7, seconds: float = 60.0, rate: float = 200.0) -> None:
+    """A user turning the board slowly through all orientations for `strapdown magcal`:
+    a smooth path through random attitudes (2 s apart, so |acc| stays near g)."""
+    from scipy.spatial.transform import Rotation, Slerp
+    from strapdown.cli import calibrate as C
+    keys_t = np.arange(0.0, seconds + 2.0, 2.0)
+    keys = Rotation.random(len(keys_t), random_state=seed)
+    t = np.arange(0.0, seconds, 1.0 / rate)
+    C._traj_csv(path, t, Slerp(keys_t, keys)(t), mag_ref=[float(v) for v in PAPER_MAG_REF])
+
+
+def calibrate_board(work: Path, chips: list[str], tag: str) -> tuple[Path, dict]:
+    """The README's once-per-board calibration, run against the simulated board as a user
+    runs it (no value taken from the harness): `strapdown calibrate accel`'s six poses in
+    raw mode, its fit, sent and saved; `strapdown magcal` on a slow tumble (fit, mounting
+    from the calibrated accelerometer), sent and saved. Returns the EEPROM image the board
+    keeps and the calibration it holds."""
+    from scipy.spatial.transform import Rotation
+    from strapdown.calibration import accel, magcal
+    from strapdown.cli import calibrate as C
+    ee = work / f"eeprom_{tag}.bin"
+    ee.unlink(missing_ok=True)
+    raw_cfg = sp.config_frame({"mode": "raw", "rate_hz": 50})
+    # 1. six positions (the procedure's own trajectory and pose windows)
+    t, R, windows = C.six_poses(C.POSE_S)
+    poses = work / "poses.csv"
+    C._traj_csv(poses, t, R, mag_ref=[float(v) for v in PAPER_MAG_REF])
+    rows, _, conv, _ = harness(poses, "ekf", 50, work, *chips, eeprom=ee, uart_in=raw_cfg)
+    tt = np.array([r["t"] for r in rows])
+    means = [C.collect_pose([r for r, ti in zip(rows, tt) if a <= ti <= b]) for a, b in windows]
+    fit = accel.fit(np.array(means), np.array([up for _, up in accel.FACES], float))
+    cal = dict(sp.default_calib(), acc_offset=fit["acc_offset"], acc_matrix=fit["acc_matrix"])
+    # 2. the magnetometer, with the accelerometer calibration saved on the board
+    tumble = work / "tumble.csv"
+    magcal_motion(tumble)
+    rows, _, conv, _ = harness(tumble, "ekf", 50, work, *chips, eeprom=ee,
+                               uart_in=sp.calib_frame(cal, save=True) + raw_cfg)
+    assert conv.calib["hash"] == sp.calib_hash(cal), "accelerometer calibration not acknowledged"
+    acc = np.array([r["acc"] for r in rows])
+    mraw = np.array([r["mag_raw"] for r in rows])
+    mc = magcal.fit(mraw, field_uT=float(np.linalg.norm(np.array(PAPER_MAG_REF, float))))
+    mc = magcal.align(mc, acc, mraw)
+    cal = dict(cal, mag_offset=[float(v) for v in mc.hard_iron],
+               mag_matrix=[float(v) for v in mc.matrix.ravel()])
+    # 3. sent and saved (a short still run); from now on every power-on loads it
+    still = work / "still.csv"
+    C._traj_csv(still, np.arange(0, 2.0, 0.005), Rotation.identity(400),
+                mag_ref=[float(v) for v in PAPER_MAG_REF])
+    rows, _, conv, _ = harness(still, "ekf", 50, work, *chips, eeprom=ee,
+                               uart_in=sp.calib_frame(cal, save=True) + raw_cfg)
+    assert conv.calib["hash"] == sp.calib_hash(cal), "calibration not acknowledged"
+    info = {"acc_offset": fit["acc_offset"], "acc_scale": np.diag(np.reshape(fit["acc_matrix"],
+                                                                             (3, 3))),
+            "mag_rotation_deg": mc.quality.get("rotation_deg", float("nan")),
+            "mag_residual_pct": mc.quality["norm_residual_pct"], "hash": sp.calib_hash(cal)}
+    return ee, info
+
+
+def powered_on(traj: Path, mode: str, rate: int, work: Path, ee: Path | None, want_hash, *extra):
+    """A power-on of the board (its EEPROM image copied, so runs do not see each other):
+    the CONFIG frame only; checks the calibration in use came from the EEPROM."""
+    img = None
+    if ee is not None:
+        img = work / "eeprom_run.bin"
+        img.write_bytes(ee.read_bytes())
+    rows, dec, conv, log = harness(traj, mode, rate, work, *extra, eeprom=img)
+    if ee is not None:
+        assert conv.calib["source"] == "eeprom" and conv.calib["hash"] == want_hash, conv.calib
+    return rows, dec, conv, log
 
 
 def errors(rows, rec):
@@ -104,37 +179,66 @@ def real_board(a, work: Path) -> None:
         print(f"mekf not measured: {e}\n")
     traj = work / "paper.csv"
     with contextlib.redirect_stdout(_io.StringIO()):
-        assert cli(["simulate", "--profile", "paper", "--rate", "200", "--duration",
-                    str(a.duration), "-o", str(traj)]) == 0
+        assert cli(["simulate", "--profile", a.profile, "--rate", "200", "--duration",
+                    str(a.duration), "--seed", str(a.motion_seed), "-o", str(traj)]) == 0
     rec = io.load(traj)
-    print(f"## The real board: paper motion ({a.duration:.0f} s, 50 Hz), truth RMS after 1 s, deg")
-    print(f"{'mode':<8}{'ideal':>8}{'published':>11}{'ratio':>7}{'datasheet s1':>14}")
+    pub = ["--imu", "published", "--seed", str(a.chip_seed)]
+    dsh = ["--imu", "datasheet", "--seed", str(a.chip_seed)]
+    print(f"## Calibration of the simulated board, as the README has a user do it once "
+          f"(published chips, seed {a.chip_seed})")
+    cals = {}
+    for name, chips in (("published", pub), ("datasheet", dsh)):
+        ee, info = calibrate_board(work, chips, name)
+        cals[name] = (ee, info)
+        print(f"{name:<10} calibrate accel: offset {' '.join(f'{v:7.4f}' for v in info['acc_offset'])}"
+              f" m/s^2, scale {' '.join(f'{v:6.4f}' for v in info['acc_scale'])}; magcal: "
+              f"mounting {info['mag_rotation_deg']:.2f} deg, norm residual "
+              f"{info['mag_residual_pct']:.2f} %; stored in EEPROM, hash {info['hash']:04x}")
+    print()
+
+    def run(mode, chips, cal, *extra):
+        ee, info = cals[cal] if cal else (None, None)
+        return powered_on(traj, mode, 50, work, ee, info and info["hash"], *chips, *extra)
+
+    print(f"## The real board: {a.profile} motion ({a.duration:.0f} s, 50 Hz), truth RMS after "
+          f"1 s, deg (uncal: no calibration stored; cal: calibrate accel + magcal in EEPROM; "
+          f"both with the board's start-up gyro calibration)")
+    print(f"{'mode':<8}{'ideal':>8}{'pub uncal':>10}{'ratio':>7}{'pub cal':>9}{'ratio':>7}"
+          f"{'ds uncal':>10}{'ds cal':>8}")
     for mode in modes:
         out = []
-        for preset in (["--imu", "ideal"], ["--imu", "published"],
-                       ["--imu", "datasheet", "--seed", "1"]):
-            rows, dec, conv, log = harness(traj, mode, 50, work, *preset)
+        for chips, cal in ((["--imu", "ideal"], None), (pub, None), (pub, "published"),
+                           (dsh, None), (dsh, "datasheet")):
+            rows, dec, conv, log = run(mode, chips, cal)
             t, err, _, _ = errors(rows, rec)
             out.append(rms(err[t > 1.0]))
-        print(f"{mode:<8}{out[0]:>8.2f}{out[1]:>11.2f}{out[1] / out[0]:>7.1f}{out[2]:>14.2f}")
+        print(f"{mode:<8}{out[0]:>8.2f}{out[1]:>10.2f}{out[1] / out[0]:>7.1f}{out[2]:>9.2f}"
+              f"{out[2] / out[0]:>7.2f}{out[3]:>10.2f}{out[4]:>8.2f}")
     print()
     print("## Gyro absent 10 s (20-30 s), published chips: error after its return, deg")
-    print(f"{'mode':<8}{'rms 30-35 s':>12}{'max 30-35 s':>12}{'rms 35-40 s':>12}{'flagged':>8}")
+    print(f"{'mode':<8}{'cal':>6}{'rms 30-35 s':>12}{'max 30-35 s':>12}{'rms 35-40 s':>12}"
+          f"{'flagged':>8}")
     for mode in modes:
-        rows, dec, conv, log = harness(traj, mode, 50, work, "--nack", "gyr", "20", "30")
-        t, err, _, _ = errors(rows, rec)
-        st = np.array([r["status"] for r in rows])
-        w1, w2 = (t >= 30) & (t < 35), (t >= 35) & (t < 40)
-        print(f"{mode:<8}{rms(err[w1]):>12.2f}{np.nanmax(err[w1]):>12.2f}{rms(err[w2]):>12.2f}"
-              f"{int(np.sum(st & sp.ST_GYR_ERR != 0)):>8}")
+        for cal in (None, "published"):
+            rows, dec, conv, log = run(mode, pub, cal, "--nack", "gyr", "20", "30")
+            t, err, _, _ = errors(rows, rec)
+            st = np.array([r["status"] for r in rows])
+            w1, w2 = (t >= 30) & (t < 35), (t >= 35) & (t < 40)
+            print(f"{mode:<8}{'yes' if cal else 'no':>6}{rms(err[w1]):>12.2f}"
+                  f"{np.nanmax(err[w1]):>12.2f}{rms(err[w2]):>12.2f}"
+                  f"{int(np.sum(st & sp.ST_GYR_ERR != 0)):>8}")
     print()
     print("## Magnetometer absent from power-on, published chips")
-    print(f"{'mode':<8}{'samples':>8}{'NaN q':>7}{'roll/pitch rms':>16}")
+    print(f"{'mode':<8}{'cal':>6}{'samples':>8}{'NaN q':>7}{'roll/pitch rms':>16}")
     for mode in modes:
-        rows, dec, conv, log = harness(traj, mode, 50, work, "--absent", "mag")
-        t, err, tilt, ok = errors(rows, rec)
-        print(f"{mode:<8}{len(rows):>8}{int((~ok).sum()):>7}{rms(tilt[t > 1.0]):>16.2f}")
+        for cal in (None, "published"):
+            rows, dec, conv, log = run(mode, pub, cal, "--absent", "mag")
+            t, err, tilt, ok = errors(rows, rec)
+            print(f"{mode:<8}{'yes' if cal else 'no':>6}{len(rows):>8}{int((~ok).sum()):>7}"
+                  f"{rms(tilt[t > 1.0]):>16.2f}")
     print()
+    if a.accuracy_only:
+        return
     print("## Stuck bus at power-on (a slave holding SDA, 9 clocks to clear), ekf, published")
     short = work / "short.csv"
     with contextlib.redirect_stdout(_io.StringIO()):
@@ -173,6 +277,14 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="paper motion, s (default 60)")
     ap.add_argument("--skip-basics", action="store_true",
                     help="only the real-board cases (not cycles, sizes, agreement)")
+    ap.add_argument("--accuracy-only", action="store_true",
+                    help="with --skip-basics: the accuracy and fault cases only (no bus, no CPU)")
+    ap.add_argument("--chip-seed", type=int, default=1,
+                    help="the simulated chips' draw (hil_sim --seed; default 1, the reported one)")
+    ap.add_argument("--profile", default="paper",
+                    help="motion (strapdown simulate --profile; default paper, the reported one)")
+    ap.add_argument("--motion-seed", type=int, default=0,
+                    help="strapdown simulate --seed (default 0, the reported one)")
     a = ap.parse_args()
     if a.skip_basics:
         with tempfile.TemporaryDirectory() as tmp:

@@ -7,7 +7,7 @@
  *           [--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S]
  *           [--imu ideal|published|datasheet] [--seed N] [--mag-hard X Y Z]
  *           [--mag-soft M11 .. M33] [--nack acc|gyr|mag T0 T1] [--stuck-bus CLOCKS]
- *           [--bus-timing real|simavr] [--quiet]
+ *           [--bus-timing real|simavr] [--eeprom FILE] [--quiet]
  *   --bus-timing: real (default) holds each TWI step to its bit time at the
  *   programmed rate (400 kHz: 2.5 us a bit, 9 a byte); simavr = simavr's own;
  *   --imu: the chips' imperfections (imu_models.h; default published), --seed
@@ -15,7 +15,10 @@
  *   --nack: that chip does not acknowledge from T0 to T1 s (simulated time);
  *   --stuck-bus: at power-on a slave holds SDA low until CLOCKS (1..9) SCL
  *   pulses clock it out; --reset-at during a read burst leaves it so too,
- *   --reset-in-read S resets at the first read burst from S s on.
+ *   --reset-in-read S resets at the first read burst from S s on;
+ *   --eeprom: the ATmega328P's 1 KB EEPROM is read from FILE at power-on
+ *   (when it exists; erased, 0xFF, otherwise) and written back at the end,
+ *   so what one run stores (a calibration) is on the board at the next.
  *   hil_sim --bench BENCH.elf      cycle counts of the bench sections (JSON)
  *   hil_sim --chip-test            the virtual chips' registers at bus level (JSON)
  */
@@ -26,6 +29,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "avr_eeprom.h"
 #include "avr_uart.h"
 #include "sim_avr.h"
 #include "sim_elf.h"
@@ -196,6 +200,51 @@ static uint8_t *read_file(const char *path, size_t *len)
     return buf;
 }
 
+#define EE_SIZE 1024 /* ATmega328P */
+
+/* The EEPROM from FILE (save 0: a missing file leaves it erased; one of
+ * another size is refused) or into it (save 1). Returns 0, or -1 with a
+ * message. */
+static int eeprom_io(avr_t *avr, const char *path, int save)
+{
+    static uint8_t buf[EE_SIZE];
+    avr_eeprom_desc_t d = {buf, 0, EE_SIZE};
+    FILE *f;
+    size_t n;
+    if (save) {
+        /* with d.ee NULL, simavr's GET points it at its EEPROM (the ioctl's
+         * return value is the dispatcher's "not handled" either way) */
+        avr_eeprom_desc_t g = {NULL, 0, EE_SIZE};
+        avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &g);
+        if (!g.ee || !(f = fopen(path, "wb")) || fwrite(g.ee, 1, EE_SIZE, f) != EE_SIZE ||
+            fclose(f) != 0) {
+            fprintf(stderr, "hil_sim: cannot write the EEPROM to %s\n", path);
+            return -1;
+        }
+        return 0;
+    }
+    if (!(f = fopen(path, "rb")))
+        return 0; /* a new board: erased */
+    n = fread(buf, 1, EE_SIZE, f);
+    if (n != EE_SIZE || fgetc(f) != EOF) {
+        fclose(f);
+        fprintf(stderr, "hil_sim: %s is not a %d-byte EEPROM image\n", path, EE_SIZE);
+        return -1;
+    }
+    fclose(f);
+    avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d);
+    {
+        avr_eeprom_desc_t g = {NULL, 0, EE_SIZE}; /* loaded? (see above) */
+        avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &g);
+        n = g.ee && !memcmp(g.ee, buf, EE_SIZE);
+    }
+    if (!n) {
+        fprintf(stderr, "hil_sim: cannot load the EEPROM from %s\n", path);
+        return -1;
+    }
+    return 0;
+}
+
 static int chip_index(const char *w)
 {
     return !strcmp(w, "acc") ? 0 : !strcmp(w, "gyr") ? 1 : !strcmp(w, "mag") ? 2 : -1;
@@ -209,13 +258,13 @@ static void usage(void)
             "[--reset-in-read S]\n"
             "               [--imu ideal|published|datasheet] [--seed N] [--mag-hard X Y Z]\n"
             "               [--mag-soft M11..M33] [--nack acc|gyr|mag T0 T1] [--stuck-bus CLOCKS] "
-            "[--quiet]\n"
+            "[--eeprom FILE] [--quiet]\n"
             "       hil_sim --bench BENCH.elf\n");
 }
 
 int main(int argc, char **argv)
 {
-    const char *elf = NULL, *traj_path = NULL, *uin = NULL, *uout = NULL;
+    const char *elf = NULL, *traj_path = NULL, *uin = NULL, *uout = NULL, *ee_path = NULL;
     double duration = -1, reset_at = -1;
     int quiet = 0, i, k, absent[3] = {0, 0, 0}, stuck = 0, have_hard = 0, have_soft = 0;
     const char *preset = "published";
@@ -253,6 +302,8 @@ int main(int argc, char **argv)
             duration = atof(argv[++i]);
         else if (!strcmp(argv[i], "--quiet"))
             quiet = 1;
+        else if (!strcmp(argv[i], "--eeprom") && i + 1 < argc)
+            ee_path = argv[++i];
         else if (!strcmp(argv[i], "--reset-at") && i + 1 < argc)
             reset_at = atof(argv[++i]);
         else if (!strcmp(argv[i], "--reset-in-read") && i + 1 < argc) {
@@ -334,6 +385,8 @@ int main(int argc, char **argv)
         fprintf(stderr, "hil_sim: cannot read %s\n", uin);
         return 2;
     }
+    if (ee_path && eeprom_io(avr, ee_path, 0) != 0)
+        return 2;
     /* UART0: capture output, no console echo */
     avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
     flags &= ~AVR_UART_FLAG_STDIO;
@@ -402,6 +455,8 @@ int main(int argc, char **argv)
     }
     if (u.out)
         fclose(u.out);
+    if (ee_path && eeprom_io(avr, ee_path, 1) != 0)
+        return 2;
     if (!quiet) {
         double wall = (double)(clock() - c0) / CLOCKS_PER_SEC;
         /* RAM ends at 0x8FF; static data from 0x100 up to __heap_start */

@@ -40,12 +40,14 @@
 #define STILL_GYR_COUNTS 57
 #define STILL_ACC_COUNTS 13
 #define START_MAX_STEP16 9200
-// Rest refresh (ekf only), four windows long (~1.3 s): gyro range <= 2 deg/s
-// (29 counts), acc range <= 0.03 g (8 counts); each refresh moves the offsets
-// by at most 0.3 deg/s and all refreshes together by at most 1 deg/s from the
-// start-up (or stored) offsets: a slow steady turn must not become an offset.
-#define REST_GYR_COUNTS 29
-#define REST_ACC_COUNTS 8
+// Rest refresh (ekf only), four windows long (~1.3 s): gyro range <= 2.6 deg/s
+// (38 counts), acc range <= 0.055 g (14 counts): the largest ranges of such
+// windows at rest with datasheet-noise chips (docs/firmware.md says on which
+// simulation); each refresh moves the offsets by at most 0.3 deg/s and all
+// refreshes together by at most 1 deg/s from the start-up (or stored)
+// offsets: a slow steady turn must not become an offset.
+#define REST_GYR_COUNTS 38
+#define REST_ACC_COUNTS 14
 #define REST_MAX_STEP16 69
 #define REST_MAX_DRIFT16 230
 

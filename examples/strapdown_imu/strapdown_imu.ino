@@ -485,10 +485,13 @@ static void to_si(const struct sen10724_raw *r, uint8_t st, sd_real v[9])
             v[i] = (sd_real)NAN;
 }
 
-// Still-window gyro offsets: the mean of a window of samples in which no
-// axis moved more than the still thresholds. The first window is the start-up
-// measurement; later, longer ones refresh the offsets only for filters
-// without a gyro bias state (ekf), within tight bounds.
+// Still-window gyro offsets. At start-up, while the board has not moved since
+// power-on, every still window refines the offsets: the mean of all still
+// samples so far (the error falls as 1/sqrt(samples); the first estimate
+// after one window, ~0.32 s), up to START_MAX_N samples (the int32 sums' and
+// the 1/16-count mean's range). Later, longer windows refresh the offsets
+// only for filters without a gyro bias state (ekf), within tight bounds.
+#define START_MAX_N 2048
 static int16_t absd(int16_t a, int16_t b)
 {
     int16_t d = (int16_t)(a - b);
@@ -497,10 +500,10 @@ static int16_t absd(int16_t a, int16_t b)
 
 static void still_window(const struct sen10724_raw *r, uint8_t st)
 {
-    static int32_t sum[3];
+    static int32_t sum[3], tot[3];
     static int16_t lo[6], hi[6], ref16[3];
-    static uint16_t n;
-    static bool first_done;
+    static uint16_t n, tot_n;
+    static bool first_done, moved;
     if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR)) {
         n = 0;
         return;
@@ -514,7 +517,7 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
         if (i >= 3)
             sum[i - 3] = (n == 0 ? 0 : sum[i - 3]) + c;
     }
-    bool startup = !first_done;
+    bool startup = !moved;
     uint16_t need = startup ? still_need : (uint16_t)(4 * still_need);
     if (++n < need)
         return;
@@ -526,20 +529,29 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
         if (hi[i] - lo[i] > lim)
             still = false;
     }
-    if (startup) {
+    if (!first_done) {
         first_done = true;
         for (uint8_t i = 0; i < 3; i++)
             ref16[i] = goff16[i]; // stored (or zero) unless measured now
     }
-    if (!still || (!startup && (!mode || mode->has_bias)))
+    if (startup && (!still || tot_n + need > START_MAX_N))
+        moved = true; // the start-up measurement is over
+    if (!still || (!startup && (!mode || mode->has_bias)) || (startup && moved))
         return;
     int16_t m16[3];
+    if (startup)
+        tot_n += need;
     for (uint8_t i = 0; i < 3; i++) {
-        m16[i] = (int16_t)(sum[i] * 16 / (int32_t)need);
+        if (startup)
+            tot[i] += sum[i];
+        m16[i] = startup ? (int16_t)(tot[i] * 16 / (int32_t)tot_n)
+                         : (int16_t)(sum[i] * 16 / (int32_t)need);
         if (startup ? absd(m16[i], goff16[i]) > START_MAX_STEP16
                     : absd(m16[i], goff16[i]) > REST_MAX_STEP16 ||
-                          absd(m16[i], ref16[i]) > REST_MAX_DRIFT16)
+                          absd(m16[i], ref16[i]) > REST_MAX_DRIFT16) {
+            moved = true;
             return;
+        }
     }
     for (uint8_t i = 0; i < 3; i++) {
         goff16[i] = m16[i];

@@ -486,12 +486,11 @@ static void to_si(const struct sen10724_raw *r, uint8_t st, sd_real v[9])
 }
 
 // Still-window gyro offsets. At start-up, while the board has not moved since
-// power-on, every still window refines the offsets: the mean of all still
-// samples so far (the error falls as 1/sqrt(samples); the first estimate
-// after one window, ~0.32 s), up to START_MAX_N samples (the int32 sums' and
-// the 1/16-count mean's range). Later, longer windows refresh the offsets
-// only for filters without a gyro bias state (ekf), within tight bounds.
-#define START_MAX_N 2048
+// power-on, each still window refines the offsets to the mean of all still
+// samples so far (a first estimate after one window, ~0.32 s), for four
+// windows: as long as a rest refresh's window, so the start-up offsets are as
+// good as a refresh's. Later, four-window refreshes at rest, only for filters
+// without a gyro bias state (ekf), within tight bounds (they follow a drift).
 static int16_t absd(int16_t a, int16_t b)
 {
     int16_t d = (int16_t)(a - b);
@@ -534,7 +533,7 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
         for (uint8_t i = 0; i < 3; i++)
             ref16[i] = goff16[i]; // stored (or zero) unless measured now
     }
-    if (startup && (!still || tot_n + need > START_MAX_N))
+    if (startup && (!still || tot_n >= 4 * still_need))
         moved = true; // the start-up measurement is over
     if (!still || (!startup && (!mode || mode->has_bias)) || (startup && moved))
         return;

@@ -104,10 +104,10 @@ def test_gyro_offsets_measured_at_rest(tmp_path, built):
     rows' gyro is zero; moving at start-up: it keeps the stored (here zero) offsets and
     says so; ekf (no bias state) refreshes them when it comes to rest, ekf_rw does not."""
     lsb = sp.DEFAULT_SCALE["gyr_lsb"]
-    data, frames = board(tmp_path, cfg(), seconds=3.0, gyr_off=GYR_OFF)
+    data, frames = board(tmp_path, cfg(), seconds=4.0, gyr_off=GYR_OFF)
     rows, _, _ = hil.decode(data)
-    # the first 16 samples (0.32 s at 50 Hz) are the still window; ekf then refreshes at rest
-    # (windows of 64 samples)
+    # the first 16 samples (0.32 s at 50 Hz) are the first still window, three more refine
+    # the start-up offsets; ekf then refreshes at rest (windows of 64 samples)
     assert [r["gyr_cal"] for r in rows[:16]] == ["zero"] * 16 and rows[16]["gyr_cal"] == "startup"
     assert rows[-1]["gyr_cal"] == "rest"
     assert np.allclose(np.array(rows[-1]["gyr_off16"]) / 16 * lsb, GYR_OFF, atol=lsb)

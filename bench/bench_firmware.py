@@ -169,6 +169,41 @@ def rms(x):
     return float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")
 
 
+def limits(kept: dict, modes: list, rec) -> None:
+    """What is left between the calibrated published board and the ideal one: each error
+    of the published board's samples moved alone onto the ideal board's samples (the
+    gyro's sensitivity and cross-axis as the 3x3 fitted between the two boards' gyros;
+    the calibrated accelerometer and magnetometer as they are), the same C filter rerun on
+    the host (float64)."""
+    mag = np.array(PAPER_MAG_REF, float)
+    print("## What limits the calibrated published board: one error at a time on the ideal "
+          "board's samples, host float64, truth RMS after 1 s, deg")
+
+    def arr(rows, k):
+        return np.array([r[k] for r in rows])
+
+    def host(mode, t, g, acc, m):
+        q = hil.host_run(mode, t, g, acc, m, "ned", mag, "balanced", {})
+        e = hil.quat_angle_deg(q, hil.truth_at(rec, t))
+        return rms(e[t > 1.0])
+
+    print(f"{'mode':<8}{'ideal':>8}{'+ gyro scale/cross':>20}{'+ acc, mag':>12}")
+    for mode in modes:
+        if (mode, "ideal") not in kept or mode == "mekf":
+            continue
+        ri, rp = kept[mode, "ideal"], kept[mode, "published"]
+        t, g, acc, m = arr(ri, "t"), arr(ri, "gyr"), arr(ri, "acc"), arr(ri, "mag")
+        tp = arr(rp, "t")
+        at = lambda x: np.column_stack([np.interp(t, tp, x[:, i]) for i in range(3)])
+        gp, ap, mp = at(arr(rp, "gyr")), at(arr(rp, "acc")), at(arr(rp, "mag"))
+        X = np.column_stack([np.ones(len(t)), g])  # gp - g = offset + S g + noise
+        S = np.linalg.lstsq(X, gp - g, rcond=None)[0][1:].T
+        print(f"{mode:<8}{host(mode, t, g, acc, m):>8.2f}{host(mode, t, g + g @ S.T, acc, m):>20.2f}"
+              f"{host(mode, t, g, ap, mp):>12.2f}   (gyro 3x3 - I: diagonal "
+              f"{' '.join(f'{100 * v:+.2f}' for v in np.diag(S))} %, largest cross-axis "
+              f"{100 * np.abs(S - np.diag(np.diag(S))).max():.2f} %)")
+
+
 def real_board(a, work: Path) -> None:
     from strapdown import io
     modes = ["ekf", "ekf_rw"]
@@ -205,6 +240,7 @@ def real_board(a, work: Path) -> None:
           f"both with the board's start-up gyro calibration)")
     print(f"{'mode':<8}{'ideal':>8}{'pub uncal':>10}{'ratio':>7}{'pub cal':>9}{'ratio':>7}"
           f"{'ds uncal':>10}{'ds cal':>8}")
+    kept = {}
     for mode in modes:
         out = []
         for chips, cal in ((["--imu", "ideal"], None), (pub, None), (pub, "published"),
@@ -212,8 +248,12 @@ def real_board(a, work: Path) -> None:
             rows, dec, conv, log = run(mode, chips, cal)
             t, err, _, _ = errors(rows, rec)
             out.append(rms(err[t > 1.0]))
+            if chips[1] == "ideal" or cal == "published":
+                kept[mode, chips[1]] = rows
         print(f"{mode:<8}{out[0]:>8.2f}{out[1]:>10.2f}{out[1] / out[0]:>7.1f}{out[2]:>9.2f}"
               f"{out[2] / out[0]:>7.2f}{out[3]:>10.2f}{out[4]:>8.2f}")
+    print()
+    limits(kept, modes, rec)
     print()
     print("## Gyro absent 10 s (20-30 s), published chips: error after its return, deg")
     print(f"{'mode':<8}{'cal':>6}{'rms 30-35 s':>12}{'max 30-35 s':>12}{'rms 35-40 s':>12}"

@@ -44,18 +44,20 @@ def good(tmp_path_factory):
 
 
 def _variant(tmp_path, good, name, edit):
-    lines = good.read_text().splitlines()
+    text = good.read_text().splitlines()
+    head = [ln for ln in text if ln.startswith("#")]  # the '# key: value' lines stay as they are
+    lines = [ln for ln in text if not ln.startswith("#")]
     rows = [ln.split(",") for ln in lines[1:]]
     edit(rows)
     p = tmp_path / name
-    p.write_text(lines[0] + "\n" + "\n".join(",".join(r) for r in rows) + "\n")
+    p.write_text("\n".join(head + [lines[0]]) + "\n" + "\n".join(",".join(r) for r in rows) + "\n")
     return p
 
 
 # ---- bad files, every command that reads a log ---------------------------------------------
 
 def _bad_files(tmp_path, good):
-    lines = good.read_text().splitlines()
+    lines = [ln for ln in good.read_text().splitlines() if not ln.startswith("#")]
     files = {}
     (tmp_path / "empty.csv").write_text("")
     files["empty"] = tmp_path / "empty.csv"
@@ -104,7 +106,7 @@ def test_directory_and_one_row_messages_name_the_problem(tmp_path, good, capsys)
     assert_one_line_error(code, err, "allan")
     assert "is a directory" in err
     one = tmp_path / "one.csv"
-    one.write_text("\n".join(good.read_text().splitlines()[:2]) + "\n")
+    one.write_text("\n".join([ln for ln in good.read_text().splitlines() if not ln.startswith('#')][:2]) + "\n")
     code, _, err = run(capsys, "allan", one, "--no-progress")
     assert_one_line_error(code, err, "allan")
     assert "does not advance" in err and "--rate" in err
@@ -255,7 +257,11 @@ def test_unit_hints(tmp_path, good, capsys):
     assert code == 0 and "drop --acc-unit g" in out
     p = tmp_path / "deg.csv"
     p.write_text(HEAD + "".join(f"{k * 0.01},90,45,30,0,0,-9.81,20,0,40\n" for k in range(50)))
-    assert any("--gyr-unit deg/s" in w for w in sio.load(p).meta["warnings"])
+    # the library names its own keyword, the command line its flag (no CLI text in the library)
+    ws = sio.load(p).meta["warnings"]
+    assert any("pass gyr_unit=deg/s" in w for w in ws) and not any("--" in w for w in ws), ws
+    code, out, _ = run(capsys, "estimate", p, "-o", tmp_path / "o.csv")
+    assert code == 0 and "if it is in deg/s, pass --gyr-unit deg/s" in out, out
     static = tmp_path / "static_g.csv"
     rec = simulate("static", rate=100, duration=30, seed=2)
     rec.acc = rec.acc / 9.80665
@@ -313,7 +319,7 @@ def test_allan_bad_records_and_options(tmp_path, capsys):
 
 def test_magcal_three_samples(tmp_path, good, capsys):
     p = tmp_path / "three.csv"
-    p.write_text("\n".join(good.read_text().splitlines()[:4]) + "\n")
+    p.write_text("\n".join([ln for ln in good.read_text().splitlines() if not ln.startswith('#')][:4]) + "\n")
     code, _, err = run(capsys, "magcal", p, "-o", tmp_path / "c.json")
     assert_one_line_error(code, err, "magcal")
     assert "at least" in err and not (tmp_path / "c.json").exists()
@@ -380,7 +386,8 @@ def test_hil_nan_rows_end_to_end(tmp_path, good, capsys):
     code, _, err = run(capsys, "hil", p, "-o", out, "--no-build", "--mag-ref", "18", "0", "-14")
     assert code == 0, err
     assert "10 sample(s) with NaN interpolated" in err
-    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    data = np.loadtxt([ln for ln in out.read_text().splitlines() if not ln.startswith("#")][1:],
+                      delimiter=",")
     acc = data[:, 4:7]
     # the board read the interpolated trajectory: never an all-zero (NaN-cast) accelerometer
     assert np.all(np.linalg.norm(acc, axis=1) > 5.0) and np.all(np.isfinite(data))
@@ -413,7 +420,7 @@ def test_same_bad_row_same_words_in_allan_and_estimate(tmp_path, capsys):
     # the file's line number, the 1-based column, the text
     good = tmp_path / "g.csv"
     write_csv(simulate("static", rate=50.0, duration=2.0, seed=0), good)
-    lines = good.read_text().splitlines()
+    lines = [ln for ln in good.read_text().splitlines() if not ln.startswith('#')]
     cells = lines[50].split(",")
     cells[2] = "abc"
     lines[50] = ",".join(cells)

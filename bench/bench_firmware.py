@@ -87,12 +87,13 @@ def magcal_motion(path: Path, seed: int = 7, seconds: float = 60.0, rate: float 
     C._traj_csv(path, t, Slerp(keys_t, keys)(t), mag_ref=[float(v) for v in PAPER_MAG_REF])
 
 
-def calibrate_board(work: Path, chips: list[str], tag: str) -> tuple[Path, dict]:
+def calibrate_board(work: Path, chips: list[str], tag: str, model: str = "diag") -> tuple[Path, dict]:
     """The README's once-per-board calibration, run against the simulated board as a user
     runs it (no value taken from the harness): `strapdown calibrate accel`'s six poses in
     raw mode, its fit, sent and saved; `strapdown magcal` on a slow tumble (fit, mounting
     from the calibrated accelerometer), sent and saved. Returns the EEPROM image the board
-    keeps and the calibration it holds."""
+    keeps and the calibration it holds. model: calibrate accel --model (diag, its default;
+    full: the 3x3, for a board set squarely on each face, as the simulated poses are)."""
     from scipy.spatial.transform import Rotation
     from strapdown.calibration import accel, magcal
     from strapdown.cli import calibrate as C
@@ -106,7 +107,7 @@ def calibrate_board(work: Path, chips: list[str], tag: str) -> tuple[Path, dict]
     rows, _, conv, _ = harness(poses, "ekf", 50, work, *chips, eeprom=ee, uart_in=raw_cfg)
     tt = np.array([r["t"] for r in rows])
     means = [C.collect_pose([r for r, ti in zip(rows, tt) if a <= ti <= b]) for a, b in windows]
-    fit = accel.fit(np.array(means), np.array([up for _, up in accel.FACES], float))
+    fit = accel.fit(np.array(means), np.array([up for _, up in accel.FACES], float), model=model)
     cal = dict(sp.default_calib(), acc_offset=fit["acc_offset"], acc_matrix=fit["acc_matrix"])
     # 2. the magnetometer, with the accelerometer calibration saved on the board
     tumble = work / "tumble.csv"
@@ -222,10 +223,11 @@ def real_board(a, work: Path) -> None:
     print(f"## Calibration of the simulated board, as the README has a user do it once "
           f"(published chips, seed {a.chip_seed})")
     cals = {}
-    for name, chips in (("published", pub), ("datasheet", dsh)):
-        ee, info = calibrate_board(work, chips, name)
+    for name, chips, model in (("published", pub, "diag"), ("published full", pub, "full"),
+                               ("datasheet", dsh, "diag")):
+        ee, info = calibrate_board(work, chips, name.replace(" ", "_"), model)
         cals[name] = (ee, info)
-        print(f"{name:<10} calibrate accel: offset {' '.join(f'{v:7.4f}' for v in info['acc_offset'])}"
+        print(f"{name:<15} calibrate accel --model {model}: offset {' '.join(f'{v:7.4f}' for v in info['acc_offset'])}"
               f" m/s^2, scale {' '.join(f'{v:6.4f}' for v in info['acc_scale'])}; magcal: "
               f"mounting {info['mag_rotation_deg']:.2f} deg, norm residual "
               f"{info['mag_residual_pct']:.2f} %; stored in EEPROM, hash {info['hash']:04x}")
@@ -237,21 +239,23 @@ def real_board(a, work: Path) -> None:
 
     print(f"## The real board: {a.profile} motion ({a.duration:.0f} s, 50 Hz), truth RMS after "
           f"1 s, deg (uncal: no calibration stored; cal: calibrate accel + magcal in EEPROM; "
-          f"both with the board's start-up gyro calibration)")
+          f"cal full: the same with calibrate accel --model full; all with the board's "
+          f"start-up gyro calibration)")
     print(f"{'mode':<8}{'ideal':>8}{'pub uncal':>10}{'ratio':>7}{'pub cal':>9}{'ratio':>7}"
-          f"{'ds uncal':>10}{'ds cal':>8}")
+          f"{'pub cal full':>13}{'ratio':>7}{'ds uncal':>10}{'ds cal':>8}")
     kept = {}
     for mode in modes:
         out = []
         for chips, cal in ((["--imu", "ideal"], None), (pub, None), (pub, "published"),
-                           (dsh, None), (dsh, "datasheet")):
+                           (pub, "published full"), (dsh, None), (dsh, "datasheet")):
             rows, dec, conv, log = run(mode, chips, cal)
             t, err, _, _ = errors(rows, rec)
             out.append(rms(err[t > 1.0]))
             if chips[1] == "ideal" or cal == "published":
                 kept[mode, chips[1]] = rows
         print(f"{mode:<8}{out[0]:>8.2f}{out[1]:>10.2f}{out[1] / out[0]:>7.1f}{out[2]:>9.2f}"
-              f"{out[2] / out[0]:>7.2f}{out[3]:>10.2f}{out[4]:>8.2f}")
+              f"{out[2] / out[0]:>7.2f}{out[3]:>13.2f}{out[3] / out[0]:>7.2f}{out[4]:>10.2f}"
+              f"{out[5]:>8.2f}")
     print()
     limits(kept, modes, rec)
     print()

@@ -195,7 +195,9 @@ def limits(kept: dict, modes: list, rec) -> None:
         ri, rp = kept[mode, "ideal"], kept[mode, "published"]
         t, g, acc, m = arr(ri, "t"), arr(ri, "gyr"), arr(ri, "acc"), arr(ri, "mag")
         tp = arr(rp, "t")
-        at = lambda x: np.column_stack([np.interp(t, tp, x[:, i]) for i in range(3)])
+
+        def at(x):  # the published board's samples at the ideal board's times
+            return np.column_stack([np.interp(t, tp, x[:, i]) for i in range(3)])
         gp, ap, mp = at(arr(rp, "gyr")), at(arr(rp, "acc")), at(arr(rp, "mag"))
         X = np.column_stack([np.ones(len(t)), g])  # gp - g = offset + S g + noise
         S = np.linalg.lstsq(X, gp - g, rcond=None)[0][1:].T

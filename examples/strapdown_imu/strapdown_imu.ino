@@ -41,12 +41,14 @@
 #define STILL_GYR_COUNTS 57
 #define STILL_ACC_COUNTS 13
 #define START_MAX_STEP16 9200
-// Rest refresh (ekf only), four windows long (~1.3 s): gyro range <= 2 deg/s
-// (29 counts), acc range <= 0.03 g (8 counts); each refresh moves the offsets
-// by at most 0.3 deg/s and all refreshes together by at most 1 deg/s from the
-// start-up (or stored) offsets: a slow steady turn must not become an offset.
-#define REST_GYR_COUNTS 29
-#define REST_ACC_COUNTS 8
+// Rest refresh (ekf only), four windows long (~1.3 s): gyro range <= 2.6 deg/s
+// (38 counts), acc range <= 0.055 g (14 counts): the largest ranges of such
+// windows at rest with datasheet-noise chips (docs/firmware.md says on which
+// simulation); each refresh moves the offsets by at most 0.3 deg/s and all
+// refreshes together by at most 1 deg/s from the start-up (or stored)
+// offsets: a slow steady turn must not become an offset.
+#define REST_GYR_COUNTS 38
+#define REST_ACC_COUNTS 14
 #define REST_MAX_STEP16 69
 #define REST_MAX_DRIFT16 230
 
@@ -495,10 +497,12 @@ static void to_si(const struct sen10724_raw *r, uint8_t st, sd_real v[9])
             v[i] = (sd_real)NAN;
 }
 
-// Still-window gyro offsets: the mean of a window of samples in which no
-// axis moved more than the still thresholds. The first window is the start-up
-// measurement; later, longer ones refresh the offsets only for filters
-// without a gyro bias state (ekf), within tight bounds.
+// Still-window gyro offsets. At start-up, while the board has not moved since
+// power-on, each still window refines the offsets to the mean of all still
+// samples so far (a first estimate after one window, ~0.32 s), for four
+// windows: as long as a rest refresh's window, so the start-up offsets are as
+// good as a refresh's. Later, four-window refreshes at rest, only for filters
+// without a gyro bias state (ekf), within tight bounds (they follow a drift).
 static int16_t absd(int16_t a, int16_t b)
 {
     int16_t d = (int16_t)(a - b);
@@ -507,13 +511,13 @@ static int16_t absd(int16_t a, int16_t b)
 
 static void still_window(const struct sen10724_raw *r, uint8_t st)
 {
-    static int32_t sum[3];
+    static int32_t sum[3], tot[3];
     static int16_t lo[6], hi[6], ref16[3];
-    static uint16_t n;
-    static bool first_done;
+    static uint16_t n, tot_n;
+    static bool first_done, moved;
 #ifdef FW_NO_EKF
     // every mode of this image estimates the gyro bias: no refresh at rest
-    if (first_done)
+    if (moved)
         return;
 #endif
     if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR)) {
@@ -529,7 +533,7 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
         if (i >= 3)
             sum[i - 3] = (n == 0 ? 0 : sum[i - 3]) + c;
     }
-    bool startup = !first_done;
+    bool startup = !moved;
     uint16_t need = startup ? still_need : (uint16_t)(4 * still_need);
     if (++n < need)
         return;
@@ -541,20 +545,29 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
         if (hi[i] - lo[i] > lim)
             still = false;
     }
-    if (startup) {
+    if (!first_done) {
         first_done = true;
         for (uint8_t i = 0; i < 3; i++)
             ref16[i] = goff16[i]; // stored (or zero) unless measured now
     }
-    if (!still || (!startup && (!mode || mode->has_bias)))
+    if (startup && (!still || tot_n >= 4 * still_need))
+        moved = true; // the start-up measurement is over
+    if (!still || (!startup && (!mode || mode->has_bias)) || (startup && moved))
         return;
     int16_t m16[3];
+    if (startup)
+        tot_n += need;
     for (uint8_t i = 0; i < 3; i++) {
-        m16[i] = (int16_t)(sum[i] * 16 / (int32_t)need);
+        if (startup)
+            tot[i] += sum[i];
+        m16[i] = startup ? (int16_t)(tot[i] * 16 / (int32_t)tot_n)
+                         : (int16_t)(sum[i] * 16 / (int32_t)need);
         if (startup ? absd(m16[i], goff16[i]) > START_MAX_STEP16
                     : absd(m16[i], goff16[i]) > REST_MAX_STEP16 ||
-                          absd(m16[i], ref16[i]) > REST_MAX_DRIFT16)
+                          absd(m16[i], ref16[i]) > REST_MAX_DRIFT16) {
+            moved = true;
             return;
+        }
     }
     for (uint8_t i = 0; i < 3; i++) {
         goff16[i] = m16[i];

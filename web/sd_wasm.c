@@ -106,22 +106,22 @@ int sd_wasm_step_init(int filter, float ax, float ay, float az, float mx, float 
 int sd_wasm_step(float dt)
 {
     const float *gyr = g_io, *acc = g_io + 3, *mag = g_io + 6;
-    const float *q = NULL;
+    float q[4];
     volatile float zero = 0.0f;
-    int fl, i, init = 0;
+    int fl, i, st;
     if (g_step.filter == F_EKF) {
         fl = sd_ekf_step(&g_step.f.ekf, &g_step.ref, gyr, acc, mag, dt);
-        init = g_step.f.ekf.initialized, q = g_step.f.ekf.q;
+        st = sd_ekf_get_quat(&g_step.f.ekf, q);
     } else if (g_step.filter == F_EKF_RW) {
         fl = sd_ekf_rw_step(&g_step.f.ekf_rw, &g_step.ref, gyr, acc, mag, dt);
-        init = g_step.f.ekf_rw.initialized, q = g_step.f.ekf_rw.x;
+        st = sd_ekf_rw_get_quat(&g_step.f.ekf_rw, q);
     } else if (g_step.filter == F_MEKF) {
         fl = sd_mekf_step(&g_step.f.mekf, gyr, acc, mag, dt);
-        init = g_step.f.mekf.initialized, q = g_step.f.mekf.q_out;
+        st = sd_mekf_get_quat(&g_step.f.mekf, q); /* its output, not its state */
     } else {
         return -1;
     }
     for (i = 0; i < 4; i++)
-        g_io[9 + i] = init ? q[i] : zero / zero;
+        g_io[9 + i] = st == SD_OK ? q[i] : zero / zero;
     return fl;
 }

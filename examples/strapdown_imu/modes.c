@@ -11,11 +11,13 @@ static void override(sd_real *dst, const float *src, uint8_t n, uint8_t stride)
 }
 #endif
 
-static void set_q(const sd_real *src, int ok, sd_real q[4])
+/* the getter's attitude, NaN before the first estimate (the frame's "none yet") */
+static void nan_unless_ok(int status, sd_real q[4])
 {
     int i;
-    for (i = 0; i < 4; i++)
-        q[i] = ok ? src[i] : (sd_real)NAN;
+    if (status != SD_OK)
+        for (i = 0; i < 4; i++)
+            q[i] = (sd_real)NAN;
 }
 
 #ifndef FW_NO_EKF
@@ -33,7 +35,7 @@ static int ekf_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[3],
                     const sd_real acc[3], const sd_real mag[3], sd_real dt, sd_real q[4])
 {
     int fl = sd_ekf_step(&f->ekf, ref, gyr, acc, mag, dt);
-    set_q(f->ekf.q, f->ekf.initialized, q);
+    nan_unless_ok(sd_ekf_get_quat(&f->ekf, q), q);
     return fl;
 }
 
@@ -56,13 +58,13 @@ static int ekf_rw_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[
                        const sd_real acc[3], const sd_real mag[3], sd_real dt, sd_real q[4])
 {
     int fl = sd_ekf_rw_step(&f->ekf_rw, ref, gyr, acc, mag, dt);
-    set_q(f->ekf_rw.x, f->ekf_rw.initialized, q);
+    nan_unless_ok(sd_ekf_rw_get_quat(&f->ekf_rw, q), q);
     return fl;
 }
 #endif
 
 #ifdef FW_WITH_MEKF
-/* the multiplicative EKF (issue 6) with its own defaults; it takes the
+/* the multiplicative EKF with its own defaults; it takes the
  * reference field's horizontal direction as north and learns norm and dip */
 static void mekf_init(fw_filter *f, const sd_proto_config *c)
 {
@@ -80,7 +82,7 @@ static int mekf_step(fw_filter *f, const sd_triad_ref *ref, const sd_real gyr[3]
 {
     int fl = sd_mekf_step(&f->mekf, gyr, acc, mag, dt);
     (void)ref;
-    set_q(f->mekf.q_out, f->mekf.initialized, q); /* the latency-compensated output */
+    nan_unless_ok(sd_mekf_get_quat(&f->mekf, q), q); /* its output, not its state */
     return fl;
 }
 #endif

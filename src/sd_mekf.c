@@ -482,7 +482,7 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
         f->lag[i] = f->lag1[i] = SD_C(0.0);
     f->acc_t = SD_C(0.0);
     f->gyr_out_t = SD_C(0.0);
-    f->nu_lp = SD_C(0.0);
+    f->nu_lp = f->head_var = SD_C(0.0);
     f->rest_t = SD_C(0.0);
     f->rest = 0;
     f->rest_axis = 0;
@@ -539,29 +539,33 @@ static void rot2(sd_real *x, sd_real *y, sd_real c, sd_real s)
     *y = s * a + c * *y;
 }
 
-/* First field sample after a start without one: turn the attitude about
- * the vertical by the full heading innovation nu (no small-angle step), and
- * the navigation-frame filter states with it. */
-static void set_heading(sd_mekf *f, sd_real nu)
+/* Turn the attitude about the vertical by nu (no small-angle step), and the
+ * navigation-frame filter states with it: the first field sample after a
+ * start without one, and the start's heading mean. */
+static void set_heading(sd_mekf *f, sd_real nu, sd_real var)
 {
     sd_real c = SD_COS(SD_C(0.5) * nu), s = SD_SIN(SD_C(0.5) * nu), dq[4];
     sd_real c2 = c * c - s * s, s2 = SD_C(2.0) * c * s; /* cos nu, sin nu */
-    int j;
+    int j, lp;
     dq[0] = c;
     dq[1] = dq[2] = SD_C(0.0);
     dq[3] = s;
     sd_quat_mul(dq, f->q, f->q);
     sd_quat_normalize(f->q);
+    /* the derivative states are zero during the start's plain mean */
+    lp = f->acc_t >= f->par.acc_lp_tau;
     rot2(&f->acc_n[0], &f->acc_n[1], c2, s2);
-    rot2(&f->acc_n1[0], &f->acc_n1[1], c2, s2);
+    if (lp)
+        rot2(&f->acc_n1[0], &f->acc_n1[1], c2, s2);
     for (j = 0; j < 3; j++) {
         rot2(&f->lag[j], &f->lag[3 + j], c2, s2);
-        rot2(&f->lag1[j], &f->lag1[3 + j], c2, s2);
+        if (lp)
+            rot2(&f->lag1[j], &f->lag1[3 + j], c2, s2);
     }
-    /* heading now known to heading_init, uncorrelated with the rest */
+    /* heading now known to variance var, uncorrelated with the rest */
     for (j = 0; j < 6; j++)
         f->P[IX(2, j)] = f->P[IX(j, 2)] = SD_C(0.0);
-    f->P[IX(2, 2)] = f->par.heading_init * f->par.heading_init;
+    f->P[IX(2, 2)] = var;
     f->head_free = 0;
 }
 
@@ -595,7 +599,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             /* after an outage: the low-passed specific force was held in a
              * frame that no longer matches; average it afresh */
             f->gyr_out_t = SD_C(0.0);
-            f->acc_t = SD_C(0.0);
+            f->acc_t = f->head_var = SD_C(0.0);
             if (acc_ok)
                 for (i = 0; i < 3; i++)
                     f->acc_lp[i] = acc[i];
@@ -702,27 +706,42 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             if (f->head_free) {
                 /* first field after a start without one: heading set from
                  * it, the reference learned from here */
-                set_heading(f, nu);
+                set_heading(f, nu, f->par.heading_init * f->par.heading_init);
                 sd_quat_to_dcm(f->q, R);
                 rot(R, mag, mn);
                 f->have_mref = 0;
                 mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
-            } else if (ok = mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2),
-                       f->acc_t < p->acc_lp_tau) {
-                /* while the tilt is still being averaged from the start (no
-                 * rest yet), the heading measured through it is uncertain by
-                 * tan(dip) times the tilt error: the heading follows the
-                 * field with a gain dt / t, the mean over the start (the
-                 * first sample sets it), and is given heading_init when the
-                 * start ends */
-                set_heading(f, nu * dt / f->acc_t);
-            } else if (ok) {
+            } else if (mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2)) {
                 nu -= dx[2];
                 n2 = p->mag_dist * p->mag_dist * (f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref);
                 ok = SD_C(4.0) * d2 <
                      n2; /* the field agrees with the reference within mag_dist / 2 */
-                n2 += d2;
-                r = SD_C(2.0) * p->mag_tau * n2 / (h2 * dt);
+                /* a tilt error turns the vertical field mn_z into the
+                 * horizontal plane by mn_z dtheta: the field's deviation
+                 * variance grows by mn_z^2 (P_xx + P_yy) */
+                n2 += d2 + mn[2] * mn[2] * (f->P[IX(0, 0)] + f->P[IX(1, 1)]);
+                r = SD_C(2.0) * p->mag_tau * n2;
+                if (f->acc_t < p->acc_lp_tau) {
+                    /* While the start's tilt is still being averaged (no
+                     * rest yet) the heading is the mean of the field's
+                     * headings weighted by their inverse variance r / (h2 dt)
+                     * (the update from a heading variance that is unknown,
+                     * in closed form, with the exact rotation): a sample seen
+                     * through a still unknown tilt counts little, so the
+                     * first well-tilted ones set the heading within a
+                     * fraction of a second, and the variance of the mean
+                     * hands over to the update below when the start ends. */
+                    e = f->head_var * dt * h2;
+                    if (e > SD_C(0.0)) {
+                        sd_real g = SD_C(1.0) / (r + e);
+                        nu *= e * g;
+                        f->head_var *= r * g;
+                    } else {
+                        f->head_var = r / (dt * h2);
+                    }
+                    set_heading(f, nu, f->head_var);
+                } else {
+                r /= h2 * dt;
                 /* A persistent heading innovation e (its mean over 1 s)
                  * beyond the field's own heading error (sqrt(n2) / h) is a
                  * heading error the model did not predict (bias step, wrong
@@ -734,6 +753,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
                 if (ok && e * h2 > n2 && f->P[IX(2, 2)] < e)
                     f->P[IX(2, 2)] += e * dt;
                 update_heading(f->P, dx, nu, r);
+                }
             } else {
                 flags |= SD_FLAG_REJECTED | SD_FLAG_MAG_DIST;
             }

@@ -111,6 +111,7 @@ typedef struct {
     sd_real acc_t; /* s since the low-pass (re)started, up to acc_lp_tau: plain mean until then */
     sd_real gyr_out_t; /* s of the current gyro outage */
     sd_real nu_lp;     /* heading innovation, mean over 1 s, rad */
+    sd_real head_var;  /* variance of the start's heading mean, rad^2; 0: no sample yet */
     int head_free;     /* no field seen since the start: heading from the gyro only */
     int restart;       /* restarting after a gap: keep bias and field reference */
     int initialized;

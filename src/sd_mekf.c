@@ -44,7 +44,7 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->gyr_hold = SD_C(1.0);     /* rad/s: rate unknown while the gyro is missing */
     p->mag_learn_time = SD_C(10.0);
     p->head_rw = SD_C(0.01); /* rad/sqrt(s), chosen leave-one-group-out */
-    p->tilt_init = SD_C(0.1);
+    p->tilt_init = SD_C(1.0); /* a first sample in motion: tilt unknown; chosen leave-one-group-out */
     p->heading_init = SD_C(0.2);
 }
 

@@ -171,9 +171,9 @@ int main(void)
      * tilt if trusted), against the same start without it. Measured (double):
      * tilt below 1 deg after 22.6 s, clean start 18.2 s (both limited by
      * learning the unknown 0.6-1.1 deg/s biases in motion); total below 2 deg
-     * after 46 s (the heading, measured through the wrong tilt during the
-     * start; without the innovation-driven heading variance growth 52 s, and
-     * the conv_t < 50 check fails (tried)). Trusting the first sample (the
+     * after 22.9 s (the heading: the start's mean of the field's headings
+     * weighted by the tilt certainty; with a plain dt/t mean 46.2 s, and the
+     * conv_t < 30 check fails (tried)). Trusting the first sample (the
      * low-pass started on it, no plain mean) fails the total checks: 110 s,
      * 1.45 deg (tried). */
     {
@@ -185,7 +185,7 @@ int main(void)
         CHECK(o.finite);
         CHECK(o.conv_tilt < clean.conv_tilt + 6.0);
         CHECK(o.conv_tilt < 30.0);
-        CHECK(o.conv_t < 50.0);
+        CHECK(o.conv_t < 30.0); /* heading as a plain dt/t mean over the start: 46.2 s (tried) */
         CHECK(o.total_rms_end < 1.0 * DEG);
     }
 

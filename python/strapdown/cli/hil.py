@@ -8,6 +8,7 @@ same samples at the board's own sample times.
 """
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -18,9 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from .messages import render
 from ..io import serial_protocol as sp
 
-REPO = Path(__file__).resolve().parents[3]
+# the source tree the firmware is built from: this package's own checkout (an editable
+# install), or the one STRAPDOWN_REPO names (an installed package has no firmware sources)
+REPO = Path(os.environ.get("STRAPDOWN_REPO") or Path(__file__).resolve().parents[3])
 # firmware variant per mode (mk/firmware.mk): the default image holds the paper's two
 # filters; mekf does not fit the flash with them and has its own image
 VARIANT = {"mekf": "mekf"}
@@ -75,7 +79,8 @@ def add_parser(sub) -> None:
 def build(mode: str = "ekf") -> None:
     """make firmware hil-harness (incremental); clear errors for missing tools."""
     if not (REPO / "mk" / "firmware.mk").is_file():
-        raise InputError(f"firmware sources not found under {REPO} (needs the repository checkout)")
+        raise InputError(f"firmware sources not found under {REPO}: hil builds the firmware from a "
+                         "source checkout; point STRAPDOWN_REPO at one (or pip install -e it)")
     for tool in ("make", "avr-gcc"):
         if shutil.which(tool) is None:
             raise InputError(f"{tool} not found: apt-get install gcc-avr avr-libc simavr "
@@ -264,20 +269,22 @@ def run(args) -> int:
     check_options(args)
     rec, notes = board_samples(io.load(args.trajectory))
     src = rec.meta.get("source", args.trajectory)
-    # hil has no unit options: a unit hint is fixed in the CSV header, e.g. 'acc_x (g)'
-    for w in rec.meta.get("warnings", []):
-        if ": if " in w:
-            w = w.split(": if ")[0] + " (if the unit is wrong, label it in the header: 'acc_x (g)')"
-        print(f"strapdown hil: {src}: warning: {w}", file=sys.stderr)
+    for w in rec.meta.get("warnings", []):  # no unit options: a unit is fixed in the header
+        print(f"strapdown hil: {src}: warning: {render(w, units_in_header=True)}", file=sys.stderr)
     for n in notes:
         print(f"strapdown hil: {src}: {n}", file=sys.stderr)
     args.frame = args.frame or getattr(rec, "frame", None) or "ned"
     if args.mag_ref is not None:
-        mag_ref_ned = np.array(args.mag_ref, float)
+        mag_ref_ned, ref_src = np.array(args.mag_ref, float), "given"
+    elif rec.meta.get("mag_ref_ned") is not None:
+        mag_ref_ned, ref_src = np.array(rec.meta["mag_ref_ned"], float), "from the log header"
     else:
         mag_ref_ned, _ = mag_ref_from_rest(rec.t, rec.acc, rec.mag)
+        ref_src = "from the first second: heading from magnetic north"
     if not np.linalg.norm(mag_ref_ned) > 0:
         raise InputError("--mag-ref must not be zero")
+    print(f"strapdown hil: frame {args.frame.upper()}, reference field N E D = "
+          f"{' '.join(f'{v:.4g}' for v in mag_ref_ned)} uT ({ref_src})")
     if not args.no_build:
         build(args.mode)
     t0 = time.time()
@@ -295,14 +302,20 @@ def run(args) -> int:
     if not rows:
         raise InputError("the board sent no samples (trajectory shorter than the start-up?)")
     t_off = float(rec.t[0])
-    with open(args.output, "w", newline="") as fh:
-        w = sp.LogWriter(fh, t_offset=t_off)
+    from ..io.atomic import atomic_write
+    with atomic_write(args.output, newline="") as fh:
+        w = sp.LogWriter(fh, t_offset=t_off, conv=conv)
         for r in rows:
             w.write(r)
     t = np.array([r["t"] for r in rows])
     print(f"strapdown hil: {len(rows)} samples in {t[-1] - t[0]:.2f} s at {args.rate} Hz, mode "
           f"{args.mode}; frames {st['frames']}, dropped {st['dropped']}, corrupted "
           f"{st['corrupted']}; missed deadlines {rows[-1]['missed']} ({time.time() - t0:.1f} s wall)")
+    missed = int(rows[-1]["missed"])
+    if missed > max(2, len(rows) // 100):  # more than 1 %: the rate is too high for the mode
+        print(f"strapdown hil: warning: the board missed {missed} of {len(rows)} deadlines at "
+              f"{args.rate} Hz: mode {args.mode}'s sample does not fit its "
+              f"{1e3 / args.rate:.1f} ms period; lower --rate", file=sys.stderr)
     import re
     m = re.search(r"stack peak (\d+) B \(RAM free at the peak (-?\d+) B", sim_log)
     if m:

@@ -172,8 +172,9 @@ int main(void)
      * tilt below 1 deg after 22.6 s, clean start 18.2 s (both limited by
      * learning the unknown 0.6-1.1 deg/s biases in motion); total below 2 deg
      * after 22.9 s (the heading: the start's mean of the field's headings
-     * weighted by the tilt certainty; with a plain dt/t mean 46.2 s, and the
-     * conv_t < 30 check fails (tried)). Trusting the first sample (the
+     * weighted by the tilt certainty; with a plain dt/t mean 46.2 s, without
+     * the tilt's share v^2 (P_xx + P_yy) in the weights 37.2 s: the
+     * conv_t < 30 check fails in both (tried)). Trusting the first sample (the
      * low-pass started on it, no plain mean) fails the total checks: 110 s,
      * 1.45 deg (tried). */
     {

@@ -293,8 +293,8 @@ def main(argv=None) -> int:
             "its defaults. `mekf/VQF` is the ratio of the mean totals (6D: of the inclinations; "
             "the target is ≤ 0.85, 6D ≤ 1), ✗ marks a missed target; the worst trial is the one "
             "with the largest mekf/VQF ratio (target ≤ 2). How each condition is made: "
-            "the docstring of `bench/bench_conditions.py`. mekf's `bias_rw` and `head_rw` were "
-            "chosen leave-one-group-out on these trials (undisturbed vs disturbed; the held-out "
+            "the docstring of `bench/bench_conditions.py`. mekf's `bias_rw`, `head_rw` and "
+            "`tilt_init` were chosen leave-one-group-out on these trials (undisturbed vs disturbed; the held-out "
             "scores are in docs/filters.md, \"How the defaults were chosen\"), every other value "
             "from the sensor or the physics of the motion.\n\n" + table(s, res) +
             "\nPer trial, mekf (VQF) total RMSE in degrees (6D: inclination):\n\n" +

@@ -43,8 +43,8 @@ void sd_mekf_default_params(sd_mekf_params *p)
     p->sample_delay = SD_C(0.5); /* samples anti-aliased over their step (chip DLPF, averaging) */
     p->gyr_hold = SD_C(1.0);     /* rad/s: rate unknown while the gyro is missing */
     p->mag_learn_time = SD_C(10.0);
-    p->head_rw = SD_C(0.01); /* rad/sqrt(s), chosen leave-one-group-out */
-    p->tilt_init = SD_C(1.0); /* a first sample in motion: tilt unknown; chosen leave-one-group-out */
+    p->head_rw = SD_C(0.01);  /* rad/sqrt(s), chosen leave-one-group-out */
+    p->tilt_init = SD_C(1.0); /* rad: unknown at a start in motion; leave-one-group-out */
     p->heading_init = SD_C(0.2);
 }
 
@@ -741,18 +741,18 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
                     }
                     set_heading(f, nu, f->head_var);
                 } else {
-                r /= h2 * dt;
-                /* A persistent heading innovation e (its mean over 1 s)
+                    r /= h2 * dt;
+                    /* A persistent heading innovation e (its mean over 1 s)
                  * beyond the field's own heading error (sqrt(n2) / h) is a
                  * heading error the model did not predict (bias step, wrong
                  * start, drift during an outage): the heading variance grows
                  * by e^2 per second, so the consistent field pulls it in
                  * within seconds. */
-                e = f->nu_lp += (nu - f->nu_lp) * dt;
-                e *= e;
-                if (ok && e * h2 > n2 && f->P[IX(2, 2)] < e)
-                    f->P[IX(2, 2)] += e * dt;
-                update_heading(f->P, dx, nu, r);
+                    e = f->nu_lp += (nu - f->nu_lp) * dt;
+                    e *= e;
+                    if (ok && e * h2 > n2 && f->P[IX(2, 2)] < e)
+                        f->P[IX(2, 2)] += e * dt;
+                    update_heading(f->P, dx, nu, r);
                 }
             } else {
                 flags |= SD_FLAG_REJECTED | SD_FLAG_MAG_DIST;

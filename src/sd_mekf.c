@@ -1,9 +1,17 @@
 #include "sd_mekf.h"
+
+#include <string.h>
 #include "sd_kinematics.h"
 #include "sd_quat.h"
 #include "sd_triad.h"
 
 #define IX(i, j) ((i) * 6 + (j))
+
+/* a . b (out of line on the AVR: a call is a fifth of the flash) */
+SD_AVR_NOINLINE sd_real dot3(const sd_real a[3], const sd_real b[3])
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
 
 /* out = R v (R row-major 3x3) */
 static void rot(const sd_real R[9], const sd_real v[3], sd_real out[3])
@@ -13,39 +21,44 @@ static void rot(const sd_real R[9], const sd_real v[3], sd_real out[3])
         out[i] = R[i * 3] * v[0] + R[i * 3 + 1] * v[1] + R[i * 3 + 2] * v[2];
 }
 
-void sd_mekf_default_params(sd_mekf_params *p)
-{
+/* a table (in flash on the AVR: one copy instead of a store per field) */
+static const sd_mekf_params SD_FLASH mekf_defaults = {
     /* Consumer MEMS IMU (datasheet class of the ICM-20x/BMI160 family);
      * reasons for each value in docs/filters.md. */
-    p->gyr_noise = SD_C(1e-4); /* 0.006 deg/s/sqrt(Hz) */
-    p->gyr_scale = SD_C(0.01); /* 1 % scale factor / 0.6 deg misalignment */
-    p->bias_rw = SD_C(1e-4);   /* rad/s/sqrt(s), chosen leave-one-group-out (bench/tune_mekf.py) */
-    p->bias_init = SD_C(0.01); /* 0.6 deg/s */
-    p->gravity = SD_C(9.81);
-    p->acc_noise = SD_C(0.004); /* m/s^2/sqrt(Hz) */
-    p->acc_dist = SD_C(0.02);   /* m/s^2 left after the low-pass */
-    p->acc_tau = SD_C(0.5);     /* s */
-    p->acc_lp_tau = SD_C(3.0);  /* s */
-    p->acc_lp_zeta = SD_C(0.5);
-    p->mag_dist = SD_C(0.05); /* indoor field inhomogeneity, 5 % */
-    p->mag_tau = SD_C(10.0);  /* s */
-    p->mag_gate = SD_C(0.1);
-    p->mag_gate_dip = SD_C(0.17); /* 10 deg */
-    p->mag_ref_tau = SD_C(20.0);
-    p->mag_new_time = SD_C(20.0);
-    p->mag_new_gyr = SD_C(0.35); /* 20 deg/s */
-    p->rest_tau = SD_C(0.5);
-    p->rest_gyr = SD_C(0.035); /* 2 deg/s */
-    p->rest_acc = SD_C(0.5);
-    p->rest_time = SD_C(1.5);
-    p->max_gap = SD_C(0.5);
-    p->latency = SD_C(0.004);    /* s, DLPF group delay of a MEMS gyro at ~90 Hz bandwidth */
-    p->sample_delay = SD_C(0.5); /* samples anti-aliased over their step (chip DLPF, averaging) */
-    p->gyr_hold = SD_C(1.0);     /* rad/s: rate unknown while the gyro is missing */
-    p->mag_learn_time = SD_C(10.0);
-    p->head_rw = SD_C(0.01);  /* rad/sqrt(s), chosen leave-one-group-out */
-    p->tilt_init = SD_C(1.0); /* rad: unknown at a start in motion; leave-one-group-out */
-    p->heading_init = SD_C(0.2);
+    .gyr_noise = SD_C(1e-4), /* 0.006 deg/s/sqrt(Hz) */
+    .gyr_scale = SD_C(0.01), /* 1 % scale factor / 0.6 deg misalignment */
+    .bias_rw = SD_C(1e-4),   /* rad/s/sqrt(s), chosen leave-one-group-out (bench/tune_mekf.py) */
+    .bias_init = SD_C(0.01), /* 0.6 deg/s */
+    .gravity = SD_C(9.81),
+    .acc_noise = SD_C(0.004), /* m/s^2/sqrt(Hz) */
+    .acc_dist = SD_C(0.02),   /* m/s^2 left after the low-pass */
+    .acc_tau = SD_C(0.5),     /* s */
+    .acc_lp_tau = SD_C(3.0),  /* s */
+    .acc_lp_zeta = SD_C(0.5),
+    .mag_dist = SD_C(0.05), /* indoor field inhomogeneity, 5 % */
+    .mag_tau = SD_C(10.0),  /* s */
+    .mag_gate = SD_C(0.1),
+    .mag_gate_dip = SD_C(0.17), /* 10 deg */
+    .mag_ref_tau = SD_C(20.0),
+    .mag_new_time = SD_C(20.0),
+    .mag_new_gyr = SD_C(0.35), /* 20 deg/s */
+    .rest_tau = SD_C(0.5),
+    .rest_gyr = SD_C(0.035), /* 2 deg/s */
+    .rest_acc = SD_C(0.5),
+    .rest_time = SD_C(1.5),
+    .max_gap = SD_C(0.5),
+    .latency = SD_C(0.004),    /* s, DLPF group delay of a MEMS gyro at ~90 Hz bandwidth */
+    .sample_delay = SD_C(0.5), /* samples anti-aliased over their step (chip DLPF, averaging) */
+    .gyr_hold = SD_C(1.0),     /* rad/s: rate unknown while the gyro is missing */
+    .mag_learn_time = SD_C(10.0),
+    .head_rw = SD_C(0.01),  /* rad/sqrt(s), chosen leave-one-group-out */
+    .tilt_init = SD_C(1.0), /* rad: unknown at a start in motion; leave-one-group-out */
+    .heading_init = SD_C(0.2),
+};
+
+void sd_mekf_default_params(sd_mekf_params *p)
+{
+    SD_FLASH_COPY(p, &mekf_defaults, sizeof *p);
 }
 
 /* every parameter finite and in its range: a NaN or negative noise would
@@ -85,7 +98,6 @@ static sd_real wrap_pi(sd_real a)
 
 int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], int up)
 {
-    int i;
     if (up != 1 && up != -1)
         return SD_ERR_ARG;
     if (!p || !params_ok(p))
@@ -93,27 +105,31 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
     if (!(SD_FINITE(mag_ref[0]) && SD_FINITE(mag_ref[1])) ||
         !(mag_ref[0] * mag_ref[0] + mag_ref[1] * mag_ref[1] > SD_EPS * SD_EPS))
         return SD_ERR_ARG;
+    /* every state and flag 0 (IEEE 0.0: all bits 0); par is the last member,
+     * so p may point to f->par itself */
+    memset(f, 0, offsetof(sd_mekf, par));
     f->par = *p;
     f->up = up > 0 ? SD_C(1.0) : SD_C(-1.0);
     f->head_ref = SD_ATAN2(mag_ref[1], mag_ref[0]);
     sd_quat_identity(f->q);
-    for (i = 0; i < 3; i++) {
-        f->b[i] = SD_C(0.0);
-        f->gyr_lp[i] = SD_C(0.0);
-        f->acc_lp[i] = SD_C(0.0);
-    }
-    for (i = 0; i < 36; i++)
-        f->P[i] = SD_C(0.0);
-    f->rest_t = SD_C(0.0);
-    f->rest = 0;
-    f->rest_axis = 0;
-    f->mh_ref = f->mv_ref = f->mh_lp = f->mv_lp = SD_C(0.0);
-    f->mh_cand = f->mv_cand = f->cand_t = SD_C(0.0);
-    f->have_mref = 0;
-    f->mag_ok = 0;
-    f->restart = 0;
-    f->initialized = 0;
     return SD_OK;
+}
+
+/* f->q = q turned about the vertical so that the field's horizontal part
+ * (mag seen through q) points along head_ref. Out of line on the AVR: its
+ * locals stay off the stack of the TRIAD call before it (the image's peak). */
+SD_AVR_NOINLINE void heading_to_ref(sd_mekf *f, const sd_real q[4], const sd_real mag[3])
+{
+    sd_real R[9], mn[3], h, dq[4];
+    sd_quat_to_dcm(q, R);
+    rot(R, mag, mn);
+    /* rotate about nav z by head_ref - h */
+    h = SD_C(0.5) * (f->head_ref - SD_ATAN2(mn[1], mn[0]));
+    dq[0] = SD_COS(h);
+    dq[1] = dq[2] = SD_C(0.0);
+    dq[3] = SD_SIN(h);
+    sd_quat_mul(dq, q, f->q);
+    sd_quat_normalize(f->q);
 }
 
 /* Attitude from one sample: tilt from acc exactly, heading from the
@@ -121,9 +137,10 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
  * usable field (or one parallel to gravity): the shortest rotation taking acc
  * to up, heading left free (f->head_free) until a field sample sets it.
  * Returns 0 or -1 (no usable acc). */
-static int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[3], int mag_ok)
+SD_AVR_NOINLINE int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[3],
+                                     int mag_ok)
 {
-    sd_real ar[3], mr[3], q[4], R[9], mn[3], h, c, s, dq[4], n;
+    sd_real ar[3], mr[3], q[4], n;
     sd_triad_ref ref;
     ar[0] = ar[1] = SD_C(0.0);
     ar[2] = f->up;
@@ -133,25 +150,12 @@ static int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[
     mr[2] = SD_C(0.0);
     if (mag_ok && sd_triad_ref_init(&ref, ar, mr, SD_TRIAD_GRAVITY_FIRST) == SD_OK &&
         sd_triad(&ref, acc, mag, q) == SD_OK) {
-        sd_quat_to_dcm(q, R);
-        mn[0] = R[0] * mag[0] + R[1] * mag[1] + R[2] * mag[2];
-        mn[1] = R[3] * mag[0] + R[4] * mag[1] + R[5] * mag[2];
-        h = SD_ATAN2(mn[1], mn[0]);
-        /* rotate about nav z by head_ref - h */
-        h = SD_C(0.5) * (f->head_ref - h);
-        c = SD_COS(h);
-        s = SD_SIN(h);
-        dq[0] = c;
-        dq[1] = SD_C(0.0);
-        dq[2] = SD_C(0.0);
-        dq[3] = s;
-        sd_quat_mul(dq, q, f->q);
-        sd_quat_normalize(f->q);
+        heading_to_ref(f, q, mag);
         f->head_free = 0;
         return 0;
     }
     /* q = [1 + a.u, a x u] (normalised) rotates the unit acc a onto u = up e_z */
-    n = SD_SQRT(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
+    n = SD_SQRT(dot3(acc, acc));
     if (!(n > SD_EPS))
         return -1;
     f->q[0] = SD_C(1.0) + f->up * acc[2] / n;
@@ -185,8 +189,8 @@ static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real *m, s
     }
     s = ph[j] + r;
     if (m) {
-        s += m[0] * ph[3] + m[1] * ph[4] + m[2] * ph[5];
-        nu -= m[0] * dx[3] + m[1] * dx[4] + m[2] * dx[5];
+        s += dot3(m, ph + 3);
+        nu -= dot3(m, dx + 3);
     }
     if (!(s > SD_C(0.0)))
         return;
@@ -208,7 +212,7 @@ static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real *m, s
  * For this masked gain K = M p / s (M = diag(0, 0, 1, 1, 1, 1)) the Joseph
  * form P' = (I-KH)P(I-KH)^T + K r K^T expands to P'_ab = P_ab - p_a p_b / s
  * unless both a and b are tilt states (then unchanged). */
-static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
+SD_AVR_NOINLINE void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
 {
     sd_real p[6], s, k;
     int a, b;
@@ -234,7 +238,7 @@ static void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
 
 /* Variance of angle state i at most cap: row and column i scaled (D P D
  * keeps P symmetric positive semi-definite). */
-static void cap_angle(sd_real P[36], int i, sd_real cap)
+SD_AVR_NOINLINE void cap_angle(sd_real P[36], int i, sd_real cap)
 {
     sd_real c;
     int j;
@@ -247,14 +251,14 @@ static void cap_angle(sd_real P[36], int i, sd_real cap)
     }
 }
 
-static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
+SD_AVR_NOINLINE void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
 {
     /* Global error: dtheta' = -R db - R n_g. Phi = [[I, -R dt], [0, I]].
      * Ptt' = Ptt - dt (C + C^T) + dt^2 A R^T + Qt,  C = R Pbt, A = R Pbb
      * Ptb' = Ptb - dt A,  Pbb' = Pbb + Qb. */
     sd_real w[3], A[9], C[9], wn2, qt, qb;
     sd_real *P = f->P;
-    int i, j, k;
+    int i, j;
     for (i = 0; i < 3; i++)
         w[i] = gyr[i] - f->b[i];
     /* R at the end of the step (O(w dt) from the start: immaterial for P),
@@ -263,24 +267,18 @@ static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
     sd_quat_to_dcm(f->q, R);
     for (i = 0; i < 3; i++)
         for (j = 0; j < 3; j++) {
-            sd_real sa = SD_C(0.0), sc = SD_C(0.0);
-            for (k = 0; k < 3; k++) {
-                sa += R[i * 3 + k] * P[IX(3 + k, 3 + j)];
-                sc += R[i * 3 + k] * P[IX(3 + k, j)];
-            }
-            A[i * 3 + j] = sa;
-            C[i * 3 + j] = sc;
+            /* columns j of Pbb and Pbt, read as rows (P is symmetric) */
+            A[i * 3 + j] = dot3(R + i * 3, &P[IX(3 + j, 3)]);
+            C[i * 3 + j] = dot3(R + i * 3, &P[IX(j, 3)]);
         }
     /* Gyro white noise plus scale-factor/misalignment error s, a rate
      * error ~ s |w| seen as white noise: Qt = (N^2 + s^2 |w|^2) dt I. */
-    wn2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+    wn2 = dot3(w, w);
     qt = (f->par.gyr_noise * f->par.gyr_noise + f->par.gyr_scale * f->par.gyr_scale * wn2) * dt;
     qb = f->par.bias_rw * f->par.bias_rw * dt;
     for (i = 0; i < 3; i++)
         for (j = i; j < 3; j++) {
-            sd_real s = SD_C(0.0);
-            for (k = 0; k < 3; k++)
-                s += A[i * 3 + k] * R[j * 3 + k];
+            sd_real s = dot3(A + i * 3, R + j * 3);
             s = P[IX(i, j)] - dt * (C[i * 3 + j] + C[j * 3 + i]) + dt * dt * s;
             if (i == j)
                 s += i == 2 ? qt + f->par.head_rw * f->par.head_rw * dt : qt;
@@ -302,7 +300,7 @@ static void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
  * linearly, variance (gyr_hold t)^2 after an outage of t: each step adds
  * gyr_hold^2 ((t)^2 - (t - dt)^2) to every angle variance (capped at pi^2,
  * where an angle stops being a small error). */
-static void hold(sd_mekf *f, sd_real dt)
+SD_AVR_NOINLINE void hold(sd_mekf *f, sd_real dt)
 {
     sd_real g2 = f->par.gyr_hold * f->par.gyr_hold, t, q;
     int i;
@@ -315,7 +313,7 @@ static void hold(sd_mekf *f, sd_real dt)
     }
 }
 
-static void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
+SD_AVR_NOINLINE void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
 {
     const sd_mekf_params *p = &f->par;
     sd_real a = dt / (p->rest_tau + dt), dg = SD_C(0.0), da = SD_C(0.0), gl = SD_C(0.0);
@@ -412,8 +410,7 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
      * rotation (a body-fixed disturbance would not stay consistent) */
     field_dist(f->mh_lp, f->mv_lp, f->mh_cand, f->mv_cand, p->mag_gate, p->mag_gate_dip, &cand);
     if (cand) {
-        gl =
-            f->gyr_lp[0] * f->gyr_lp[0] + f->gyr_lp[1] * f->gyr_lp[1] + f->gyr_lp[2] * f->gyr_lp[2];
+        gl = dot3(f->gyr_lp, f->gyr_lp);
         if (gl >= p->mag_new_gyr * p->mag_new_gyr)
             f->cand_t += dt;
         f->mh_cand += ar * (f->mh_lp - f->mh_cand);
@@ -436,23 +433,22 @@ static int mag_check(sd_mekf *f, sd_real h, sd_real v, sd_real dt, sd_real *d2)
 /* v += w x v */
 static void cross_add(const sd_real w[3], sd_real v[3])
 {
-    sd_real c0 = w[1] * v[2] - w[2] * v[1], c1 = w[2] * v[0] - w[0] * v[2],
-            c2 = w[0] * v[1] - w[1] * v[0];
-    v[0] += c0;
-    v[1] += c1;
-    v[2] += c2;
+    sd_real c[3];
+    int i;
+    sd_cross(w, v, c);
+    for (i = 0; i < 3; i++)
+        v[i] += c[i];
 }
 
 static int vec_ok(const sd_real v[3])
 {
-    return SD_FINITE(v[0]) && SD_FINITE(v[1]) && SD_FINITE(v[2]) &&
-           v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > SD_EPS * SD_EPS;
+    return SD_FINITE(v[0]) && SD_FINITE(v[1]) && SD_FINITE(v[2]) && dot3(v, v) > SD_EPS * SD_EPS;
 }
 
 /* (Re)start from the attitude just set by initial_attitude. After a gap in
  * the data (f->restart) the gyro bias, its covariance and the magnetic
  * reference stay: they do not depend on the lost attitude. */
-static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gyr_ok)
+SD_AVR_NOINLINE void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gyr_ok)
 {
     const sd_mekf_params *p = &f->par;
     sd_real Pbb[9];
@@ -475,7 +471,7 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
         f->acc_lp[i] = acc[i];
     }
     f->acc_n[0] = f->acc_n[1] = SD_C(0.0);
-    f->acc_n[2] = f->up * SD_SQRT(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
+    f->acc_n[2] = f->up * SD_SQRT(dot3(acc, acc));
     for (i = 0; i < 3; i++)
         f->acc_n1[i] = SD_C(0.0);
     for (i = 0; i < 6; i++)
@@ -498,7 +494,7 @@ static void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gy
  * the middle of the step (sample_delay 1/2), while the prediction, which
  * applies each sample to the whole step ending at it, is dt/2 ahead of the
  * time the sample describes. */
-static void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
+SD_AVR_NOINLINE void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
 {
     const sd_mekf_params *p = &f->par;
     sd_real w[3], h;
@@ -513,26 +509,32 @@ static void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
     sd_kin_step(f->q_out, w, h);
 }
 
+/* The field's low-pass (and a reference not yet learned) restarted on this
+ * sample, seen through the current attitude */
+static void mag_restart(sd_mekf *f, const sd_real mag[3])
+{
+    sd_real R[9], mn[3], d2;
+    sd_quat_to_dcm(f->q, R);
+    rot(R, mag, mn);
+    mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+}
+
 /* First sample (or first after a gap): attitude, covariance, filter states
  * and the magnetic reference from this acc (+ mag) sample. Returns 1 if started. */
 static int start(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
                  int acc_ok, int mag_ok, int gyr_ok)
 {
-    sd_real R[9], mn[3], d2;
     if (!acc_ok || initial_attitude(f, acc, mag, mag_ok) != 0)
         return 0;
     reset(f, gyr, acc, gyr_ok);
     output(f, gyr, 0, SD_C(0.0));
-    if (!f->head_free) {
-        sd_quat_to_dcm(f->q, R);
-        rot(R, mag, mn);
-        mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
-    }
+    if (!f->head_free)
+        mag_restart(f, mag);
     return 1;
 }
 
 /* (x, y) <- rotation by the angle of (cos, sin) = (c, s) */
-static void rot2(sd_real *x, sd_real *y, sd_real c, sd_real s)
+SD_AVR_NOINLINE void rot2(sd_real *x, sd_real *y, sd_real c, sd_real s)
 {
     sd_real a = *x;
     *x = c * a - s * *y;
@@ -675,8 +677,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
                 f->lag[i] += dt * (R[i] - f->lag1[i]);
             }
         }
-        n = SD_SQRT(f->acc_n[0] * f->acc_n[0] + f->acc_n[1] * f->acc_n[1] +
-                    f->acc_n[2] * f->acc_n[2]);
+        n = SD_SQRT(dot3(f->acc_n, f->acc_n));
         if (f->rest) {
             /* no motion acceleration at rest: the sensor's own noise is all */
             r = p->acc_noise * p->acc_noise / g2dt;
@@ -707,10 +708,8 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
                 /* first field after a start without one: heading set from
                  * it, the reference learned from here */
                 set_heading(f, nu, f->par.heading_init * f->par.heading_init);
-                sd_quat_to_dcm(f->q, R);
-                rot(R, mag, mn);
                 f->have_mref = 0;
-                mag_check(f, SD_SQRT(mn[0] * mn[0] + mn[1] * mn[1]), f->up * mn[2], SD_C(0.0), &d2);
+                mag_restart(f, mag);
             } else if (mag_check(f, SD_SQRT(h2), f->up * mn[2], dt, &d2)) {
                 nu -= dx[2];
                 n2 = p->mag_dist * p->mag_dist * (f->mh_ref * f->mh_ref + f->mv_ref * f->mv_ref);
@@ -786,7 +785,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
          * tilt the corrected bias had added to it over the window (lag db) */
         cross_add(dx, f->acc_n1);
         for (i = 0; i < 2; i++)
-            dx[i] += f->lag[3 * i] * dx[3] + f->lag[3 * i + 1] * dx[4] + f->lag[3 * i + 2] * dx[5];
+            dx[i] += dot3(f->lag + 3 * i, dx + 3);
         cross_add(dx, f->acc_n);
     }
     output(f, gyr, gyr_ok, dt);

@@ -22,6 +22,7 @@
 
 #include "modes.h"
 #include "sen10724.h"
+#include "uart.h"
 
 #define FW_VERSION 2
 #define BAUD 115200
@@ -51,7 +52,14 @@
 
 static const fw_mode *mode; // NULL: raw streaming
 static fw_filter filt;
-static sd_triad_ref ref;
+#if defined(FW_NO_EKF) && defined(FW_NO_EKF_RW)
+// no mode of this image runs TRIAD per sample: the reference is only checked
+// (in apply_config, on its stack) and the steps get none
+#define FW_REF 0
+#else
+static sd_triad_ref ref; // the reference triad of the EKF modes
+#define FW_REF (&ref)
+#endif
 static sd_proto_calib cal;  // in use: acc/mag applied in to_si
 static int16_t goff16[3];   // gyro offsets in use, 1/16 count
 static uint8_t cal_src, gyr_cal, cfg_src;
@@ -104,13 +112,13 @@ static void send_parts(uint8_t type, uint32_t t_us, const struct part *pt, uint8
     sd_proto_put_u16(h + 4, seq++);
     sd_proto_put_u32(h + 6, t_us);
     uint16_t crc = sd_proto_crc16(0xFFFF, h + 2, SD_PROTO_HEADER - 2);
-    Serial.write(h, SD_PROTO_HEADER);
+    uart_write(h, SD_PROTO_HEADER);
     for (i = 0; i < np; i++) {
         crc = sd_proto_crc16(crc, pt[i].p, pt[i].n);
-        Serial.write(pt[i].p, pt[i].n);
+        uart_write(pt[i].p, pt[i].n);
     }
     sd_proto_put_u16(h, crc);
-    Serial.write(h, 2);
+    uart_write(h, 2);
 }
 
 static void send_frame(uint8_t type, uint32_t t_us, const uint8_t *pl, uint8_t len)
@@ -213,15 +221,15 @@ static void on_calib(const uint8_t *pl)
 // Frames from the PC between samples (CONFIG only counts at start-up).
 static void serve_rx()
 {
-    while (Serial.available()) {
-        if (!sd_proto_feed(&rx, (uint8_t)Serial.read()))
+    while (uart_available()) {
+        if (!sd_proto_feed(&rx, (uint8_t)uart_read()))
             continue;
         if (rx.type == SD_PT_CALIB) {
             on_calib(rx.payload);
         } else if (rx.type == SD_PT_CMD && rx.payload[0] == SD_CMD_CALIB) {
             send_calib_ack(SD_RES_OK);
         } else if (rx.type == SD_PT_CMD && rx.payload[0] == SD_CMD_WDT_TEST) {
-            Serial.flush();
+            uart_flush();
             for (;;) // no wdt_reset: the watchdog must restart the board
                 ;
         } else {
@@ -239,8 +247,8 @@ static uint8_t receive_config(sd_proto_config *c, uint8_t *result)
     *result = SD_RES_NONE;
     while (millis() - t0 < CONFIG_WAIT_MS && !(reset_cause & SD_RST_WATCHDOG)) {
         wdt_reset();
-        while (Serial.available()) {
-            if (!sd_proto_feed(&rx, (uint8_t)Serial.read()))
+        while (uart_available()) {
+            if (!sd_proto_feed(&rx, (uint8_t)uart_read()))
                 continue;
             if (rx.type == SD_PT_CALIB) {
                 on_calib(rx.payload);
@@ -271,6 +279,9 @@ static uint8_t receive_config(sd_proto_config *c, uint8_t *result)
 static void apply_config(sd_proto_config *c, uint8_t *result)
 {
     sd_real acc_ref[3], mag_ref[3];
+#if defined(FW_NO_EKF) && defined(FW_NO_EKF_RW)
+    sd_triad_ref ref;
+#endif
     sd_frame_acc_ref(c->frame ? SD_FRAME_ENU : SD_FRAME_NED, acc_ref);
     for (uint8_t i = 0; i < 3; i++)
         mag_ref[i] = c->mag_ref[i];
@@ -323,7 +334,7 @@ void setup()
     uint8_t pl[SD_PL_CONFIG_ACK], result;
     reset_cause = mcusr_at_reset & 0x0F;
     wdt_enable(WDTO_500MS);
-    Serial.begin(BAUD);
+    uart_begin(BAUD);
     sd_proto_parser_init(&rx);
     wdt_resets = eeprom_read_word((const uint16_t *)EE_WDT);
     if (wdt_resets == 0xFFFF) // erased EEPROM
@@ -366,7 +377,7 @@ void setup()
     sd_proto_config_pack(&c, pl + 2);
     send_frame(SD_PT_CONFIG_ACK, micros(), pl, SD_PL_CONFIG_ACK);
     send_calib_ack(SD_RES_OK);
-    Serial.flush();
+    uart_flush();
 
     chips = sen10724_begin(c.rate_hz); // output data rates for this rate
     still_need = c.rate_hz * 8 / 25;   // 0.32 s of samples
@@ -402,7 +413,8 @@ static void send_status()
 // Sleeps until the next timer tick, sending a due STATUS while the UART has
 // room for it (never blocking; after 2 s overdue it is sent anyway). Counts
 // the ticks skipped and the samples started later than SD_LATE_US.
-static void wait_tick()
+// not inlined into loop(): its frame (and send_status's) stays off the step's stack
+__attribute__((noinline)) static void wait_tick()
 {
     static uint16_t last;
     static uint32_t status_at;
@@ -421,7 +433,7 @@ static void wait_tick()
         uint32_t t = micros();
         if ((int32_t)(t - status_at) >= 0 &&
             ((((uint32_t)left << timer_shift) / 2 > STATUS_COST_US &&
-              Serial.availableForWrite() >= SD_PL_STATUS + SD_PROTO_OVERHEAD) ||
+              uart_tx_room() >= SD_PL_STATUS + SD_PROTO_OVERHEAD) ||
              (int32_t)(t - status_at) > 2 * (int32_t)STATUS_PERIOD_US)) {
             send_status();
             status_at = t + STATUS_PERIOD_US;
@@ -499,6 +511,11 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
     static int16_t lo[6], hi[6], ref16[3];
     static uint16_t n;
     static bool first_done;
+#ifdef FW_NO_EKF
+    // every mode of this image estimates the gyro bias: no refresh at rest
+    if (first_done)
+        return;
+#endif
     if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR)) {
         n = 0;
         return;
@@ -558,7 +575,6 @@ void loop()
     static struct sen10724_raw r;
     static uint32_t t_prev;
     static bool have_prev;
-    uint8_t pl[SD_PL_EST];
 
     wait_tick();
     uint32_t t_us = micros();
@@ -567,20 +583,28 @@ void loop()
         i2c_err++; // the driver recovers the bus itself after a failed transfer
 
     if (!mode) {
+        uint8_t pl[SD_PL_RAW];
         pl[0] = st;
         sd_proto_put_u16(pl + 1, late);
         put_counts(pl + 3, &r);
         put_cal(pl + 21);
         send_frame(SD_PT_RAW, t_us, pl, SD_PL_RAW);
     } else {
-        sd_real v[9], q[4];
+        // the samples, then (once the step has used them) the frame's payload, in
+        // one stack slot: the step's stack peak is the image's
+        union {
+            sd_real v[9];
+            uint8_t pl[SD_PL_EST];
+        } u;
+        sd_real *v = u.v, q[4];
+        uint8_t *pl = u.pl;
         to_si(&r, st, v);
         sd_real dt = have_prev ? (sd_real)(t_us - t_prev) * SD_C(1e-6) : SD_C(0.0);
         t_prev = t_us;
         have_prev = true;
 
         uint32_t c0 = micros();
-        int fl = mode->step(&filt, &ref, v + SEN_GYR, v + SEN_ACC, v + SEN_MAG, dt, q);
+        int fl = mode->step(&filt, FW_REF, v + SEN_GYR, v + SEN_ACC, v + SEN_MAG, dt, q);
         uint32_t busy = micros() - c0;
 
         pl[0] = st;

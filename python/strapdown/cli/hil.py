@@ -25,9 +25,9 @@ from ..io import serial_protocol as sp
 # the source tree the firmware is built from: this package's own checkout (an editable
 # install), or the one STRAPDOWN_REPO names (an installed package has no firmware sources)
 REPO = Path(os.environ.get("STRAPDOWN_REPO") or Path(__file__).resolve().parents[3])
-# firmware variant per mode (mk/firmware.mk): the default image holds the paper's two
-# filters; mekf does not fit the flash with them and has its own image
-VARIANT = {"mekf": "mekf"}
+# firmware image per mode (mk/firmware.mk): the default image holds mekf (its default
+# mode); the paper's two filters, which do not fit the flash beside it, have their own
+VARIANT = {"ekf": "paper", "ekf_rw": "paper"}
 IMU_PRESETS = ("ideal", "published", "datasheet")
 
 
@@ -91,11 +91,15 @@ def build(mode: str = "ekf") -> None:
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         import re
+        # ld: past the chip's 32 KB; make firmware: past the room beside the bootloader
         over = re.search(r"region `text' overflowed by (\d+) bytes", r.stderr or "")
-        if over:
+        near = re.search(r"over the (\d+) B beside the bootloader by (\d+) bytes", r.stderr or "")
+        if over or near:
             image = VARIANT.get(mode, "default")
+            room = int(near.group(1)) if near else 32256
+            excess = int(near.group(2)) if near else int(over.group(1)) + 32768 - room
             raise InputError(f"the {image} firmware image does not fit the ATmega328P's flash "
-                             f"({int(over.group(1)) + 512} B over the 32,256 B beside the "
+                             f"({excess} B over the {room:,} B beside the "
                              f"bootloader); run --mode {mode} on the host (strapdown estimate)")
         tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
         raise InputError("firmware build failed: " + " | ".join(tail))

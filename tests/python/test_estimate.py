@@ -1,4 +1,4 @@
-"""strapdown.estimate and the filters on simulated data with truth (issue 2)."""
+"""strapdown.estimate and the filters on simulated data with truth."""
 import numpy as np
 import pytest
 

@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from strapdown.cli import hil
+from strapdown.board import compare as board
+from strapdown.board import firmware as board_fw
 from strapdown.errors import InputError
 from strapdown.cli.main import main as cli
 from strapdown.io import serial_protocol as sp
@@ -46,11 +47,11 @@ def board_run(traj: Path, mode: str, rate: int, work: Path) -> dict:
                   "--rate", str(rate), "--mag-ref", *PAPER_MAG_REF, "--uart-dump", str(dump),
                   "--imu", "ideal"])  # the trajectory's own (paper) noise only
     assert rc == 0
-    rows, dec, conv = hil.decode(dump.read_bytes())
+    rows, dec, conv = board.decode(dump.read_bytes())
     from strapdown import io
     rec = io.load(traj)
-    params = {} if mode == "mekf" else hil.host_params(conv.config)
-    res = hil.compare(rows, mode, "ned", np.array(PAPER_MAG_REF, float), "balanced", params,
+    params = {} if mode == "mekf" else board.host_params(conv.config)
+    res = board.compare(rows, mode, "ned", np.array(PAPER_MAG_REF, float), "balanced", params,
                       rec, 0.0)
     busy = np.array([r["busy_us"] for r in rows])
     res.update(busy_med=float(np.median(busy)), busy_max=int(busy.max()),
@@ -63,7 +64,7 @@ def harness(traj: Path, mode: str, rate: int, work: Path, *extra: str, eeprom: P
             uart_in: bytes | None = None):
     """hil_sim directly (the CONFIG frame of `strapdown hil`, or uart_in): rows, decoder,
     converter, log. eeprom: the board's EEPROM image (read at power-on, written back)."""
-    d = hil.fw_dir(mode)
+    d = board_fw.fw_dir(mode)
     cfg = work / "cfg.bin"
     cfg.write_bytes(uart_in if uart_in is not None else
                     sp.config_frame({"mode": mode, "rate_hz": rate,
@@ -73,7 +74,7 @@ def harness(traj: Path, mode: str, rate: int, work: Path, *extra: str, eeprom: P
     r = subprocess.run([str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj",
                         str(traj), "--uart-in", str(cfg), "--uart-out", str(dump), *ee, *extra],
                        capture_output=True, text=True, check=True)
-    rows, dec, conv = hil.decode(dump.read_bytes())
+    rows, dec, conv = board.decode(dump.read_bytes())
     return rows, dec, conv, r.stderr
 
 
@@ -153,13 +154,13 @@ def errors(rows, rec):
     """Per-row time, attitude error and tilt (roll/pitch) error, degrees (NaN without q)."""
     t = np.array([r["t"] for r in rows])
     q = np.array([r["q"] for r in rows])
-    qt = hil.truth_at(rec, t)
+    qt = board.truth_at(rec, t)
     err = np.full(len(t), np.nan)
     tilt = np.full(len(t), np.nan)
     ok = np.all(np.isfinite(q), axis=1)
     if ok.any():
         from scipy.spatial.transform import Rotation
-        err[ok] = hil.quat_angle_deg(q[ok], qt[ok])
+        err[ok] = board.quat_angle_deg(q[ok], qt[ok])
         zb = Rotation.from_quat(q[ok][:, [1, 2, 3, 0]]).inv().apply([0, 0, 1.0])
         zt = Rotation.from_quat(qt[ok][:, [1, 2, 3, 0]]).inv().apply([0, 0, 1.0])
         tilt[ok] = np.degrees(np.arccos(np.clip(np.sum(zb * zt, axis=1), -1, 1)))
@@ -185,8 +186,8 @@ def limits(kept: dict, modes: list, rec) -> None:
         return np.array([r[k] for r in rows])
 
     def host(mode, t, g, acc, m):
-        q = hil.host_run(mode, t, g, acc, m, "ned", mag, "balanced", {})
-        e = hil.quat_angle_deg(q, hil.truth_at(rec, t))
+        q = board.host_run(mode, t, g, acc, m, "ned", mag, "balanced", {})
+        e = board.quat_angle_deg(q, board.truth_at(rec, t))
         return rms(e[t > 1.0])
 
     print(f"{'mode':<8}{'ideal':>8}{'+ gyro scale/cross':>20}{'+ acc, mag':>12}")
@@ -213,7 +214,7 @@ def real_board(a, work: Path) -> None:
     modes = []
     for mode in ("mekf", "ekf"):  # the default image, then the paper's (ekf and ekf_rw)
         try:
-            hil.build(mode)
+            board_fw.build(mode)
             modes += ["ekf", "ekf_rw"] if mode == "ekf" else [mode]
         except InputError as e:  # an image may not fit the flash: say so, measure the rest
             print(f"{mode} image not measured: {e}\n")

@@ -35,9 +35,9 @@ def built():
     if shutil.which("avr-gcc") is None:
         pytest.fail("avr-gcc not installed (apt-get install gcc-avr avr-libc simavr libsimavr-dev "
                     "arduino-core-avr libelf-dev)")
-    from strapdown.cli import hil
-    hil.build("mekf")
-    hil.build("ekf")
+    from strapdown.board import firmware as board_fw
+    board_fw.build("mekf")
+    board_fw.build("ekf")
     return True
 
 

@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from strapdown.cli import hil
+from strapdown.board import compare as board
+from strapdown.board import firmware as board_fw
 from strapdown.cli.main import main
 from strapdown.io import serial_protocol as sp
 
@@ -105,7 +106,7 @@ def test_datasheet_preset_stays_within_the_limits(tmp_path, built):
 
 
 def harness(tmp_path, traj, *extra, mode="ekf", seconds=None):
-    d = hil.fw_dir(mode)
+    d = board_fw.fw_dir(mode)
     cfg = tmp_path / "cfg.bin"
     cfg.write_bytes(sp.config_frame({"mode": mode, "rate_hz": 50, "mag_ref": MAG_REF.tolist()}))
     dump = tmp_path / "uart.bin"
@@ -114,7 +115,7 @@ def harness(tmp_path, traj, *extra, mode="ekf", seconds=None):
     if seconds:
         cmd += ["--duration", str(seconds)]
     r = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    rows, dec, conv = hil.decode(dump.read_bytes())
+    rows, dec, conv = board.decode(dump.read_bytes())
     return rows, dec, conv, r.stderr
 
 
@@ -185,7 +186,7 @@ def test_chip_registers_follow_the_datasheets(built):
     """The virtual chips at bus level (hil_sim --chip-test, no firmware), body-frame
     input gyro (0.3, -0.5, 0.8) rad/s, acc (1, 2, -9) m/s^2, field (20, -5, 40) uT."""
     import json
-    out = subprocess.run([str(hil.fw_dir("ekf") / "hil_sim"), "--chip-test"], check=True,
+    out = subprocess.run([str(board_fw.fw_dir("ekf") / "hil_sim"), "--chip-test"], check=True,
                          capture_output=True, text=True).stdout
     r = json.loads(out)
     # ITG-3200: WHO_AM_I 0x68; TEMP_OUT = -13200 + 280 (T - 35) at 25 degC
@@ -218,7 +219,7 @@ def test_board_table_holds_proper_rotations():
     """Each mounting in sim/hil/sen10724_board.h is a rotation (orthonormal, det +1):
     a reflection there would be a mirrored board no firmware mapping could match."""
     import re
-    text = (hil.REPO / "sim/hil/sen10724_board.h").read_text()
+    text = (board_fw.REPO / "sim/hil/sen10724_board.h").read_text()
     for name in ("ACC", "GYR", "MAG"):
         m = re.search(r"MOUNT_%s\[3\]\[3\] = \{(.*?)\};" % name, text)
         M = np.array([int(v) for v in re.findall(r"-?\d+", m.group(1))], float).reshape(3, 3)

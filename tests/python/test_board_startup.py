@@ -7,7 +7,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from strapdown.cli import calibrate as C
-from strapdown.cli import hil
+from strapdown.board import compare as board
+from strapdown.board import firmware as board_fw
 from strapdown.io import serial_protocol as sp
 
 LSB = sp.DEFAULT_SCALE["gyr_lsb"]
@@ -27,7 +28,7 @@ def still_traj(path, seconds, gyr=None):
 
 
 def sim(tmp_path, traj, uart_in, *extra, mode="ekf"):
-    d = hil.fw_dir(mode)
+    d = board_fw.fw_dir(mode)
     (tmp_path / "in.bin").write_bytes(uart_in)
     out = tmp_path / "out.bin"
     r = subprocess.run([str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj",
@@ -49,11 +50,11 @@ def test_eeprom_image_carries_the_calibration_to_the_next_power_on(tmp_path, bui
     assert r.returncode == 0 and ee.stat().st_size == 1024
     # the next power-on: only a CONFIG; the board loads the record it stored
     r, data = sim(tmp_path, traj, cfg(), "--eeprom", str(ee))
-    _, _, conv = hil.decode(data)
+    _, _, conv = board.decode(data)
     assert conv.calib["source"] == "eeprom" and conv.calib["hash"] == sp.calib_hash(cal)
     # without the image the same board starts on its defaults (a new EEPROM: erased)
     r, data = sim(tmp_path, traj, cfg(), "--eeprom", str(tmp_path / "new.bin"))
-    assert hil.decode(data)[2].calib["source"] == "default"
+    assert board.decode(data)[2].calib["source"] == "default"
     # an image of the wrong size: one line, non-zero exit, nothing run
     bad = tmp_path / "bad.bin"
     bad.write_bytes(b"\xff" * 100)
@@ -71,7 +72,7 @@ def test_startup_offsets_are_the_mean_of_four_still_windows(tmp_path, built):
     traj = still_traj(tmp_path / "t.csv", 3.0,
                       lambda t: GYR_OFF + np.where(t[:, None] < 0.397, extra, 0.0))
     r, data = sim(tmp_path, traj, cfg("ekf_rw"), "--imu", "ideal", mode="ekf_rw")
-    rows, _, _ = hil.decode(data)
+    rows, _, _ = board.decode(data)
     assert rows[16]["gyr_cal"] == "startup" and rows[-1]["gyr_cal"] == "startup"
     first = np.array(rows[20]["gyr_off16"]) / 16 * LSB   # after the first window
     final = np.array(rows[-1]["gyr_off16"]) / 16 * LSB   # after four
@@ -89,7 +90,7 @@ def test_rest_refresh_fires_on_datasheet_noise(tmp_path, built):
     assert main(["simulate", "--profile", "static", "--rate", "200", "--duration", "8",
                  "--seed", "5", "--attitude", "-15", "10", "60", "-o", str(traj)]) == 0
     r, data = sim(tmp_path, traj, cfg(), "--imu", "published", "--seed", "4")
-    rows, _, _ = hil.decode(data)
+    rows, _, _ = board.decode(data)
     cal = [x["gyr_cal"] for x in rows]
     assert cal.count("rest") > len(rows) / 3
     off = np.array(rows[-1]["gyr_off16"]) / 16 * LSB

@@ -354,7 +354,7 @@ def test_record_input_without_frames(tmp_path, capsys, data):
 # ---- hil: NaN rows are filled from their neighbours and counted ------------------------------
 
 def test_hil_board_samples_fill_nan_and_drop_repeated_times():
-    from strapdown.cli.hil import board_samples
+    from strapdown.board.compare import board_samples
     t = np.array([0.0, 0.1, 0.1, 0.2, 0.3])
     gyr = np.array([[0, 0, 0], [1, 1, 1], [9, 9, 9], [np.nan] * 3, [3, 3, 3]], float)
     acc = np.tile([0, 0, -9.8], (5, 1))
@@ -372,10 +372,10 @@ def test_hil_board_samples_fill_nan_and_drop_repeated_times():
 
 def test_hil_nan_rows_end_to_end(tmp_path, good, capsys):
     import shutil
-    from strapdown.cli import hil
+    from strapdown.board import firmware as board_fw
     if shutil.which("avr-gcc") is None:
         pytest.fail("avr-gcc not installed (needed by strapdown hil)")
-    hil.build()
+    board_fw.build()
     lines = good.read_text().splitlines()[:81]
     rows = [ln.split(",") for ln in lines[1:]]
     for r in rows[20:30]:

@@ -47,8 +47,8 @@ def test_evaluate_says_which_baselines_are_missing(tmp_path, capsys, monkeypatch
 
 
 def test_hil_without_sources_names_the_way_forward(tmp_path, capsys, monkeypatch):
-    from strapdown.cli import hil
-    monkeypatch.setattr(hil, "REPO", tmp_path)  # an installed package: no mk/firmware.mk
+    from strapdown.board import firmware
+    monkeypatch.setattr(firmware, "REPO", tmp_path)  # an installed package: no mk/firmware.mk
     p = tmp_path / "s.csv"
     write_csv(simulate("paper", rate=50, duration=2, seed=1), p)
     assert cli(["hil", str(p), "-o", str(tmp_path / "h.csv")]) == 2

@@ -100,11 +100,11 @@ def hil_capture(workdir, seconds=4.0, rate=50, mode="ekf", extra=()):
     more `strapdown hil` options (e.g. a calibration sent to the board)."""
     import shutil
 
-    from strapdown.cli import hil
+    from strapdown.board import firmware as board_fw
     from strapdown.cli.main import main
     if shutil.which("avr-gcc") is None:
         raise AssertionError("avr-gcc not installed (make sysdeps)")
-    hil.build(mode)
+    board_fw.build(mode)
     traj = workdir / "traj.csv"
     turning_log(traj, seconds=seconds, rate=200.0)
     dump = workdir / "uart.bin"

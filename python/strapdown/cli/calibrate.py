@@ -23,6 +23,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import serial_protocol as sp
+from ..board import compare as board
+from ..board import firmware as board_fw
 
 POSE_S = 2.0         # seconds averaged per pose
 ACK_TIMEOUT_S = 2.0
@@ -227,8 +229,7 @@ def _traj_csv(path: Path, t, R, acc_err=None, mag_ref=SIM_MAG_REF):
 
 def harness_options(mode: str) -> str:
     """The harness's usage text (to see which options this build of it has)."""
-    from . import hil
-    r = subprocess.run([str(hil.fw_dir(mode) / "hil_sim")], capture_output=True, text=True)
+    r = subprocess.run([str(board_fw.fw_dir(mode) / "hil_sim")], capture_output=True, text=True)
     return r.stderr
 
 
@@ -237,8 +238,7 @@ def run_harness(mode: str, traj: Path, uart_in: bytes, work: Path, reset_at: flo
     """The simulated board (hil_sim of `strapdown hil`) with the PC's bytes uart_in; imu:
     the chips' imperfection preset where the harness has them (ideal: exactly the
     trajectory, to the chips' resolution)."""
-    from . import hil
-    d = hil.fw_dir(mode)
+    d = board_fw.fw_dir(mode)
     (work / "in.bin").write_bytes(uart_in)
     cmd = [str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj", str(traj),
            "--uart-in", str(work / "in.bin"), "--uart-out", str(work / "out.bin"), "--quiet"]
@@ -266,7 +266,6 @@ def rest_tilt(mode: str, uart_in: bytes, work: Path, acc_err, seconds=5.0, reset
     """Tilt error of the board at a tilted rest pose over the last 1.5 s of each boot;
     returns (errors per boot, frames)."""
     from scipy.spatial.transform import Rotation
-    from . import hil
     from .. import io
     t = np.arange(0.0, seconds, 1.0 / 200.0)
     R = Rotation.from_euler("ZYX", [0.4, -0.15, 0.3] * np.ones((len(t), 1)))
@@ -274,10 +273,10 @@ def rest_tilt(mode: str, uart_in: bytes, work: Path, acc_err, seconds=5.0, reset
     _traj_csv(traj, t, R, acc_err)
     data = run_harness(mode, traj, uart_in, work, reset_at, imu)
     frames = sp.Decoder().feed(data)
-    rows, _, _ = hil.decode(data)
+    rows, _, _ = board.decode(data)
     tt = np.array([r["t"] for r in rows])
     q = np.array([r["q"] for r in rows])
-    qt = hil.truth_at(io.load(traj), tt)
+    qt = board.truth_at(io.load(traj), tt)
     err = tilt_error_deg(q, qt)
     # boots: the time axis continues across a reset (the decoder's base)
     ends = [reset_at, seconds] if reset_at else [seconds]
@@ -290,9 +289,8 @@ def rest_tilt(mode: str, uart_in: bytes, work: Path, acc_err, seconds=5.0, reset
 
 
 def accel_from_hil(args) -> int:
-    from . import hil
     from ..calibration import accel
-    hil.build(args.mode)
+    board_fw.build(args.mode)
     off = np.array(args.sim_acc_offset if args.sim_acc_offset else [0.0, 0.0, 0.0])
     scale = np.array(args.sim_acc_scale if args.sim_acc_scale else [1.0, 1.0, 1.0])
     if not (np.all(np.isfinite(off)) and np.all(np.isfinite(scale)) and np.all(scale > 0)):
@@ -305,7 +303,7 @@ def accel_from_hil(args) -> int:
         _traj_csv(traj, t, R, err)
         data = run_harness("raw", traj, sp.config_frame({"mode": "raw", "rate_hz": 50}), work,
                            imu=args.imu)
-        rows, _, conv = hil.decode(data)
+        rows, _, conv = board.decode(data)
         if not rows:
             raise InputError("the simulated board sent no samples")
         tt = np.array([r["t"] for r in rows])

@@ -21,6 +21,8 @@ from ..errors import InputError
 from ..io import serial_protocol as sp
 from ..view.hub import Hub
 from ..view.sources import BoardStream, ReplaySource, Source, _one_line
+from ..board import compare as board
+from ..board import firmware as board_fw
 
 
 def add_parser(sub) -> None:
@@ -170,7 +172,7 @@ class HilSource(Source):
         self.hub.update(state="loading", source=f"hil {Path(self.args.trajectory).name}")
         try:
             hil.check_options(self.args)
-            rec, _ = hil.board_samples(io.load(self.args.trajectory))
+            rec, _ = board.board_samples(io.load(self.args.trajectory))
             self.args.frame = self.args.frame or getattr(rec, "frame", None) or "ned"
             mag_ref, _ = mag_ref_from_rest(rec.t, rec.acc, rec.mag)
         except (InputError, OSError, ValueError) as e:
@@ -185,7 +187,7 @@ class HilSource(Source):
                 try:
                     if self.build:
                         self.hub.update(state="building", error=None)
-                        hil.build(self.args.mode)
+                        board_fw.build(self.args.mode)
                     self._run_once(hil, traj, Path(tmp) / "config.bin", mag_ref)
                 except (InputError, OSError) as e:
                     self.hub.update(state="error", error=_one_line(e))
@@ -200,7 +202,7 @@ class HilSource(Source):
         with self._lock:
             args = argparse.Namespace(**vars(self.args))
         cfg_path.write_bytes(sp.config_frame(hil.board_config(args, mag_ref)))
-        d = hil.fw_dir(args.mode)
+        d = board_fw.fw_dir(args.mode)
         cmd = [str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj", str(traj),
                "--uart-in", str(cfg_path), "--uart-out", "/dev/stdout", "--quiet"]
         if args.duration is not None:

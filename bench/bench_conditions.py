@@ -138,31 +138,13 @@ def run_mekf(t, gyr, acc, mag, mag_ref, up, params):
     return np.asarray(q)
 
 
-def run_vqf(t, gyr, acc, mag, six_d):
-    import vqf
-    m = np.where(np.isfinite(mag), mag, 0.0)  # a zero sample is skipped by VQF
-    out = vqf.VQF(float(np.median(np.diff(t)))).updateBatch(
-        np.ascontiguousarray(gyr), np.ascontiguousarray(acc), np.ascontiguousarray(m))
-    return np.asarray(out["quat6D" if six_d else "quat9D"], float)
-
-
-def run_fusion(t, gyr, acc, mag, six_d):
-    import imufusion
-    s = imufusion.AhrsSettings()
-    s.convention = imufusion.CONVENTION_ENU
-    s.sample_rate = 1.0 / float(np.median(np.diff(t)))
-    ahrs = imufusion.Ahrs()
-    ahrs.set_settings(s)
-    g, a = np.degrees(gyr), acc / 9.80665
-    m = np.where(np.isfinite(mag), mag, 0.0)  # Fusion skips a zero magnetometer sample
-    q = np.empty((len(t), 4))
-    for i in range(len(t)):
-        if six_d:
-            ahrs.update_no_magnetometer(g[i], a[i])
-        else:
-            ahrs.update(g[i], a[i], m[i])
-        q[i] = ahrs.get_quaternion()
-    return q
+def run_baseline(name, t, gyr, acc, mag):
+    """VQF / Fusion through the library's one runner (analysis.evaluate: defaults, its NaN
+    policy: a missing magnetometer sample is skipped, no field at all is 6D)."""
+    from strapdown.analysis import evaluate as ev
+    from strapdown.recording import Recording
+    rec = Recording(t, gyr, acc, mag, None, None, "enu", {"rate": 1.0 / float(np.median(np.diff(t)))})
+    return ev.run_baseline(name, rec)
 
 
 def trial_job(args):
@@ -177,9 +159,8 @@ def trial_job(args):
     out = {}
     for cond in conds:
         t, g, a, m, q_ref, mv = apply(rec, cond)
-        six = cond == "6D"
         qs = {"mekf": run_mekf(t, g, a, m, mag_ref, up, params),
-              "vqf": run_vqf(t, g, a, m, six), "fusion": run_fusion(t, g, a, m, six)}
+              "vqf": run_baseline("vqf", t, g, a, m), "fusion": run_baseline("imufusion", t, g, a, m)}
         out[cond] = {k: ev.rmse(v, q_ref, mv) for k, v in qs.items()}
     return Path(path).stem, out
 

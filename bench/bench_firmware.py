@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from strapdown.board import compare as board
+from strapdown.board import compare as board_cmp
 from strapdown.board import firmware as board_fw
 from strapdown.errors import InputError
 from strapdown.cli.main import main as cli
@@ -47,11 +47,11 @@ def board_run(traj: Path, mode: str, rate: int, work: Path) -> dict:
                   "--rate", str(rate), "--mag-ref", *PAPER_MAG_REF, "--uart-dump", str(dump),
                   "--imu", "ideal"])  # the trajectory's own (paper) noise only
     assert rc == 0
-    rows, dec, conv = board.decode(dump.read_bytes())
+    rows, dec, conv = board_cmp.decode(dump.read_bytes())
     from strapdown import io
     rec = io.load(traj)
-    params = {} if mode == "mekf" else board.host_params(conv.config)
-    res = board.compare(rows, mode, "ned", np.array(PAPER_MAG_REF, float), "balanced", params,
+    params = {} if mode == "mekf" else board_cmp.host_params(conv.config)
+    res = board_cmp.compare(rows, mode, "ned", np.array(PAPER_MAG_REF, float), "balanced", params,
                       rec, 0.0)
     busy = np.array([r["busy_us"] for r in rows])
     res.update(busy_med=float(np.median(busy)), busy_max=int(busy.max()),
@@ -74,7 +74,7 @@ def harness(traj: Path, mode: str, rate: int, work: Path, *extra: str, eeprom: P
     r = subprocess.run([str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj",
                         str(traj), "--uart-in", str(cfg), "--uart-out", str(dump), *ee, *extra],
                        capture_output=True, text=True, check=True)
-    rows, dec, conv = board.decode(dump.read_bytes())
+    rows, dec, conv = board_cmp.decode(dump.read_bytes())
     return rows, dec, conv, r.stderr
 
 
@@ -154,13 +154,13 @@ def errors(rows, rec):
     """Per-row time, attitude error and tilt (roll/pitch) error, degrees (NaN without q)."""
     t = np.array([r["t"] for r in rows])
     q = np.array([r["q"] for r in rows])
-    qt = board.truth_at(rec, t)
+    qt = board_cmp.truth_at(rec, t)
     err = np.full(len(t), np.nan)
     tilt = np.full(len(t), np.nan)
     ok = np.all(np.isfinite(q), axis=1)
     if ok.any():
         from scipy.spatial.transform import Rotation
-        err[ok] = board.quat_angle_deg(q[ok], qt[ok])
+        err[ok] = board_cmp.quat_angle_deg(q[ok], qt[ok])
         zb = Rotation.from_quat(q[ok][:, [1, 2, 3, 0]]).inv().apply([0, 0, 1.0])
         zt = Rotation.from_quat(qt[ok][:, [1, 2, 3, 0]]).inv().apply([0, 0, 1.0])
         tilt[ok] = np.degrees(np.arccos(np.clip(np.sum(zb * zt, axis=1), -1, 1)))
@@ -186,8 +186,8 @@ def limits(kept: dict, modes: list, rec) -> None:
         return np.array([r[k] for r in rows])
 
     def host(mode, t, g, acc, m):
-        q = board.host_run(mode, t, g, acc, m, "ned", mag, "balanced", {})
-        e = board.quat_angle_deg(q, board.truth_at(rec, t))
+        q = board_cmp.host_run(mode, t, g, acc, m, "ned", mag, "balanced", {})
+        e = board_cmp.quat_angle_deg(q, board_cmp.truth_at(rec, t))
         return rms(e[t > 1.0])
 
     print(f"{'mode':<8}{'ideal':>8}{'+ gyro scale/cross':>20}{'+ acc, mag':>12}")

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from strapdown.calibration import accel
 from strapdown.cli import calibrate as C
-from strapdown.board import compare as board
+from strapdown.board import compare as board_cmp
 from strapdown.cli.main import main
 from strapdown.errors import InputError
 from strapdown.io import serial_protocol as sp
@@ -105,7 +105,7 @@ def test_gyro_offsets_measured_at_rest(tmp_path, built):
     says so; ekf (no bias state) refreshes them when it comes to rest, ekf_rw does not."""
     lsb = sp.DEFAULT_SCALE["gyr_lsb"]
     data, frames = board(tmp_path, cfg(), seconds=4.0, gyr_off=GYR_OFF)
-    rows, _, _ = board.decode(data)
+    rows, _, _ = board_cmp.decode(data)
     # the first 16 samples (0.32 s at 50 Hz) are the first still window, three more refine
     # the start-up offsets; ekf then refreshes at rest (windows of 64 samples)
     assert [r["gyr_cal"] for r in rows[:16]] == ["zero"] * 16 and rows[16]["gyr_cal"] == "startup"
@@ -117,7 +117,7 @@ def test_gyro_offsets_measured_at_rest(tmp_path, built):
     # moving at start-up, then still from 1.5 s
     for mode, want in (("ekf", "rest"), ("ekf_rw", "zero")):
         data, frames = board(tmp_path, cfg(mode), seconds=3.5, still_after=1.5, gyr_off=GYR_OFF)
-        rows, _, _ = board.decode(data)
+        rows, _, _ = board_cmp.decode(data)
         assert rows[5]["gyr_cal"] == "zero"  # not still: nothing measured, and it says so
         # a refresh moves the offsets by at most 0.3 deg/s, 1 deg/s in all, from the
         # start-up ones (here none: zero): the 6.7 deg/s offset is not taken at rest
@@ -126,13 +126,13 @@ def test_gyro_offsets_measured_at_rest(tmp_path, built):
     t_drift = np.radians([0.2, 0.0, 0.0])
     from strapdown.recording import Recording, write_csv
     data, frames = board(tmp_path, cfg(), seconds=3.5, gyr_off=GYR_OFF)
-    rows0, _, _ = board.decode(data)
+    rows0, _, _ = board_cmp.decode(data)
     traj = tmp_path / "traj.csv"
     from strapdown import io
     rec = io.load(traj)
     gyr = rec.gyr + np.where(rec.t[:, None] > 1.2, t_drift, 0.0)
     write_csv(Recording(rec.t, gyr, rec.acc, rec.mag, rec.q_ref), traj)
-    rows = board.decode(C.run_harness("ekf", traj, cfg(), tmp_path))[0]
+    rows = board_cmp.decode(C.run_harness("ekf", traj, cfg(), tmp_path))[0]
     assert rows[-1]["gyr_cal"] == "rest"
     assert np.allclose(np.array(rows[-1]["gyr_off16"]) / 16 * lsb, GYR_OFF + t_drift, atol=lsb)
 

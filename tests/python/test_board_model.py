@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from strapdown.board import compare as board
+from strapdown.board import compare as board_cmp
 from strapdown.board import firmware as board_fw
 from strapdown.cli.main import main
 from strapdown.io import serial_protocol as sp
@@ -115,7 +115,7 @@ def harness(tmp_path, traj, *extra, mode="ekf", seconds=None):
     if seconds:
         cmd += ["--duration", str(seconds)]
     r = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    rows, dec, conv = board.decode(dump.read_bytes())
+    rows, dec, conv = board_cmp.decode(dump.read_bytes())
     return rows, dec, conv, r.stderr
 
 

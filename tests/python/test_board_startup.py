@@ -7,7 +7,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from strapdown.cli import calibrate as C
-from strapdown.board import compare as board
+from strapdown.board import compare as board_cmp
 from strapdown.board import firmware as board_fw
 from strapdown.io import serial_protocol as sp
 
@@ -50,11 +50,11 @@ def test_eeprom_image_carries_the_calibration_to_the_next_power_on(tmp_path, bui
     assert r.returncode == 0 and ee.stat().st_size == 1024
     # the next power-on: only a CONFIG; the board loads the record it stored
     r, data = sim(tmp_path, traj, cfg(), "--eeprom", str(ee))
-    _, _, conv = board.decode(data)
+    _, _, conv = board_cmp.decode(data)
     assert conv.calib["source"] == "eeprom" and conv.calib["hash"] == sp.calib_hash(cal)
     # without the image the same board starts on its defaults (a new EEPROM: erased)
     r, data = sim(tmp_path, traj, cfg(), "--eeprom", str(tmp_path / "new.bin"))
-    assert board.decode(data)[2].calib["source"] == "default"
+    assert board_cmp.decode(data)[2].calib["source"] == "default"
     # an image of the wrong size: one line, non-zero exit, nothing run
     bad = tmp_path / "bad.bin"
     bad.write_bytes(b"\xff" * 100)
@@ -72,7 +72,7 @@ def test_startup_offsets_are_the_mean_of_four_still_windows(tmp_path, built):
     traj = still_traj(tmp_path / "t.csv", 3.0,
                       lambda t: GYR_OFF + np.where(t[:, None] < 0.397, extra, 0.0))
     r, data = sim(tmp_path, traj, cfg("ekf_rw"), "--imu", "ideal", mode="ekf_rw")
-    rows, _, _ = board.decode(data)
+    rows, _, _ = board_cmp.decode(data)
     assert rows[16]["gyr_cal"] == "startup" and rows[-1]["gyr_cal"] == "startup"
     first = np.array(rows[20]["gyr_off16"]) / 16 * LSB   # after the first window
     final = np.array(rows[-1]["gyr_off16"]) / 16 * LSB   # after four
@@ -90,7 +90,7 @@ def test_rest_refresh_fires_on_datasheet_noise(tmp_path, built):
     assert main(["simulate", "--profile", "static", "--rate", "200", "--duration", "8",
                  "--seed", "5", "--attitude", "-15", "10", "60", "-o", str(traj)]) == 0
     r, data = sim(tmp_path, traj, cfg(), "--imu", "published", "--seed", "4")
-    rows, _, _ = board.decode(data)
+    rows, _, _ = board_cmp.decode(data)
     cal = [x["gyr_cal"] for x in rows]
     assert cal.count("rest") > len(rows) / 3
     off = np.array(rows[-1]["gyr_off16"]) / 16 * LSB

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from strapdown.board import compare as board
+from strapdown.board import compare as board_cmp
 from strapdown.board import firmware as board_fw
 from strapdown.cli.main import main
 from strapdown import io as strapdown_io
@@ -69,10 +69,10 @@ def test_board_tracks_truth_and_agrees_with_host(tmp_path, built, mode, capsys):
     out_p, dump_p = tmp_path / "hil_p.csv", tmp_path / "uart_p.bin"
     assert main(["hil", str(traj), "-o", str(out_p), "--mode", mode, "--mag-ref",
                  *map(str, MAG_REF), "--uart-dump", str(dump_p), "--no-build"]) == 0
-    rows_p, _, conv_p = board.decode(dump_p.read_bytes())
+    rows_p, _, conv_p = board_cmp.decode(dump_p.read_bytes())
     # the board's mekf runs with its own defaults, the EKFs with the configuration's
-    host = (lambda conv: {}) if mode == "mekf" else (lambda conv: board.host_params(conv.config))
-    res_p = board.compare(rows_p, mode, "ned", MAG_REF, "balanced", host(conv_p))
+    host = (lambda conv: {}) if mode == "mekf" else (lambda conv: board_cmp.host_params(conv.config))
+    res_p = board_cmp.compare(rows_p, mode, "ned", MAG_REF, "balanced", host(conv_p))
     assert res_p["max_deg"] < 0.1
     # exact chips: the whole chain (mounting, scales, filter) tracks the truth
     out, dump = tmp_path / "hil.csv", tmp_path / "uart.bin"
@@ -90,19 +90,19 @@ def test_board_tracks_truth_and_agrees_with_host(tmp_path, built, mode, capsys):
     assert np.all(np.abs(dt - 0.02) < 2e-4)  # timer-paced, microsecond stamps
     assert a[-1, head.index("missed")] == 0
 
-    rows, dec, conv = board.decode(dump.read_bytes())
+    rows, dec, conv = board_cmp.decode(dump.read_bytes())
     assert conv.config["source"] == "frame" and conv.config["mode"] == mode
     assert np.allclose(conv.config["mag_ref"], MAG_REF, rtol=1e-6)  # reached the board
     assert dec.stats()["corrupted"] == 0 and dec.stats()["dropped"] == 0
-    res = board.compare(rows, mode, "ned", MAG_REF, "balanced", host(conv), rec=None)
+    res = board_cmp.compare(rows, mode, "ned", MAG_REF, "balanced", host(conv), rec=None)
     assert res["n"] == len(rows)
     assert res["max_deg"] < 0.1  # the agreement target, at every sample
 
     # truth at the board's sample times
     from strapdown import io
     rec = io.load(traj)
-    qt = board.truth_at(rec, a[:, 0])
-    err = board.quat_angle_deg(a[:, qcols], qt)
+    qt = board_cmp.truth_at(rec, a[:, 0])
+    err = board_cmp.quat_angle_deg(a[:, qcols], qt)
     late = a[:, 0] > 1.0
     assert np.sqrt(np.mean(err[late] ** 2)) < 1.5
     assert err[late].max() < 3.0
@@ -148,7 +148,7 @@ def test_recorder_survives_corrupted_capture(tmp_path, built, capsys):
     msg = capsys.readouterr().out
     assert "corrupted" in msg
     head, a = read_csv(out)
-    n_good = len(board.decode((tmp_path / "uart.bin").read_bytes())[0])
+    n_good = len(board_cmp.decode((tmp_path / "uart.bin").read_bytes())[0])
     assert n_good - 16 <= len(a) < n_good
     assert np.all(np.diff(a[:, 0]) > 0)
     assert main(["record", "--input", str(tmp_path / "missing.bin"), "-o", str(out)]) == 2
@@ -317,7 +317,7 @@ def test_config_saved_in_eeprom_survives_a_reset(tmp_path, built):
     assert cal_acks[-1]["source"] == "eeprom"
     assert np.allclose(cal_acks[-1]["mag_offset"], [1.5, -2.0, 0.25])
     assert dec.resets == 1 and dec.dropped == 0
-    rows, _, _ = board.decode(dump.read_bytes())
+    rows, _, _ = board_cmp.decode(dump.read_bytes())
     t = np.array([r["t"] for r in rows])
     assert np.all(np.diff(t) > 0)
     assert np.all(np.abs(np.diff(t)[:10] - 0.025) < 2e-4)  # 40 Hz from the stored config
@@ -395,8 +395,8 @@ def test_magnetometer_calibration_reaches_the_board(tmp_path, built):
     head, a = read_csv(out)
     lsb = sp.DEFAULT_SCALE["mag_lsb"]
     assert np.all(np.abs(a[:, 7:10] - mag[0]) <= 1.1 * lsb)  # within a count after S
-    err = board.quat_angle_deg(a[:, [head.index(f"ekf_q_{c}") for c in "wxyz"]],
-                             board.truth_at(strapdown_io.load(traj), a[:, 0]))
+    err = board_cmp.quat_angle_deg(a[:, [head.index(f"ekf_q_{c}") for c in "wxyz"]],
+                             board_cmp.truth_at(strapdown_io.load(traj), a[:, 0]))
     assert err.max() < 0.5
     # without the calibration the board's iron shows: the field is off by the offset
     out2 = tmp_path / "uncal.csv"

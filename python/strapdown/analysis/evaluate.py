@@ -100,6 +100,14 @@ def _frame_from_enu(q_enu: np.ndarray, frame: str) -> np.ndarray:
     return q_enu if frame == "enu" else quat_mul(Q_NED_FROM_ENU, q_enu)
 
 
+def _clean_mag(m: np.ndarray) -> np.ndarray:
+    # a missing magnetometer sample is zero, which VQF and Fusion skip (held, a stale field
+    # would be fused for as long as the field is missing)
+    m = np.array(m, float)
+    m[~np.isfinite(m).all(1)] = 0.0
+    return np.ascontiguousarray(m)
+
+
 def _clean(a: np.ndarray) -> np.ndarray:
     # other libraries spread NaN; hold the last finite sample instead (counted by the reader)
     a = np.array(a, float)
@@ -127,7 +135,7 @@ def run_vqf(rec) -> np.ndarray:
     if not has_mag(rec):
         out = v.updateBatch(_clean(rec.gyr), _clean(rec.acc))
         return _frame_from_enu(np.asarray(out["quat6D"], float), rec.frame)
-    out = v.updateBatch(_clean(rec.gyr), _clean(rec.acc), _clean(rec.mag))
+    out = v.updateBatch(_clean(rec.gyr), _clean(rec.acc), _clean_mag(rec.mag))
     return _frame_from_enu(np.asarray(out["quat9D"], float), rec.frame)
 
 
@@ -145,7 +153,7 @@ def run_imufusion(rec) -> np.ndarray:
     gyr = np.degrees(_clean(rec.gyr))
     acc = _clean(rec.acc) / 9.80665
     six = not has_mag(rec)
-    mag = None if six else _clean(rec.mag)
+    mag = None if six else _clean_mag(rec.mag)
     dt = np.diff(rec.t, prepend=rec.t[0] - 1.0 / rec.rate)
     q = np.empty((len(rec), 4))
     last = 1.0 / rec.rate

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import serial_protocol as sp
-from ..board import compare as board
+from ..board import compare as board_cmp
 from ..board import firmware as board_fw
 
 POSE_S = 2.0         # seconds averaged per pose
@@ -273,10 +273,10 @@ def rest_tilt(mode: str, uart_in: bytes, work: Path, acc_err, seconds=5.0, reset
     _traj_csv(traj, t, R, acc_err)
     data = run_harness(mode, traj, uart_in, work, reset_at, imu)
     frames = sp.Decoder().feed(data)
-    rows, _, _ = board.decode(data)
+    rows, _, _ = board_cmp.decode(data)
     tt = np.array([r["t"] for r in rows])
     q = np.array([r["q"] for r in rows])
-    qt = board.truth_at(io.load(traj), tt)
+    qt = board_cmp.truth_at(io.load(traj), tt)
     err = tilt_error_deg(q, qt)
     # boots: the time axis continues across a reset (the decoder's base)
     ends = [reset_at, seconds] if reset_at else [seconds]
@@ -303,7 +303,7 @@ def accel_from_hil(args) -> int:
         _traj_csv(traj, t, R, err)
         data = run_harness("raw", traj, sp.config_frame({"mode": "raw", "rate_hz": 50}), work,
                            imu=args.imu)
-        rows, _, conv = board.decode(data)
+        rows, _, conv = board_cmp.decode(data)
         if not rows:
             raise InputError("the simulated board sent no samples")
         tt = np.array([r["t"] for r in rows])

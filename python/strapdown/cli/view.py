@@ -21,7 +21,7 @@ from ..errors import InputError
 from ..io import serial_protocol as sp
 from ..view.hub import Hub
 from ..view.sources import BoardStream, ReplaySource, Source, _one_line
-from ..board import compare as board
+from ..board import compare as board_cmp
 from ..board import firmware as board_fw
 
 
@@ -172,7 +172,7 @@ class HilSource(Source):
         self.hub.update(state="loading", source=f"hil {Path(self.args.trajectory).name}")
         try:
             hil.check_options(self.args)
-            rec, _ = board.board_samples(io.load(self.args.trajectory))
+            rec, _ = board_cmp.board_samples(io.load(self.args.trajectory))
             self.args.frame = self.args.frame or getattr(rec, "frame", None) or "ned"
             mag_ref, _ = mag_ref_from_rest(rec.t, rec.acc, rec.mag)
         except (InputError, OSError, ValueError) as e:

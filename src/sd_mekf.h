@@ -130,9 +130,12 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
 int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const sd_real mag[3],
                  sd_real dt);
 
-/* Batch over n samples (row-major arrays, dt from t). bias may be NULL. */
-void sd_batch_mekf(sd_mekf *f, size_t n, const sd_real *t, const sd_real *gyr, const sd_real *acc,
-                   const sd_real *mag, sd_real *q, sd_real *bias, unsigned char *flags);
+/* Batch over n samples (row-major arrays, dt from t; dt of sample 0 is dt0:
+ * 0 for a first call, t[0] - the previous call's last t for a call that
+ * continues it with the same f). bias may be NULL. */
+void sd_batch_mekf(sd_mekf *f, sd_real dt0, size_t n, const sd_real *t, const sd_real *gyr,
+                   const sd_real *acc, const sd_real *mag, sd_real *q, sd_real *bias,
+                   unsigned char *flags);
 
 #ifdef __cplusplus
 }

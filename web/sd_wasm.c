@@ -27,26 +27,26 @@ int sd_wasm_run(int filter, size_t n, const float *t, const float *gyr, const fl
     if (sd_triad_ref_init(&ref, acc_ref, mag_ref, (sd_triad_method)method) != 0)
         return -1;
     if (filter == F_TRIAD) {
-        sd_batch_triad(&ref, n, acc, mag, q, flags);
+        sd_batch_triad(&ref, NULL, n, acc, mag, q, flags);
     } else if (filter == F_EKF) {
         sd_ekf_params p;
         sd_ekf f;
         sd_ekf_default_params(&p);
         sd_ekf_init(&f, &p);
-        sd_batch_ekf(&f, &ref, n, t, gyr, acc, mag, q, flags);
+        sd_batch_ekf(&f, &ref, 0.0f, n, t, gyr, acc, mag, q, flags);
     } else if (filter == F_EKF_RW) {
         sd_ekf_rw_params p;
         sd_ekf_rw f;
         sd_ekf_rw_default_params(&p);
         sd_ekf_rw_init(&f, &p);
-        sd_batch_ekf_rw(&f, &ref, n, t, gyr, acc, mag, q, NULL, flags);
+        sd_batch_ekf_rw(&f, &ref, 0.0f, n, t, gyr, acc, mag, q, NULL, flags);
     } else if (filter == F_MEKF) {
         sd_mekf_params p;
         sd_mekf f;
         sd_mekf_default_params(&p);
         if (sd_mekf_init(&f, &p, mag_ref, acc_ref[2] > 0.0f ? 1 : -1) != SD_OK)
             return -1;
-        sd_batch_mekf(&f, n, t, gyr, acc, mag, q, NULL, flags);
+        sd_batch_mekf(&f, 0.0f, n, t, gyr, acc, mag, q, NULL, flags);
     } else {
         return -1;
     }

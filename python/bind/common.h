@@ -5,6 +5,7 @@
 #include <nanobind/ndarray.h>
 
 #include <cstddef>
+#include <cstring>
 #include <stdexcept>
 
 extern "C" {
@@ -51,6 +52,22 @@ struct FilterOut {
         return b ? nb::make_tuple(q, bias, flags) : nb::make_tuple(q, flags);
     }
 };
+
+// A filter's state between calls (a log in chunks) as opaque bytes: the C
+// structs are plain data. The blob must come from the same filter and build.
+template <class T> nb::bytes state_bytes(const T &f)
+{
+    return nb::bytes(reinterpret_cast<const char *>(&f), sizeof(T));
+}
+
+template <class T> void state_from(T &f, const nb::bytes &b, const char *name)
+{
+    if (b.size() != sizeof(T))
+        throw std::invalid_argument(std::string(name) + ": state has " + std::to_string(b.size()) +
+                                    " bytes, expected " + std::to_string(sizeof(T)) +
+                                    " (a state from another filter or precision)");
+    std::memcpy(&f, b.c_str(), sizeof(T));
+}
 
 inline void check_rows(const In2<sd_real> &a, size_t n, size_t cols, const char *name)
 {

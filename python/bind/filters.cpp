@@ -60,6 +60,7 @@ void bind_filters(nb::module_ &m)
     m.attr("FLAG_REST") = SD_FLAG_REST;
     m.attr("FLAG_MAG_DIST") = SD_FLAG_MAG_DIST;
     m.attr("real_bytes") = (int)sizeof(sd_real);
+    m.attr("BATCH_BAD_DT0") = (double)SD_BATCH_BAD_DT0;
 
     m.def(
         "quat_to_euler",
@@ -132,26 +133,31 @@ void bind_filters(nb::module_ &m)
 
     m.def(
         "triad",
-        [](const M &acc, const OptM &mag, const V &acc_ref, const V &mag_ref, int method) {
+        [](const M &acc, const OptM &mag, const V &acc_ref, const V &mag_ref, int method,
+           std::optional<V> last0) {
             size_t n = acc.shape(0);
             check_rows(acc, n, 3, "acc");
             if (mag)
                 check_rows(*mag, n, 3, "mag");
+            if (last0)
+                check_len(*last0, 4, "last0");
             sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
             FilterOut out(n, false);
+            const sd_real *l0 = last0 ? last0->data() : nullptr;
             {
                 nb::gil_scoped_release nogil;
-                sd_batch_triad(&ref, n, acc.data(), data(mag), out.o, out.fl);
+                sd_batch_triad(&ref, l0, n, acc.data(), data(mag), out.o, out.fl);
             }
             return out.tuple();
         },
         nb::arg("acc"), nb::arg("mag").none(), nb::arg("acc_ref"), nb::arg("mag_ref"),
-        nb::arg("method"));
+        nb::arg("method"), nb::arg("last0").none() = nb::none(),
+        "TRIAD per sample; last0: the attitude held from a previous call (its last estimate)");
 
     m.def(
         "gyro",
         [](const V &t, const M &gyr, const M &acc, const OptM &mag, const V &acc_ref,
-           const V &mag_ref, int method, std::optional<V> q0) {
+           const V &mag_ref, int method, std::optional<V> q0, sd_real dt0) {
             size_t n = inputs(t, gyr, acc, mag);
             sd_triad_ref ref = make_ref(acc_ref, mag_ref, method);
             if (q0)
@@ -160,13 +166,15 @@ void bind_filters(nb::module_ &m)
             const sd_real *q0p = q0 ? q0->data() : nullptr;
             {
                 nb::gil_scoped_release nogil;
-                sd_batch_gyro(&ref, q0p, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
+                sd_batch_gyro(&ref, q0p, dt0, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
                               out.fl);
             }
             return out.tuple();
         },
         nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(), nb::arg("acc_ref"),
-        nb::arg("mag_ref"), nb::arg("method"), nb::arg("q0").none());
+        nb::arg("mag_ref"), nb::arg("method"), nb::arg("q0").none(), nb::arg("dt0") = 0,
+        "Gyro kinematics; dt0 != 0: continues a previous call whose last estimate is q0 "
+        "(sd_batch_gyro)");
 
     // the paper's two EKFs, one entry point: n_x = 4 (ekf) or 7 (ekf_rw,
     // which also returns the bias; ekf returns None there)
@@ -174,7 +182,8 @@ void bind_filters(nb::module_ &m)
         "kf",
         [](int n_x, const V &t, const M &gyr, const M &acc, const OptM &mag, const V &acc_ref,
            const V &mag_ref, int method, const V &gyr_noise, const V &bias_rw, const V &meas_var,
-           sd_real p0, sd_real p0_bias, sd_real gap_noise) {
+           sd_real p0, sd_real p0_bias, sd_real gap_noise, sd_real dt0,
+           std::optional<nb::bytes> state, bool return_state) {
             if (n_x != 4 && n_x != 7)
                 throw std::invalid_argument("n_x: 4 (ekf) or 7 (ekf_rw)");
             size_t n = inputs(t, gyr, acc, mag);
@@ -193,25 +202,37 @@ void bind_filters(nb::module_ &m)
                 throw std::invalid_argument(
                     "parameters out of range: meas_var > 0, p0 > 0, p0_bias > 0, "
                     "gyr_noise, bias_rw, gap_noise finite and >= 0");
+            if (state) {
+                if (n_x == 4)
+                    state_from(f4, *state, "ekf");
+                else
+                    state_from(f7, *state, "ekf_rw");
+            }
             FilterOut out(n, n_x == 7);
             {
                 nb::gil_scoped_release nogil;
                 if (n_x == 4)
-                    sd_batch_ekf(&f4, &ref, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
+                    sd_batch_ekf(&f4, &ref, dt0, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
                                  out.fl);
                 else
-                    sd_batch_ekf_rw(&f7, &ref, n, t.data(), gyr.data(), acc.data(), data(mag),
+                    sd_batch_ekf_rw(&f7, &ref, dt0, n, t.data(), gyr.data(), acc.data(), data(mag),
                                     out.o, out.b, out.fl);
             }
             nb::object bias = nb::none();
             if (n_x == 7)
                 bias = nb::cast(out.bias);
+            if (return_state)
+                return nb::make_tuple(out.q, bias, out.flags,
+                                      n_x == 4 ? state_bytes(f4) : state_bytes(f7));
             return nb::make_tuple(out.q, bias, out.flags);
         },
         nb::arg("n_x"), nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(),
         nb::arg("acc_ref"), nb::arg("mag_ref"), nb::arg("method"), nb::arg("gyr_noise"),
         nb::arg("bias_rw"), nb::arg("meas_var"), nb::arg("p0"), nb::arg("p0_bias"),
-        nb::arg("gap_noise"));
+        nb::arg("gap_noise"), nb::arg("dt0") = 0, nb::arg("state").none() = nb::none(),
+        nb::arg("return_state") = false,
+        "ekf (n_x 4) or ekf_rw (7): (q, bias or None, flags), and the filter's state as bytes "
+        "with return_state; state (from such a call) and dt0 (t[0] - its last t) continue it");
 
     // the augmented filter's final state and covariance after a run with the
     // default parameters: its own frame (P) and the paper's (sd_kf_paper_cov)

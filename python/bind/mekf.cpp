@@ -2,6 +2,7 @@
 // parameters as a dict of floats (missing keys keep the C defaults).
 #include "common.h"
 
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
@@ -64,7 +65,8 @@ void bind_mekf(nb::module_ &m)
     m.def(
         "mekf",
         [](const V &t, const M &gyr, const M &acc, const M &mag, const V &mag_ref, int up,
-           const nb::dict &params) {
+           const nb::dict &params, sd_real dt0, std::optional<nb::bytes> state,
+           bool return_state) {
             size_t n = t.shape(0);
             check_rows(gyr, n, 3, "gyr");
             check_rows(acc, n, 3, "acc");
@@ -80,15 +82,22 @@ void bind_mekf(nb::module_ &m)
                 throw std::invalid_argument("mekf: a parameter is out of its range (finite; "
                                             "noises, times and thresholds > 0; "
                                             "sample_delay in [0, 1]; |latency| <= max_gap)");
+            if (state)
+                state_from(f, *state, "mekf");
             FilterOut out(n, true);
             {
                 nb::gil_scoped_release nogil;
-                sd_batch_mekf(&f, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.b,
+                sd_batch_mekf(&f, dt0, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.b,
                               out.fl);
             }
+            if (return_state)
+                return nb::make_tuple(out.q, out.bias, out.flags, state_bytes(f));
             return out.tuple();
         },
         nb::arg("t"), nb::arg("gyr"), nb::arg("acc"), nb::arg("mag"), nb::arg("mag_ref"),
-        nb::arg("up"), nb::arg("params") = nb::dict(),
-        "Multiplicative EKF over N samples: returns (q (N,4), bias (N,3), flags (N,))");
+        nb::arg("up"), nb::arg("params") = nb::dict(), nb::arg("dt0") = 0,
+        nb::arg("state").none() = nb::none(), nb::arg("return_state") = false,
+        "Multiplicative EKF over N samples: returns (q (N,4), bias (N,3), flags (N,)), and its "
+        "state as bytes with return_state; state (from such a call) and dt0 (t[0] - its last t) "
+        "continue it");
 }

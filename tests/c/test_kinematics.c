@@ -183,7 +183,7 @@ static void test_batch_gyro(void)
     acc[0] = zero / zero;     /* sample 0 unusable: no attitude yet */
     gyr[3 * 3] = zero / zero; /* sample 3: bad gyro */
     /* sample 4: dt = 0 */
-    sd_batch_gyro(&ref, NULL, N, t, gyr, acc, mag, q, fl);
+    sd_batch_gyro(&ref, NULL, 0, N, t, gyr, acc, mag, q, fl);
     CHECK(fl[0] & SD_FLAG_NOT_INIT);
     CHECK(q[0] != q[0]);
     CHECK_EQ_INT(fl[1], 0);
@@ -202,7 +202,7 @@ static void test_batch_gyro(void)
      * sample 0 has no previous sample, which is not a bad time step */
     {
         sd_real q0[4] = {1, 0, 0, 0};
-        sd_batch_gyro(&ref, q0, N, t, gyr, acc, mag, q, fl);
+        sd_batch_gyro(&ref, q0, 0, N, t, gyr, acc, mag, q, fl);
         CHECK_EQ_INT(fl[0], 0);
         CHECK_NEAR(q[0], 1.0, 0.0);
     }

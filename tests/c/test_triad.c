@@ -238,7 +238,7 @@ static void test_batch(void)
     mag[3 * 2] = 0, mag[3 * 2 + 2] = 0; /* 2: zero mag: tilt, heading of 1 */
     acc[3 * 3 + 2] = 0;                 /* 3: zero acc: held */
     acc[3 * 1] = SD_C(1.0);             /* 1: tilted a little (and turned by TRIAD) */
-    sd_batch_triad(&ref, N, acc, mag, q, fl);
+    sd_batch_triad(&ref, NULL, N, acc, mag, q, fl);
     CHECK_EQ_INT(fl[0], SD_FLAG_NO_MAG);
     CHECK_NEAR(q[0], 1.0, TOL(1e-12, 1e-6));
     CHECK_EQ_INT(fl[1], 0);
@@ -258,14 +258,14 @@ static void test_batch(void)
         CHECK(q[12 + k] == q[8 + k]);
     CHECK_EQ_INT(fl[4], 0);
     /* no magnetometer at all: every sample tilt-only, the first at yaw 0 */
-    sd_batch_triad(&ref, N, acc, 0, q6, fl6);
+    sd_batch_triad(&ref, NULL, N, acc, 0, q6, fl6);
     for (k = 0; k < N; k++)
         CHECK_EQ_INT(fl6[k], k == 3 ? SD_FLAG_NO_MEAS : SD_FLAG_NO_MAG);
     for (k = 0; k < N * 4; k++)
         CHECK(isfinite((double)q6[k]));
     acc[3 * 3 + 2] = zero / zero; /* and nothing before the first usable acc */
     acc[2] = zero / zero;
-    sd_batch_triad(&ref, 1, acc, 0, q6, fl6);
+    sd_batch_triad(&ref, NULL, 1, acc, 0, q6, fl6);
     CHECK_EQ_INT(fl6[0], SD_FLAG_NO_MEAS | SD_FLAG_NOT_INIT);
     CHECK(q6[0] != q6[0]);
 }

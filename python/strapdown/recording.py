@@ -15,6 +15,15 @@ SENSOR_COLUMNS = ["t", "gyr_x", "gyr_y", "gyr_z", "acc_x", "acc_y", "acc_z", "ma
 TRUTH_COLUMNS = ["q_w", "q_x", "q_y", "q_z"]
 
 
+def nominal_rate(n: int, median_dt: float, span: float, meta: dict) -> float:
+    """1 / the median step; mostly duplicate timestamps: the mean step over the span."""
+    if n < 2:
+        return float(meta.get("rate", 0.0))
+    if not median_dt > 0:
+        return (n - 1) / span if span > 0 else float(meta.get("rate", 0.0))
+    return 1.0 / median_dt
+
+
 @dataclass
 class Recording:
     t: np.ndarray                       # (N,) seconds, non-decreasing
@@ -34,11 +43,8 @@ class Recording:
         """Nominal sample rate from the median time step."""
         if len(self.t) < 2:
             return float(self.meta.get("rate", 0.0))
-        dt = float(np.median(np.diff(self.t)))
-        if not dt > 0:  # mostly duplicate timestamps: the mean step over the span
-            span = float(self.t[-1] - self.t[0])
-            return (len(self.t) - 1) / span if span > 0 else float(self.meta.get("rate", 0.0))
-        return 1.0 / dt
+        return nominal_rate(len(self.t), float(np.median(np.diff(self.t))),
+                            float(self.t[-1] - self.t[0]), self.meta)
 
     def slice(self, sl: slice) -> "Recording":
         cut = lambda a: None if a is None else a[sl]  # noqa: E731

@@ -1,6 +1,7 @@
 """`strapdown.estimate`: run the C filters on whole arrays."""
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -122,16 +123,27 @@ def prepare(gyr, acc, mag, rate=None, t=None, frame="ned", mag_ref=None, precisi
         raise InputError(f"unknown TRIAD method {triad!r} (use {', '.join(TRIAD_METHODS)})")
     p = precision
     _core.core(p)  # validates precision
-    # time relative to the first sample: float32 cannot hold absolute timestamps
-    inp = Inputs(_core.arr(t - t[0], p), _core.arr(gyr, p), _core.arr(acc, p), _core.arr(mag, p),
-                 _core.arr(_acc_ref(frame), p), _core.arr(ned_to_frame(mag_ref, frame), p),
-                 TRIAD_METHODS[triad], p, has_mag)
-    return inp, info
+    base = Inputs(None, None, None, None, _core.arr(_acc_ref(frame), p),
+                  _core.arr(ned_to_frame(mag_ref, frame), p), TRIAD_METHODS[triad], p, has_mag)
+    return inputs_like(base, t[0], t, gyr, acc, mag), info
 
 
-def run(inp: Inputs, filters=None, params: dict | None = None) -> dict[str, Result]:
+def inputs_like(base: Inputs, t0: float, t, gyr, acc, mag) -> Inputs:
+    """Inputs for more samples of the log `base` was prepared from (a later chunk):
+    its references, precision and method; time relative to the log's first sample
+    t0 (float32 cannot hold absolute timestamps)."""
+    gyr, acc, mag, t = _validate(gyr, acc, mag, None, t)
+    p = base.precision
+    return Inputs(_core.arr(t - t0, p), _core.arr(gyr, p), _core.arr(acc, p), _core.arr(mag, p),
+                  base.acc_ref, base.mag_ref, base.method, p, base.has_mag)
+
+
+def run(inp: Inputs, filters=None, params: dict | None = None, states: dict | None = None,
+        dt0=None) -> dict[str, Result]:
     """Runs each named filter on prepared inputs; params maps filter -> overrides
-    (or is one dict applied to all)."""
+    (or is one dict applied to all). states (a log in chunks, attitude.stream):
+    filter -> the dict it keeps between chunks; dt0 the step into this chunk from
+    the previous one's last sample (None: the first chunk)."""
     names = list(FILTERS) if not filters else list(filters)
     params = params or {}
     per_filter = any(k in FILTERS for k in params)
@@ -141,8 +153,15 @@ def run(inp: Inputs, filters=None, params: dict | None = None) -> dict[str, Resu
         if name not in FILTERS:
             raise InputError(f"unknown filter {name!r} (available: {', '.join(FILTERS)})")
         per = params.get(name, {}) if per_filter else params
+        kw = {}
+        if states is not None:
+            if "state" not in inspect.signature(FILTERS[name][0]).parameters:
+                raise InputError(f"filter {name!r} cannot run on a log in chunks (its runner "
+                                 "takes no state)")
+            kw["state"] = st = states.setdefault(name, {})
+            st["dt0"] = dt0
         try:
-            r = FILTERS[name][0](c, inp, dict(per))
+            r = FILTERS[name][0](c, inp, dict(per), **kw)
         except ValueError as e:  # the binding rejects bad references/shapes
             raise InputError(str(e)) from None
         extra = {k: v for k, v in r.items() if k not in ("q", "flags")}

@@ -1,8 +1,12 @@
 """The registry of attitude filters: each entry a thin wrapper calling one batch
 entry point of the C core. Adding a filter = one function + one entry.
 
-A runner is called as runner(core, inputs, params) and returns a dict with q,
-flags and, where the filter has them, bias and params. inputs.mag is an (N, 3)
+A runner is called as runner(core, inputs, params, state=None) and returns a
+dict with q, flags and, where the filter has them, bias and params. state (a
+log in chunks, strapdown.attitude.stream): a dict kept between the calls of one
+log; its "dt0" is None on the first chunk, else the step from the previous
+chunk's last sample (core precision); the runner keeps there what the next
+call needs (the C filter's state as bytes, or the last estimate). inputs.mag is an (N, 3)
 array (all NaN when there is no magnetometer: inputs.has_mag is then False) so
 that every runner can pass it on; the ones here pass None to the core then.
 """
@@ -22,17 +26,36 @@ def _mag(inp):
     return inp.mag if inp.has_mag else None
 
 
-def _triad(c, inp, params):
-    q, flags = c.triad(inp.acc, _mag(inp), inp.acc_ref, inp.mag_ref, inp.method)
+def _keep_last(state, q) -> None:
+    # the last estimate, for the next chunk (none before the first one)
+    if state is not None and len(q) and np.isfinite(q[-1, 0]):
+        state["last"] = np.array(q[-1])
+
+
+def continuing(state) -> bool:
+    return state is not None and state.get("dt0") is not None
+
+
+def _triad(c, inp, params, state=None):
+    last0 = state.get("last") if continuing(state) else None
+    q, flags = c.triad(inp.acc, _mag(inp), inp.acc_ref, inp.mag_ref, inp.method, last0)
+    _keep_last(state, q)
     return {"q": q, "flags": flags}
 
 
-def _gyro(c, inp, params):
-    q0 = params.get("q0")  # None: start from the first TRIAD; "zero": identity (paper Fig. 3)
-    if isinstance(q0, str) and q0 == "zero":
-        q0 = np.array([1.0, 0.0, 0.0, 0.0])
-    q0 = None if q0 is None else arr(q0, inp.precision)
-    q, flags = c.gyro(inp.t, inp.gyr, inp.acc, _mag(inp), inp.acc_ref, inp.mag_ref, inp.method, q0)
+def _gyro(c, inp, params, state=None):
+    if continuing(state):
+        # from the previous chunk's last estimate; a zero step into the chunk is one
+        # (flagged bad_dt) as inside one call
+        q0, dt0 = state.get("last"), state["dt0"] or c.BATCH_BAD_DT0
+    else:
+        q0, dt0 = params.get("q0"), 0.0  # None: from the first TRIAD; "zero": identity (Fig. 3)
+        if isinstance(q0, str) and q0 == "zero":
+            q0 = np.array([1.0, 0.0, 0.0, 0.0])
+        q0 = None if q0 is None else arr(q0, inp.precision)
+    q, flags = c.gyro(inp.t, inp.gyr, inp.acc, _mag(inp), inp.acc_ref, inp.mag_ref, inp.method,
+                      q0, dt0)
+    _keep_last(state, q)
     return {"q": q, "flags": flags}
 
 
@@ -77,14 +100,21 @@ def _merged(defaults: dict, params: dict) -> dict:
 def _kf(name: str) -> Callable:
     n_x = KF_SIZES[name]
 
-    def run(c, inp, params):
+    def run(c, inp, params, state=None):
         p = _merged(kf_default_params(c, name), params)
         _check_kf(name, p)
         full = _merged(dict(c.kf_default_params()), p)
         v = lambda k: arr(full[k], inp.precision).reshape(-1)  # noqa: E731
-        q, bias, flags = c.kf(n_x, inp.t, inp.gyr, inp.acc, _mag(inp), inp.acc_ref, inp.mag_ref,
-                              inp.method, v("gyr_noise"), v("bias_rw"), v("meas_var"),
-                              float(full["p0"]), float(full["p0_bias"]), float(full["gap_noise"]))
+        args = (n_x, inp.t, inp.gyr, inp.acc, _mag(inp), inp.acc_ref, inp.mag_ref, inp.method,
+                v("gyr_noise"), v("bias_rw"), v("meas_var"), float(full["p0"]),
+                float(full["p0_bias"]), float(full["gap_noise"]))
+        if state is None:
+            q, bias, flags = c.kf(*args)
+        else:
+            go = continuing(state)
+            q, bias, flags, state["blob"] = c.kf(*args, dt0=state["dt0"] if go else 0.0,
+                                                 state=state["blob"] if go else None,
+                                                 return_state=True)
         out = {"q": q, "flags": flags, "params": p}
         if bias is not None:
             out["bias"] = bias

@@ -6,7 +6,7 @@ import numpy as np
 
 from ..errors import InputError
 from .core import arr
-from .filters import register
+from .filters import continuing, register
 
 # keys of the registry's other filters beyond their C parameter sets (one params dict
 # may serve several filters in strapdown.attitude.run): ignored here, not an error
@@ -53,7 +53,7 @@ def _foreign_keys(c) -> set:
     return keys
 
 
-def _mekf(c, inp, params):
+def _mekf(c, inp, params, state=None):
     defaults = c.mekf_default_params()
     p = check_params(params, defaults, _foreign_keys(c))
     up = 1 if float(np.asarray(inp.acc_ref)[2]) > 0 else -1
@@ -66,8 +66,15 @@ def _mekf(c, inp, params):
     if not (np.isfinite(mag_ref[:2]).all() and np.hypot(mag_ref[0], mag_ref[1]) > 0):
         # no field to define north (6D): any horizontal reference; heading then starts at 0
         mag_ref = np.array([1.0, 0.0, 0.0])
+    args = (inp.t, inp.gyr, inp.acc, mag, arr(mag_ref, inp.precision), up, p)
     try:
-        q, bias, flags = c.mekf(inp.t, inp.gyr, inp.acc, mag, arr(mag_ref, inp.precision), up, p)
+        if state is None:
+            q, bias, flags = c.mekf(*args)
+        else:
+            go = continuing(state)
+            q, bias, flags, state["blob"] = c.mekf(*args, dt0=state["dt0"] if go else 0.0,
+                                                   state=state["blob"] if go else None,
+                                                   return_state=True)
     except ValueError as e:  # out-of-range value: one line, no traceback
         raise InputError(f"{e} (given: {p})") from None
     merged = dict(defaults)

@@ -47,12 +47,19 @@ def mag_ref_choice(args, rec=None):
     return None, "from the first second: heading from magnetic north"
 
 
-def attitude_inputs(rec, args):
-    """Prepared inputs, info and per-filter parameters from a Recording and CLI args."""
-    mag = rec.mag
-    if args.mag_cal:
-        from ..calibration import magcal
-        mag = magcal.apply(magcal.load(args.mag_cal), mag)
+def mag_calibrator(args):
+    """mag -> calibrated mag with --mag-cal (the identity without)."""
+    if not args.mag_cal:
+        return lambda mag: mag
+    from ..calibration import magcal
+    cal = magcal.load(args.mag_cal)
+    return lambda mag: magcal.apply(cal, mag)
+
+
+def attitude_inputs(rec, args, calibrate=None):
+    """Prepared inputs, info and per-filter parameters from a Recording and CLI args
+    (for a streamed log: a Recording of its first block; calibrate: mag_calibrator's)."""
+    mag = (calibrate or mag_calibrator(args))(rec.mag)
     frame = args.frame or rec.frame or "ned"
     from ..io._checks import frame_hint
     hint = frame_hint(rec.t, rec.acc, frame)

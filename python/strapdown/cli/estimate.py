@@ -1,18 +1,26 @@
-"""`strapdown estimate IN -o out.csv`: run the filters on a log."""
+"""`strapdown estimate IN -o out.csv`: run the filters on a log, in chunks (a CSV
+log of any length in bounded memory; other formats are loaded whole)."""
 from __future__ import annotations
 
 import argparse
+import sys
+import time
 
 import numpy as np
 
-from .inputs import add_input_options, load_from_args
+from .inputs import add_input_options, input_kwargs
 from .. import attitude, io
+from ..attitude.stream import Stream
 from ..errors import InputError
+from ..io.atomic import atomic_write
+from ..io.estimates import EstimatesWriter
+from ..io.logstream import open_log
 from .messages import render
-from .common import add_attitude_options, attitude_inputs, write_estimates
+from .common import add_attitude_options, attitude_inputs, mag_calibrator
 
 
 DEFAULT_FILTER = "mekf"
+PLOT_POINTS = 200_000  # samples kept for --plot (every k-th): the figure's memory is bounded
 
 
 def add_parser(sub) -> None:
@@ -20,16 +28,70 @@ def add_parser(sub) -> None:
                        description="Runs TRIAD, gyro kinematics and the Kalman filters on a log "
                        "(canonical CSV, unit-labelled CSV, BROAD .mat/.hdf5, ROS bag, recorder log). "
                        "A log without magnetometer columns is 6-axis: tilt from gravity, heading "
-                       "from the gyro only.")
+                       "from the gyro only. A CSV log is read and filtered in chunks (any length "
+                       "in bounded memory, the results of one pass over the whole log); .mat "
+                       "and bags are loaded whole.")
     p.add_argument("input", help="input file")
     p.add_argument("-o", "--output", required=True, help="output CSV")
     p.add_argument("--filter", action="append", dest="filters", metavar="F",
                    help=f"filter to run (repeatable; default {DEFAULT_FILTER}, the recommended one; "
                    f"'all': every one of {', '.join(attitude.FILTERS)})")
-    p.add_argument("--plot", metavar="PNG", help="roll/pitch/yaw figure (paper Fig. 3 and 4)")
+    p.add_argument("--plot", metavar="PNG", help="roll/pitch/yaw figure (paper Fig. 3 and 4; "
+                   f"a log longer than {PLOT_POINTS:,} samples is drawn from every k-th)")
     add_input_options(p)
     add_attitude_options(p)
     p.set_defaults(func=run)
+
+
+class _Progress:
+    """A bar on a terminal (rich, on stderr), else a plain line per tenth of the log;
+    nothing for a log of a few chunks."""
+
+    def __init__(self, name: str, total: int | None, chunk: int):
+        self.total, self.done, self.bar, self.next = total, 0, None, 0.1
+        self.on = total is None or total > 4 * chunk
+        if self.on and sys.stderr.isatty():
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+            self.bar = Progress(TextColumn("estimate {task.description}"), BarColumn(),
+                                TextColumn("{task.completed:,.0f} rows"), TimeRemainingColumn(),
+                                transient=True, console=Console(stderr=True))
+            self.bar.start()
+            self.task = self.bar.add_task(name, total=total)
+        self.name, self.t0 = name, time.monotonic()
+
+    def add(self, rows: int) -> None:
+        self.done += rows
+        if self.bar is not None:
+            self.bar.update(self.task, advance=rows)
+        elif self.on and self.total and self.done >= self.next * self.total:
+            print(f"estimate {self.name}: {self.done:,} rows ({min(self.done / self.total, 1):.0%}, "
+                  f"{time.monotonic() - self.t0:.0f} s)", file=sys.stderr, flush=True)
+            while self.next * self.total <= self.done:
+                self.next += 0.1
+
+    def stop(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+class _PlotKeep:
+    """Every k-th sample's time and Euler angles (k from the log's estimated length)."""
+
+    def __init__(self, total: int | None):
+        self.k = max(1, -(-(total or 0) // PLOT_POINTS))
+        self.t, self.euler, self.truth, self.i = [], {}, [], 0
+
+    def add(self, t, results, q_ref) -> None:
+        sel = np.arange((-self.i) % self.k, len(t), self.k)
+        self.i += len(t)
+        self.t.append(np.asarray(t)[sel])
+        for name, r in results.items():
+            self.euler.setdefault(name, []).append(
+                np.degrees(attitude.core.core("float64").quat_to_euler(np.ascontiguousarray(r.q[sel]))))
+        if q_ref is not None:
+            self.truth.append(np.degrees(attitude.core.core().quat_to_euler(
+                np.ascontiguousarray(q_ref[sel]))))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,46 +99,71 @@ def run(args: argparse.Namespace) -> int:
     unknown = [f for f in filters if f != "all" and f not in attitude.FILTERS]
     if unknown:  # before the input is read: a typo costs no wait
         raise InputError(f"unknown filter {unknown[0]!r} (known: {', '.join(attitude.FILTERS)}, all)")
-    rec = load_from_args(args.input, args, require_mag=False)
-    print(io.summary(rec))
-    inp, info, params = attitude_inputs(rec, args)
-    results = attitude.run(inp, None if "all" in filters else filters, params)
-    write_estimates(args.output, rec.t, results)
-    n = len(rec)
-    print(f"{n} samples, {len(results)} filter(s) -> {args.output}")
-    if inp.has_mag:
+    names = list(attitude.FILTERS) if "all" in filters else filters
+    log = open_log(args.input, **input_kwargs(args), require_mag=False)
+    calibrate = mag_calibrator(args)
+    stream = Stream(names)
+    counts = {name: np.zeros(8, np.int64) for name in names}
+    keep = _PlotKeep(log.total) if args.plot else None
+    progress = _Progress(log.src, log.total, log.chunk)
+    info = {}
+    try:
+        with atomic_write(args.output, newline="") as fh:
+            out = EstimatesWriter(fh)
+            for t, gyr, acc, mag, q_ref in log.chunks():
+                progress.add(len(t))
+                if log.failed:
+                    continue  # read on: the error counts every bad row, as the whole-file check
+                mag = calibrate(mag)
+                if stream.base is None:  # the first block: reference field, frame, parameters
+                    # (--noise's rate and field strength: the first block's)
+                    first = log.block_recording(t, gyr, acc, mag, q_ref)
+                    inp, info, params = attitude_inputs(first, args, calibrate=lambda m: m)
+                    stream.params, t_first = params, t[0]
+                    stream.begin(inp, t_first, info)
+                    results = stream.push(t, gyr, acc, mag, inp)
+                else:
+                    results = stream.push(t, gyr, acc, mag)
+                out.write(t, results)
+                for name, r in results.items():
+                    counts[name] += np.unpackbits(r.flags[:, None], axis=1, bitorder="little").sum(0, dtype=np.int64)
+                if keep is not None:
+                    keep.add(t, results, q_ref)
+            log.close()
+    finally:
+        progress.stop()
+    print(log.summary())
+    has_mag = stream.base.has_mag
+    print(f"{log.rows} samples, {len(names)} filter(s) -> {args.output}")
+    if has_mag:
         ref = info["mag_ref_ned"]
         print(f"frame {info['frame'].upper()}, reference field N E D = "
               f"{ref[0]:.4g} {ref[1]:.4g} {ref[2]:.4g} uT ({info['mag_ref_source']})")
     else:
         print(f"frame {info['frame'].upper()}, no magnetometer: tilt from gravity, heading "
               "from the gyro only (yaw 0 at the start)")
-    flags = attitude.FLAGS
-    for name, r in results.items():
-        counts = [(int(np.count_nonzero(r.flags & flags[k])), what) for k, what in (
+    bit = {k: int(v).bit_length() - 1 for k, v in attitude.FLAGS.items()}
+    for name in names:
+        c = counts[name]
+        found = [(int(c[bit[k]]), what) for k, what in (
             ("no_meas", "prediction-only"), ("not_init", "before initialisation"),
             ("bad_gyro", "gyro unusable (attitude held)"))]
-        no_mag = int(np.count_nonzero(r.flags & flags["no_mag"]))
-        if no_mag and inp.has_mag:
-            counts.append((no_mag, "without the magnetometer (tilt only)"))
-        extra = "".join(f", {c} {what}" for c, what in counts if c)
+        if c[bit["no_mag"]] and has_mag:
+            found.append((int(c[bit["no_mag"]]), "without the magnetometer (tilt only)"))
+        extra = "".join(f", {n} {what}" for n, what in found if n)
         print(f"  {name:8s} ok{extra}")
-    for g in rec.meta.get("warnings", []):
+    for g in log.meta.get("warnings", []):
         print(f"warning: {render(g)}")
     if args.plot:
         from ..plots import attitude_figure
-        truth = None
-        if rec.q_ref is not None:
-            truth = np.degrees(attitude.core.core().quat_to_euler(np.ascontiguousarray(rec.q_ref)))
-        ref = info["mag_ref_ned"] if inp.has_mag else None
+        cat = lambda parts: np.concatenate(parts) if parts else None  # noqa: E731
+        ref = info["mag_ref_ned"] if has_mag else None
         written = attitude_figure(
-            rec.t - rec.t[0], {k: r.euler_deg for k, r in results.items()}, args.plot,
-            truth_deg=truth, title=f"Attitude estimation: {rec.meta.get('source', args.input)}",
+            cat(keep.t) - t_first, {k: cat(v) for k, v in keep.euler.items()}, args.plot,
+            truth_deg=cat(keep.truth), title=f"Attitude estimation: {log.meta.get('source', args.input)}",
             frame=info["frame"],
             reference=(f"field N E D {ref[0]:.3g}, {ref[1]:.3g}, {ref[2]:.3g} uT "
                        f"({info['mag_ref_source']})")
             if ref is not None else "no magnetometer: heading from the gyro")
         print(f"figure -> {written}")
-    if not len(results):
-        raise InputError("no filter ran")
     return 0

@@ -34,6 +34,18 @@ def detect_format(path: Path) -> str:
     return fmt
 
 
+def check_load_args(path: Path, columns, rate) -> str:
+    """The checks of load()'s arguments before any reading; returns the format."""
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    fmt = detect_format(path)
+    if rate is not None and not (isinstance(rate, (int, float)) and 0 < rate < float("inf")):
+        raise InputError(f"rate must be a positive number of Hz, got {rate}")
+    if fmt != "csv" and columns is not None:
+        raise InputError("columns applies to CSV files only")
+    return fmt
+
+
 def load(path, columns=None, gyr_unit=None, acc_unit=None, mag_unit=None, **kw) -> Recording:
     """Reads any supported log into a Recording.
 
@@ -44,18 +56,11 @@ def load(path, columns=None, gyr_unit=None, acc_unit=None, mag_unit=None, **kw) 
     'enu', CSV), topic (bags: str or list), require_mag (default True).
     """
     path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: no such file")
-    fmt = detect_format(path)
-    rate = kw.get("rate")
-    if rate is not None and not (isinstance(rate, (int, float)) and 0 < rate < float("inf")):
-        raise InputError(f"rate must be a positive number of Hz, got {rate}")
+    fmt = check_load_args(path, columns, kw.get("rate"))
     opts = dict(gyr_unit=gyr_unit, acc_unit=acc_unit, mag_unit=mag_unit, **kw)
     if fmt == "csv":
         from .csvfile import read_csv
         return read_csv(path, columns=columns, **opts)
-    if columns is not None:
-        raise InputError("columns applies to CSV files only")
     if fmt == "broad":
         from .broad import read_broad
         return read_broad(path, **opts)

@@ -17,8 +17,174 @@ def _rows(idx: np.ndarray, limit: int = 5) -> str:
     return shown + (", ..." if len(idx) > limit else "")
 
 
+class Checks:
+    """finish()'s checks over a log read in chunks: add() each chunk in order, then
+    raise_errors() and meta(). One chunk (finish) or many give the same messages,
+    rows and counts; memory does not grow with the length (the time steps are
+    kept as distinct values with counts, for their exact median)."""
+
+    def __init__(self, source: str, mag_optional: bool = False):
+        self.source, self.mag_optional = source, mag_optional
+        self.n = 0
+        self.t_first = self.t_last = None
+        self.bad_t, self.bad_t_idx = 0, []
+        self.back, self.back_first = 0, None
+        self.nan_rows = {"gyr": 0, "acc": 0, "mag": 0}
+        self.nan_any, self.nan_idx = 0, []
+        self.ga_ok = False
+        self.steps = _Steps()
+
+    def add(self, t, gyr, acc, mag):
+        """One chunk: returns (t, gyr, acc, mag) as float arrays, inf read as NaN."""
+        t = np.ascontiguousarray(t, dtype=float).reshape(-1)
+        n, i0 = len(t), self.n
+        arrays = {"gyr": gyr, "acc": acc, "mag": mag}
+        for k, a in arrays.items():
+            a = np.ascontiguousarray(a, dtype=float)
+            if a.shape != (n, 3):
+                raise InputError(f"{self.source}: {k} has shape {a.shape}, expected ({n}, 3)")
+            if np.isinf(a).any():
+                a = np.where(np.isinf(a), np.nan, a)  # an overflowed reading is a missing one
+            arrays[k] = a
+        if n == 0:
+            return t, arrays["gyr"], arrays["acc"], arrays["mag"]
+        bad = np.flatnonzero(~np.isfinite(t))
+        self.bad_t += len(bad)
+        self.bad_t_idx += (bad[:6 - len(self.bad_t_idx)] + i0).tolist()
+        # steps, the one into this chunk first: step j is from sample j to j + 1
+        dt = np.diff(t) if self.t_last is None else np.diff(np.concatenate([[self.t_last], t]))
+        j0 = i0 if self.t_last is None else i0 - 1
+        back = np.flatnonzero(dt < 0)
+        if len(back) and self.back_first is None:
+            b = back[0]
+            ext = t if self.t_last is None else np.concatenate([[self.t_last], t[:b + 1]])
+            self.back_first = (int(b + j0), float(ext[b]), float(ext[b + 1]))
+        self.back += len(back)
+        if not self.bad_t and not self.back:
+            self.steps.add(dt, j0)
+        nan_any = np.zeros(n, bool)
+        for k, a in arrays.items():
+            m = ~np.isfinite(a).all(axis=1)
+            self.nan_rows[k] += int(m.sum())
+            nan_any |= m
+        self.nan_any += int(nan_any.sum())
+        if len(self.nan_idx) < 20:
+            self.nan_idx += (np.flatnonzero(nan_any)[:20 - len(self.nan_idx)] + i0).tolist()
+        ga_ok = np.isfinite(arrays["gyr"]).all(axis=1) & np.isfinite(arrays["acc"]).all(axis=1)
+        self.ga_ok = self.ga_ok or bool(ga_ok.any())
+        if self.t_first is None:
+            self.t_first = float(t[0])
+        self.t_last = float(t[-1])
+        self.n += n
+        return t, arrays["gyr"], arrays["acc"], arrays["mag"]
+
+    @property
+    def failed(self) -> bool:
+        """A time error is pending: raise_errors() will raise (once all is read, so that
+        it counts every bad row as the whole-file check does)."""
+        return bool(self.bad_t or self.back)
+
+    def raise_errors(self) -> None:
+        src, n = self.source, self.n
+        if n == 0:
+            raise InputError(f"{src}: no data rows")
+        if self.bad_t:
+            raise InputError(f"{src}: {self.bad_t} row(s) with no valid time "
+                             f"(rows {_rows(np.asarray(self.bad_t_idx))})")
+        if self.back:
+            i, ta, tb = self.back_first
+            raise InputError(f"{src}: time goes backwards at row {i + 2} ({ta:.6g} s -> "
+                             f"{tb:.6g} s; {self.back} such step(s))")
+        if n > 1 and self.t_last == self.t_first:
+            raise InputError(f"{src}: time does not advance (all {n} rows at t = {self.t_first:.6g} s)")
+        if not self.ga_ok or (self.nan_any == n and not self.mag_optional):
+            raise InputError(f"{src}: no row with finite gyroscope, accelerometer"
+                             f"{'' if self.mag_optional else ' and magnetometer'} values ({n} rows)")
+
+    def median_step(self) -> float:
+        return self.steps.median()
+
+    def meta(self) -> dict:
+        """What finish() puts in Recording.meta: NaN rows, gaps, duplicate times."""
+        out = {"nan_rows": {**self.nan_rows, "any": self.nan_any}}
+        if self.nan_any:
+            out["nan_row_index"] = list(self.nan_idx)
+        out["gaps"] = self.steps.gaps()
+        out["duplicate_times"] = self.steps.zeros()
+        return out
+
+
+class _Steps:
+    """The time steps of a log as distinct values with counts (exact median, gaps)
+    and the positions of the long ones (rows of the first gaps)."""
+
+    KEEP = 10000  # positions of long steps kept (only the first 20 gaps are reported)
+
+    def __init__(self):
+        self.vals = np.empty(0)
+        self.counts = np.empty(0, np.int64)
+        self.guess = None                       # the first chunk's gap threshold
+        self.long = np.empty(0, np.int64), np.empty(0)
+
+    def add(self, dt: np.ndarray, j0: int) -> None:
+        if not len(dt):
+            return
+        v, c = np.unique(dt, return_counts=True)
+        if len(self.vals):
+            allv = np.concatenate([self.vals, v])
+            self.vals, inv = np.unique(allv, return_inverse=True)
+            self.counts = np.bincount(inv, np.concatenate([self.counts, c]),
+                                      len(self.vals)).astype(np.int64)
+        else:
+            self.vals, self.counts = v, c.astype(np.int64)
+        if self.guess is None:
+            self.guess = _threshold(float(np.median(dt)))
+        i = np.flatnonzero(dt > self.guess)
+        room = self.KEEP - len(self.long[0])
+        if room > 0 and len(i):
+            i = i[:room]
+            self.long = (np.concatenate([self.long[0], i + j0]), np.concatenate([self.long[1], dt[i]]))
+
+    def median(self) -> float:
+        total = int(self.counts.sum())
+        if not total:
+            return 0.0
+        cum = np.cumsum(self.counts)
+        lo = self.vals[np.searchsorted(cum, (total - 1) // 2 + 1)]
+        if total % 2:
+            return float(lo)
+        hi = self.vals[np.searchsorted(cum, total // 2 + 1)]
+        return float(np.mean([lo, hi]))
+
+    def zeros(self) -> int:
+        return int(self.counts[self.vals == 0].sum())
+
+    def gaps(self, factor: float = None) -> dict:
+        if not len(self.vals):
+            return {"count": 0, "threshold_s": None, "max_dt_s": None, "missing_s": 0.0, "rows": []}
+        med = self.median()
+        thr = (factor or GAP_FACTOR) * med
+        sel = self.vals > thr if med > 0 else self.vals > 0
+        pos, val = self.long
+        rows = pos[val > thr if med > 0 else val > 0][:20]
+        return {
+            "count": int(self.counts[sel].sum()),
+            "threshold_s": thr,
+            "median_dt_s": med,
+            "max_dt_s": float(self.vals[-1]),
+            "missing_s": float(((self.vals[sel] - med) * self.counts[sel]).sum()),
+            "rows": [int(i) + 2 for i in rows],  # 1-based data row after the gap
+        }
+
+
+def _threshold(med: float) -> float:
+    # positions kept: those above the gap threshold of the first chunk (med <= 0: any step)
+    return GAP_FACTOR * med if med > 0 else 0.0
+
+
 def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="ned",
-           meta: dict | None = None, mag_optional: bool = False) -> Recording:
+           meta: dict | None = None, mag_optional: bool = False, checks: Checks | None = None,
+           hints_from=None) -> Recording:
     """Checks the arrays and builds the Recording. Raises InputError on bad input.
 
     Policy: NaN in t is rejected; NaN sensor rows are kept (the filters predict
@@ -27,55 +193,12 @@ def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="n
     """
     meta = dict(meta or {})
     meta.setdefault("source", source)
-    t = np.ascontiguousarray(t, dtype=float).reshape(-1)
+    c = Checks(source, mag_optional)
+    t, gyr, acc, mag = c.add(t, gyr, acc, mag)
+    c.raise_errors()
+    meta.update(c.meta())
     n = len(t)
-    if n == 0:
-        raise InputError(f"{source}: no data rows")
-    arrays = {"gyr": gyr, "acc": acc, "mag": mag}
-    for k, a in arrays.items():
-        a = np.ascontiguousarray(a, dtype=float)
-        if a.shape != (n, 3):
-            raise InputError(f"{source}: {k} has shape {a.shape}, expected ({n}, 3)")
-        if np.isinf(a).any():
-            a = np.where(np.isinf(a), np.nan, a)  # an overflowed reading is a missing one
-        arrays[k] = a
-    bad_t = np.flatnonzero(~np.isfinite(t))
-    if len(bad_t):
-        raise InputError(f"{source}: {len(bad_t)} row(s) with no valid time (rows {_rows(bad_t)})")
-    dt = np.diff(t)
-    back = np.flatnonzero(dt < 0)
-    if len(back):
-        i = back[0]
-        raise InputError(f"{source}: time goes backwards at row {i + 2} ({t[i]:.6g} s -> "
-                         f"{t[i + 1]:.6g} s; {len(back)} such step(s))")
-    if n > 1 and t[-1] == t[0]:
-        raise InputError(f"{source}: time does not advance (all {n} rows at t = {t[0]:.6g} s)")
-    nan_any = np.zeros(n, bool)
-    nan_rows = {}
-    for k, a in arrays.items():
-        m = ~np.isfinite(a).all(axis=1)
-        nan_rows[k] = int(m.sum())
-        nan_any |= m
-    ga_ok = np.isfinite(arrays["gyr"]).all(axis=1) & np.isfinite(arrays["acc"]).all(axis=1)
-    if not ga_ok.any() or (nan_any.all() and not mag_optional):
-        raise InputError(f"{source}: no row with finite gyroscope, accelerometer"
-                         f"{'' if mag_optional else ' and magnetometer'} values ({n} rows)")
-    meta["nan_rows"] = {**nan_rows, "any": int(nan_any.sum())}
-    if nan_any.any():
-        meta["nan_row_index"] = np.flatnonzero(nan_any)[:20].tolist()
-    meta["gaps"] = find_gaps(t)
-    meta["duplicate_times"] = int((dt == 0).sum())
-    warnings = meta.setdefault("warnings", [])
-    med = float(np.median(dt)) if len(dt) else 0.0
-    if n > 50 and med >= 0.5:
-        # IMUs sample at 10 Hz and more: a step of seconds is time in ms read as s
-        warnings.append(Hint(f"median time step is {med:.4g} s ({1 / med:.3g} Hz)",
-                             "if time is in ms", Fix("t_unit", "ms", "pass")))
-    # (time in ms also makes the gyro look wrong: that hint waits for the time's)
-    hint = None if n > 50 and med >= 0.5 else gyro_unit_hint(
-        t, arrays["gyr"], arrays["acc"], arrays["mag"], unit=meta.get("units", {}).get("gyr", "rad/s"))
-    if hint:
-        warnings.append(hint)
+    meta.setdefault("warnings", []).extend(time_hints(t, gyr, acc, mag, c.median_step(), meta))
     if q_ref is not None:
         q_ref = np.ascontiguousarray(q_ref, dtype=float)
         if q_ref.shape != (n, 4):
@@ -84,7 +207,22 @@ def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="n
         movement = np.asarray(movement).reshape(-1).astype(bool)
         if movement.shape != (n,):
             raise InputError(f"{source}: movement mask has {movement.size} entries, expected {n}")
-    return Recording(t, arrays["gyr"], arrays["acc"], arrays["mag"], q_ref, movement, frame, meta)
+    return Recording(t, gyr, acc, mag, q_ref, movement, frame, meta)
+
+
+def time_hints(t, gyr, acc, mag, med: float, meta: dict) -> list:
+    """The time-unit and gyro-unit hints (for a streamed log: from its first block)."""
+    out = []
+    n = len(t)
+    if n > 50 and med >= 0.5:
+        # IMUs sample at 10 Hz and more: a step of seconds is time in ms read as s
+        out.append(Hint(f"median time step is {med:.4g} s ({1 / med:.3g} Hz)",
+                        "if time is in ms", Fix("t_unit", "ms", "pass")))
+        return out  # (time in ms also makes the gyro look wrong: that hint waits for the time's)
+    hint = gyro_unit_hint(t, gyr, acc, mag, unit=meta.get("units", {}).get("gyr", "rad/s"))
+    if hint:
+        out.append(hint)
+    return out
 
 
 def gyro_unit_hint(t, gyr, acc, mag, window: float = 0.2, min_deg: float = 5.0,
@@ -169,27 +307,22 @@ def frame_hint(t, acc, frame: str, seconds: float = 1.0) -> Hint | None:
 
 def find_gaps(t: np.ndarray, factor: float = GAP_FACTOR) -> dict:
     """Steps longer than `factor` x the median step: count, size and where."""
-    dt = np.diff(t)
-    if len(dt) == 0:
-        return {"count": 0, "threshold_s": None, "max_dt_s": None, "missing_s": 0.0, "rows": []}
-    med = float(np.median(dt))
-    thr = factor * med
-    idx = np.flatnonzero(dt > thr) if med > 0 else np.flatnonzero(dt > 0)
-    return {
-        "count": int(len(idx)),
-        "threshold_s": thr,
-        "median_dt_s": med,
-        "max_dt_s": float(dt.max()),
-        "missing_s": float((dt[idx] - med).sum()) if len(idx) else 0.0,
-        "rows": [int(i) + 2 for i in idx[:20]],  # 1-based data row after the gap
-    }
+    st = _Steps()
+    if factor != GAP_FACTOR:
+        st.guess = factor * float(np.median(np.diff(t))) if len(t) > 1 else None
+    st.add(np.diff(np.asarray(t, float)), 0)
+    return st.gaps(factor)
 
 
 def summary(rec: Recording) -> str:
     """One line describing what was read: for the CLI to print to stderr."""
-    m = rec.meta
-    parts = [f"{m.get('source', '?')}: {len(rec)} samples, {rec.t[-1] - rec.t[0]:.2f} s at "
-             f"{rec.rate:.4g} Hz"]
+    span = float(rec.t[-1] - rec.t[0]) if len(rec) else 0.0
+    return summary_line(rec.meta, len(rec), span, rec.rate, rec.q_ref is not None, rec.frame)
+
+
+def summary_line(m: dict, n: int, span: float, rate: float, has_q: bool, frame: str) -> str:
+    """summary() from the numbers (a streamed log has no Recording)."""
+    parts = [f"{m.get('source', '?')}: {n} samples, {span:.2f} s at {rate:.4g} Hz"]
     if m.get("format"):
         parts.append(m["format"])
     if m.get("units"):
@@ -204,8 +337,8 @@ def summary(rec: Recording) -> str:
     if g.get("count"):
         parts.append(f"{g['count']} gap(s) > {g['threshold_s'] * 1e3:.3g} ms (longest "
                      f"{g['max_dt_s'] * 1e3:.4g} ms)")
-    if rec.q_ref is not None:
-        parts.append(f"reference quaternion ({rec.frame})")
+    if has_q:
+        parts.append(f"reference quaternion ({frame})")
     for w in m.get("warnings", []):
         parts.append(w)
     return "; ".join(parts)

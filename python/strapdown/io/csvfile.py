@@ -4,6 +4,7 @@ column map. Extra columns are ignored."""
 from __future__ import annotations
 
 import csv
+import os
 import re
 import warnings
 from pathlib import Path
@@ -134,126 +135,252 @@ def _split(line: str, delim: str | None) -> list[str]:
     return next(csv.reader([line], delimiter=delim))
 
 
+CHUNK_ROWS = 65536  # rows per chunk of the streaming reader (STRAPDOWN_CSV_CHUNK overrides)
+
+
+def chunk_rows(default: int = CHUNK_ROWS) -> int:
+    """Rows per chunk: STRAPDOWN_CSV_CHUNK (a positive integer) or `default`."""
+    v = os.environ.get("STRAPDOWN_CSV_CHUNK")
+    if v is None:
+        return default
+    try:
+        n = int(v)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise InputError(f"STRAPDOWN_CSV_CHUNK must be a positive number of rows, got {v!r}")
+    return n
+
+
+def _blocks(path: Path, size: int):
+    """The file's lines in blocks of about `size` bytes, decoded: UTF-8 (a BOM
+    dropped), else Latin-1 (e.g. 'Gyroscope X (\xb0/s)' from a Windows logger)."""
+    try:
+        fh = open(path, "rb")
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})")
+    with fh:
+        first = True
+        while True:
+            raw = fh.readlines(size)
+            if not raw:
+                return
+            b = b"".join(raw)
+            if first and b.startswith(b"\xef\xbb\xbf"):
+                b = b[3:]
+            first = False
+            try:
+                yield b.decode("utf-8").splitlines()
+            except UnicodeDecodeError:
+                yield b.decode("latin-1").splitlines()
+
+
+class CsvStream:
+    """A CSV log opened for reading in chunks: the head (comment lines, column
+    names, units) is read on opening; chunks() yields the data rows as SI arrays.
+    read_csv is their concatenation, so a log read whole or in chunks gives the
+    same numbers and the same row numbers in every error.
+
+    Attributes: src (file name), meta (what read_csv puts in Recording.meta before
+    the checks), frame, has_q (truth quaternion columns), size (bytes)."""
+
+    def __init__(self, path, columns=None, gyr_unit=None, acc_unit=None, mag_unit=None,
+                 t_unit=None, rate: float | None = None, frame: str | None = None,
+                 require_mag: bool = True, chunk: int | None = None):
+        path = Path(path)
+        self.path, self.src = path, path.name
+        src = self.src
+        check_text(path)
+        self.size = path.stat().st_size
+        self._chunk = chunk or chunk_rows()
+        header_meta, lead, first_line = {}, 0, None
+        self._lines = self._data_lines()
+        for kind, item in self._lines:
+            if kind == "comment":
+                meta_line(item, header_meta)
+                lead += 1
+            elif kind == "blank":
+                lead += 1
+            else:
+                first_line = item
+                break
+        if first_line is None:
+            raise InputError(f"{src}: empty file (no header, no data)")
+        header_meta = header.parse(header_meta, src)
+        delim = _sniff(first_line)
+        first = [c.strip() for c in _split(first_line, delim)]
+        has_header = not all(_is_number(c) for c in first)
+        names = first if has_header else [str(i) for i in range(len(first))]
+        self._pending = [] if has_header else [first_line]
+        self._rows = self._row_chunks()
+        self._first = next(self._rows, None)
+        if self._first is None or not self._first[0]:
+            raise InputError(f"{src}: no data rows (only a header)")
+        self._row_bytes = sum(len(x) + 1 for x in self._first[0]) / len(self._first[0])
+
+        # map canonical column -> index in the file
+        user_map, _ = parse_columns(columns)
+        col_units: dict[str, str | None] = {}
+        index: dict[str, int] = {}
+        if has_header:
+            for i, name in enumerate(names):
+                c = canonical_name(name)
+                if c is not None and c not in index:
+                    index[c] = i
+                    col_units[c] = split_header(name)[1]
+        elif not user_map:
+            if len(names) in (10, 14):
+                index = {c: i for i, c in enumerate(CANONICAL[:len(names)])}
+            else:
+                raise InputError(f"{src}: no header and {len(names)} columns (canonical order: "
+                                 f"{','.join(CANONICAL)})", Fix("columns", "", "name them with"))
+        for c, v in user_map.items():
+            if isinstance(v, int):
+                if not 0 <= v < len(names):
+                    raise InputError(f"columns: {c}={v} is outside the file's {len(names)} columns")
+                index[c] = v
+            else:
+                hits = [i for i, n in enumerate(names) if n == v or split_header(n)[0] == v]
+                if not hits:
+                    raise InputError(f"columns: {c}={v!r} not in the header ({', '.join(names)})")
+                index[c] = hits[0]
+            col_units[c] = split_header(names[index[c]])[1] if has_header else None
+
+        if rate is None and "t" not in index and "rate" in header_meta:
+            rate = header_meta["rate"]
+        need = ["t"] * (rate is None) + CANONICAL[1:7] + (CANONICAL[7:10] if require_mag else [])
+        missing = [c for c in need if c not in index]
+        if missing:
+            found = ", ".join(names[:16]) + (", ..." if len(names) > 16 else "")
+            if missing == ["t"]:  # a log without time stamps: its rate gives them
+                raise InputError(f"{src}: no time column (found: {found})", Fix("rate", "HZ"))
+            raise InputError(f"{src}: missing column(s) {', '.join(missing)} (found: {found})",
+                             Fix("columns", "", "name them with"))
+        self.has_q = all(c in index for c in TRUTH_COLUMNS)
+        wanted = [c for c in CANONICAL if c in index and (c in SENSOR_COLUMNS or self.has_q)]
+
+        # units: explicit option > header > SI
+        given = {"gyr": gyr_unit, "acc": acc_unit, "mag": mag_unit, "t": t_unit}
+        used, factors = {}, {}
+        for kind in ("t", "gyr", "acc", "mag"):
+            cols = [c for c in wanted if _KIND.get(c) == kind]
+            if given[kind] is not None:
+                u = given[kind]
+            else:
+                hdr = {col_units.get(c) for c in cols} - {None}
+                if len(hdr) > 1:
+                    raise InputError(f"{src}: {kind} columns disagree on units ({', '.join(sorted(hdr))})")
+                u = hdr.pop() if hdr else header_meta.get("units", {}).get(kind)
+            f = units.factor(kind, u)
+            factors.update({c: f for c in cols})
+            used[kind] = units.canonical(u) if u else {"t": "s", "gyr": "rad/s", "acc": "m/s2",
+                                                       "mag": "uT"}[kind]
+        self.given, self.rate = given, rate
+        self._delim, self._ncols, self._wanted, self._factors = delim, len(names), wanted, factors
+        self._usecols = [index[c] for c in wanted]
+        self._first_row = 1 + lead + has_header
+        meta = {"format": "csv", "path": str(path), "units": used, "warnings": [],
+                "header": header_meta, "columns": {c: names[index[c]] for c in wanted}}
+        if "mag_ref_ned" in header_meta:
+            meta["mag_ref_ned"] = header_meta["mag_ref_ned"]
+        if not require_mag and "mag_x" not in index:
+            meta["warnings"].append("no magnetometer columns (mag is NaN)")
+        self.meta, self.require_mag = meta, require_mag
+        fr = frame or header_meta.get("frame", "ned")
+        if fr not in ("ned", "enu"):
+            raise InputError(f"{src}: unknown frame {fr!r} (ned or enu)")
+        self.frame = fr
+
+    def _data_lines(self):
+        # ("comment" | "blank" | "data", line) for every line of the file, in order
+        for block in _blocks(self.path, 1 << 22):
+            for raw in block:
+                s = raw.strip()
+                if not s:
+                    yield "blank", raw
+                elif s.startswith("#"):
+                    yield "comment", s
+                else:
+                    yield "data", raw
+
+    def _row_chunks(self):
+        # (data lines, is_last) in chunks of self._chunk rows; comment and blank lines
+        # after the head are skipped (row numbers count data rows, as the whole-file
+        # reader always has); one chunk is read ahead to know the last
+        buf = self._pending
+        ready = None
+        for kind, raw in self._lines:
+            if kind != "data":
+                continue
+            buf.append(raw)
+            if len(buf) == self._chunk:
+                if ready is not None:
+                    yield ready, False
+                ready, buf = buf, []
+        if ready is not None:
+            if buf:
+                yield ready, False
+                ready = buf
+            yield ready, True
+        else:
+            yield buf, True
+
+    def chunks(self):
+        """Yields (t, gyr, acc, mag, q_ref or None) per chunk in SI units; gyr, acc,
+        mag (N, 3) with NaN for absent columns. Warnings (a truncated last row) go to
+        meta["warnings"]. The rows are those of the whole-file reader, in order."""
+        if self._first is None:
+            raise InputError(f"{self.src}: the stream was read already")
+        chunk, self._first = self._first, None
+        row = 0
+        for lines, last in _chain(chunk, self._rows):
+            if not lines:
+                break
+            data, warns = _parse_body(lines, self._delim, self._usecols, self._ncols, self.src,
+                                      self._first_row + row, last)
+            self.meta["warnings"][0:0] = warns  # first, as the whole-file reader had them
+            n = data.shape[0]
+            col = {c: data[:, j] * self._factors[c] if c in self._factors else data[:, j]
+                   for j, c in enumerate(self._wanted)}
+            t = col["t"] if "t" in col else np.arange(row, row + n) / float(self.rate)
+            row += len(lines)
+            stack = lambda p: np.column_stack(  # noqa: E731
+                [col.get(f"{p}_{a}", np.full(n, np.nan)) for a in "xyz"])
+            q = np.column_stack([col[c] for c in TRUTH_COLUMNS]) if self.has_q else None
+            yield t, stack("gyr"), stack("acc"), stack("mag"), q
+
+    def estimated_rows(self) -> int:
+        """Rows in the file, from its size and the first chunk's rows (a progress bar's)."""
+        return max(int(self.size / self._row_bytes), 1)
+
+    def plausibility(self, gyr, acc, mag) -> None:
+        """The unit hints (of the whole log, or of a streamed log's first block)."""
+        _plausibility(gyr, acc, mag, self.meta["units"], self.given, self.meta)
+
+    def finish(self, t, gyr, acc, mag, q):
+        """The checked Recording of (the concatenation of) every chunk."""
+        self.plausibility(gyr, acc, mag)
+        return finish(t, gyr, acc, mag, source=self.src, q_ref=q, frame=self.frame, meta=self.meta,
+                      mag_optional=not self.require_mag)
+
+
+def _chain(first, rest):
+    yield first
+    yield from rest
+
+
 def read_csv(path: str | Path, columns=None, gyr_unit=None, acc_unit=None, mag_unit=None,
              t_unit=None, rate: float | None = None, frame: str | None = None,
              require_mag: bool = True, **_ignored):
-    path = Path(path)
-    src = path.name
-    check_text(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise InputError(f"{path}: cannot read ({e.strerror})")
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")  # e.g. 'Gyroscope X (\xb0/s)' from a Windows logger
-    header_meta = {}
-    lines = []
-    lead = 0  # lines before the first non-comment one: error rows are file line numbers
-    for raw in text.splitlines():
-        s = raw.strip()
-        if not lines and (not s or s.startswith("#")):
-            lead += 1
-        if not s:
-            continue
-        if s.startswith("#"):
-            meta_line(s, header_meta)
-            continue
-        lines.append(raw)
-    if not lines:
-        raise InputError(f"{src}: empty file (no header, no data)")
-    header_meta = header.parse(header_meta, src)
-    delim = _sniff(lines[0])
-    first = [c.strip() for c in _split(lines[0], delim)]
-    has_header = not all(_is_number(c) for c in first)
-    names = first if has_header else [str(i) for i in range(len(first))]
-    body = lines[1:] if has_header else lines
-    if not body:
-        raise InputError(f"{src}: no data rows (only a header)")
-
-    # map canonical column -> index in the file
-    user_map, _ = parse_columns(columns)
-    col_units: dict[str, str | None] = {}
-    index: dict[str, int] = {}
-    if has_header:
-        for i, name in enumerate(names):
-            c = canonical_name(name)
-            if c is not None and c not in index:
-                index[c] = i
-                col_units[c] = split_header(name)[1]
-    elif not user_map:
-        if len(names) in (10, 14):
-            index = {c: i for i, c in enumerate(CANONICAL[:len(names)])}
-        else:
-            raise InputError(f"{src}: no header and {len(names)} columns (canonical order: "
-                             f"{','.join(CANONICAL)})", Fix("columns", "", "name them with"))
-    for c, v in user_map.items():
-        if isinstance(v, int):
-            if not 0 <= v < len(names):
-                raise InputError(f"columns: {c}={v} is outside the file's {len(names)} columns")
-            index[c] = v
-        else:
-            hits = [i for i, n in enumerate(names) if n == v or split_header(n)[0] == v]
-            if not hits:
-                raise InputError(f"columns: {c}={v!r} not in the header ({', '.join(names)})")
-            index[c] = hits[0]
-        col_units[c] = split_header(names[index[c]])[1] if has_header else None
-
-    if rate is None and "t" not in index and "rate" in header_meta:
-        rate = header_meta["rate"]
-    need = ["t"] * (rate is None) + CANONICAL[1:7] + (CANONICAL[7:10] if require_mag else [])
-    missing = [c for c in need if c not in index]
-    if missing:
-        found = ", ".join(names[:16]) + (", ..." if len(names) > 16 else "")
-        if missing == ["t"]:  # a log without time stamps: its rate gives them
-            raise InputError(f"{src}: no time column (found: {found})", Fix("rate", "HZ"))
-        raise InputError(f"{src}: missing column(s) {', '.join(missing)} (found: {found})",
-                         Fix("columns", "", "name them with"))
-    has_q = all(c in index for c in TRUTH_COLUMNS)
-
-    wanted = [c for c in CANONICAL if c in index and (c in SENSOR_COLUMNS or has_q)]
-    usecols = [index[c] for c in wanted]
-    data, warnings = _parse_body(body, delim, usecols, len(names), src, 1 + lead + has_header)
-    col = {c: data[:, j] for j, c in enumerate(wanted)}
-    n = data.shape[0]
-
-    # units: explicit option > header > SI
-    given = {"gyr": gyr_unit, "acc": acc_unit, "mag": mag_unit, "t": t_unit}
-    used = {}
-    for kind in ("t", "gyr", "acc", "mag"):
-        cols = [c for c in wanted if _KIND.get(c) == kind]
-        if given[kind] is not None:
-            u = given[kind]
-        else:
-            hdr = {col_units.get(c) for c in cols} - {None}
-            if len(hdr) > 1:
-                raise InputError(f"{src}: {kind} columns disagree on units ({', '.join(sorted(hdr))})")
-            u = hdr.pop() if hdr else header_meta.get("units", {}).get(kind)
-        f = units.factor(kind, u)
-        for c in cols:
-            col[c] = col[c] * f
-        used[kind] = units.canonical(u) if u else {"t": "s", "gyr": "rad/s", "acc": "m/s2", "mag": "uT"}[kind]
-
-    t = col["t"] if "t" in col else np.arange(n) / float(rate)
-    stack = lambda p: np.column_stack([col.get(f"{p}_{a}", np.full(n, np.nan)) for a in "xyz"])  # noqa: E731
-    gyr, acc, mag = stack("gyr"), stack("acc"), stack("mag")
-    q = np.column_stack([col[c] for c in TRUTH_COLUMNS]) if has_q else None
-    meta = {"format": "csv", "path": str(path), "units": used, "warnings": warnings,
-            "header": header_meta, "columns": {c: names[index[c]] for c in wanted}}
-    if "mag_ref_ned" in header_meta:
-        meta["mag_ref_ned"] = header_meta["mag_ref_ned"]
-    if not require_mag and "mag_x" not in index:
-        warnings.append("no magnetometer columns (mag is NaN)")
-    _plausibility(gyr, acc, mag, used, given, meta)
-    fr = frame or header_meta.get("frame", "ned")
-    if fr not in ("ned", "enu"):
-        raise InputError(f"{src}: unknown frame {fr!r} (ned or enu)")
-    return finish(t, gyr, acc, mag, source=src, q_ref=q, frame=fr, meta=meta,
-                  mag_optional=not require_mag)
+    """The whole log as a Recording: every chunk of CsvStream, concatenated."""
+    s = CsvStream(path, columns, gyr_unit, acc_unit, mag_unit, t_unit, rate, frame, require_mag)
+    parts = list(s.chunks())
+    cat = lambda i: np.concatenate([p[i] for p in parts])  # noqa: E731
+    q = cat(4) if s.has_q else None
+    return s.finish(cat(0), cat(1), cat(2), cat(3), q)
 
 
-def _parse_body(body, delim, usecols, ncols, src, first_row):
+def _parse_body(body, delim, usecols, ncols, src, first_row, last=True):
     """Fast path: numpy's C parser on the used columns. On any irregularity, a
     row-by-row parse that names the row and column at fault."""
     try:
@@ -269,7 +396,7 @@ def _parse_body(body, delim, usecols, ncols, src, first_row):
     for r, line in enumerate(body):
         fields = _split(line, delim)
         if len(fields) <= max(usecols):
-            if r == len(body) - 1:
+            if last and r == len(body) - 1:
                 warnings.append(f"last row {first_row + r} is truncated and was dropped")
                 keep = r
                 break

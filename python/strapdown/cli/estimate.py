@@ -44,13 +44,16 @@ def add_parser(sub) -> None:
 
 
 class _Progress:
-    """A bar on a terminal (rich, on stderr), else a plain line per tenth of the log;
-    nothing for a log of a few chunks."""
+    """A bar on a terminal (rich, on stderr) for a log of more than a few chunks;
+    else, once a run takes longer than EVERY seconds, a plain line that often."""
+
+    EVERY = 10.0  # s
 
     def __init__(self, name: str, total: int | None, chunk: int):
-        self.total, self.done, self.bar, self.next = total, 0, None, 0.1
-        self.on = total is None or total > 4 * chunk
-        if self.on and sys.stderr.isatty():
+        self.total, self.done, self.bar = total, 0, None
+        self.name, self.t0 = name, time.monotonic()
+        self.next = self.t0 + self.EVERY
+        if (total is None or total > 4 * chunk) and sys.stderr.isatty():
             from rich.console import Console
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
             self.bar = Progress(TextColumn("estimate {task.description}"), BarColumn(),
@@ -58,17 +61,18 @@ class _Progress:
                                 transient=True, console=Console(stderr=True))
             self.bar.start()
             self.task = self.bar.add_task(name, total=total)
-        self.name, self.t0 = name, time.monotonic()
 
     def add(self, rows: int) -> None:
         self.done += rows
         if self.bar is not None:
             self.bar.update(self.task, advance=rows)
-        elif self.on and self.total and self.done >= self.next * self.total:
-            print(f"estimate {self.name}: {self.done:,} rows ({min(self.done / self.total, 1):.0%}, "
-                  f"{time.monotonic() - self.t0:.0f} s)", file=sys.stderr, flush=True)
-            while self.next * self.total <= self.done:
-                self.next += 0.1
+            return
+        now = time.monotonic()
+        if now >= self.next:
+            share = f", about {min(self.done / self.total, 1):.0%}" if self.total else ""
+            print(f"estimate {self.name}: {self.done:,} rows{share} ({now - self.t0:.0f} s)",
+                  file=sys.stderr, flush=True)
+            self.next = now + self.EVERY
 
     def stop(self) -> None:
         if self.bar is not None:

@@ -293,7 +293,7 @@ class CsvStream:
 
     def _data_lines(self):
         # ("comment" | "blank" | "data", line) for every line of the file, in order
-        for block in _blocks(self.path, 1 << 22):
+        for block in _blocks(self.path, min(max(128 * self._chunk, 1 << 16), 1 << 22)):
             for raw in block:
                 s = raw.strip()
                 if not s:

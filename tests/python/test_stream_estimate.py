@@ -166,3 +166,28 @@ def test_state_blob_of_another_filter_is_refused():
         c.kf(4, t, z, acc, mag, np.array([0.0, 0, -1]), np.array([20.0, 0, 40]), 0,
              np.full(3, 1e-3), np.zeros(3), np.full(4, 1e-2), 1.0, 1e-4, 0.0, dt0=0.01,
              state=blob)
+
+
+def test_a_magnetometer_that_starts_late_is_not_a_6d_log(tmp_path, monkeypatch, capsys):
+    # no field in the first block (the first 2 s): whether the log is 6D is still the
+    # whole log's answer (decided on the first block instead: tried, the outputs differ)
+    rows = [r.split(",") for r in _log().splitlines()[1:]]
+    for r in rows[:200]:
+        r[7:10] = ["nan"] * 3
+    path = tmp_path / "late.csv"
+    path.write_text(COLS + "\n" + "\n".join(",".join(r) for r in rows) + "\n")
+    ref_field = ["18", "0", "-14"]
+    rec = io.load(path)
+    inp, _ = attitude.prepare(rec.gyr, rec.acc, rec.mag, t=rec.t, mag_ref=[18.0, 0, -14])
+    whole = tmp_path / "whole.csv"
+    write_estimates(whole, rec.t, attitude.run(inp, None, {"gyro": {"q0": None}}))
+    monkeypatch.setenv("STRAPDOWN_CSV_CHUNK", "50")
+    out = tmp_path / "out.csv"
+    assert main(["estimate", str(path), "-o", str(out), "--filter", "all", "--mag-ref",
+                 *ref_field]) == 0
+    assert out.read_bytes() == whole.read_bytes()
+    # without a reference the first second has no field to take the dip from: the
+    # whole-file run's error, not a silent 6D run
+    capsys.readouterr()
+    assert main(["estimate", str(path), "-o", str(out)]) == 2
+    assert "no finite accelerometer/magnetometer sample in the first second" in capsys.readouterr().err

@@ -99,14 +99,16 @@ def _validate(gyr, acc, mag, rate, t):
 
 
 def prepare(gyr, acc, mag, rate=None, t=None, frame="ned", mag_ref=None, precision="float64",
-            triad="balanced") -> tuple[Inputs, dict]:
+            triad="balanced", has_mag: bool | None = None) -> tuple[Inputs, dict]:
     """Checks and converts the inputs once for `run` (mag None or all NaN: 6D).
     Returns (inputs, info); info says the frame, the reference field and, in 6D,
-    heading = "gyro only"."""
+    heading = "gyro only". has_mag: whether the whole log has a finite magnetometer
+    row, when these are its first rows only (None: from these)."""
     frame = check_frame(frame)
     gyr, acc, mag, t = _validate(gyr, acc, mag, rate, t)
     info: dict = {"frame": frame}
-    has_mag = bool(np.isfinite(mag).all(axis=1).any())
+    if has_mag is None:
+        has_mag = bool(np.isfinite(mag).all(axis=1).any())
     if not has_mag:
         # 6D: tilt from gravity, heading from the gyro alone (from yaw 0)
         info["heading"] = "gyro only"

@@ -56,9 +56,10 @@ def mag_calibrator(args):
     return lambda mag: magcal.apply(cal, mag)
 
 
-def attitude_inputs(rec, args, calibrate=None):
+def attitude_inputs(rec, args, calibrate=None, has_mag=None):
     """Prepared inputs, info and per-filter parameters from a Recording and CLI args
-    (for a streamed log: a Recording of its first block; calibrate: mag_calibrator's)."""
+    (for a streamed log: a Recording of its first block, calibrate: mag_calibrator's,
+    has_mag: whether the whole log has a magnetometer row)."""
     mag = (calibrate or mag_calibrator(args))(rec.mag)
     frame = args.frame or rec.frame or "ned"
     from ..io._checks import frame_hint
@@ -67,7 +68,7 @@ def attitude_inputs(rec, args, calibrate=None):
         rec.meta["warnings"].append(hint)
     mag_ref, ref_src = mag_ref_choice(args, rec)
     inp, info = attitude.prepare(rec.gyr, rec.acc, mag, t=rec.t, frame=frame, mag_ref=mag_ref,
-                                 precision=args.precision, triad=args.triad)
+                                 precision=args.precision, triad=args.triad, has_mag=has_mag)
     info["mag_ref_source"] = ref_src
     params = {"gyro": {"q0": "zero" if getattr(args, "gyro_start", "triad") == "zero" else None}}
     if args.noise:

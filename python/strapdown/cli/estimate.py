@@ -122,7 +122,10 @@ def run(args: argparse.Namespace) -> int:
                 if stream.base is None:  # the first block: reference field, frame, parameters
                     # (--noise's rate and field strength: the first block's)
                     first = log.block_recording(t, gyr, acc, mag, q_ref)
-                    inp, info, params = attitude_inputs(first, args, calibrate=lambda m: m)
+                    # 6D or not is the whole log's property: a magnetometer may start late
+                    has_mag = True if np.isfinite(mag).all(axis=1).any() else log.any_mag()
+                    inp, info, params = attitude_inputs(first, args, calibrate=lambda m: m,
+                                                        has_mag=has_mag)
                     stream.params, t_first = params, t[0]
                     stream.begin(inp, t_first, info)
                     results = stream.push(t, gyr, acc, mag, inp)

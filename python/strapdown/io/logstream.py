@@ -30,6 +30,7 @@ class LogStream:
         from .csvfile import CsvStream, chunk_rows
 
         path = Path(path)
+        self._path, self._kw = path, kw
         self.chunk = chunk or chunk_rows()
         self._csv = self._rec = None
         if detect_format(path) == "csv":
@@ -91,6 +92,19 @@ class LogStream:
             med = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
             self.meta["warnings"].extend(time_hints(t, gyr, acc, mag, med, self.meta))
         return t, gyr, acc, mag, q
+
+    def any_mag(self) -> bool:
+        """Has the log one finite magnetometer row? (For a CSV whose first block has
+        none: read on until one, from a second reader.)"""
+        if self._rec is not None:
+            return bool(np.isfinite(self._rec.mag).all(axis=1).any())
+        if "mag_x" not in self.meta["columns"]:
+            return False
+        from .csvfile import CsvStream
+        for part in CsvStream(self._path, chunk=self.chunk, **self._kw).chunks():
+            if np.isfinite(part[3]).all(axis=1).any():
+                return True
+        return False
 
     def close(self) -> None:
         """Raises what the checks found (InputError); else completes meta."""

@@ -1,7 +1,8 @@
 """Memory and time of `strapdown estimate` on a long CSV log: the streamed CLI
 (default filter mekf, and --filter all) beside the whole-file path (io.load +
 attitude.run + write_estimates, the log and every result in memory), each in
-its own process; peak RSS from that process's rusage. Also checks that the
+its own process; peak RSS from /usr/bin/time (a child forked from this script
+would count this script's pages in its own rusage high-water mark). Also checks that the
 streamed and whole-file outputs are the same bytes.
 
     .venv/bin/python bench/bench_estimate_memory.py [--rows 2000000] [--dir DIR]
@@ -10,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import filecmp
-import os
 import platform
 import subprocess
 import sys
@@ -40,17 +40,15 @@ def make_log(path: Path, rows: int, rate: float = 200.0) -> None:
 
 
 def measure(cmd: list[str]) -> tuple[float, float]:
-    """(wall s, peak RSS MB) of one child process."""
-    t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, ru = os.wait4(p.pid, 0)
-    wall = time.perf_counter() - t0
-    err = p.stderr.read().decode()
-    p.stderr.close()
-    p.returncode = os.waitstatus_to_exitcode(status)
-    if p.returncode:
-        sys.exit(f"failed ({p.returncode}): {' '.join(cmd)}\n{err}")
-    return wall, ru.ru_maxrss / 1024.0  # Linux: kB
+    """(wall s, peak RSS MB) of one process, through GNU time."""
+    with tempfile.NamedTemporaryFile("r", suffix=".time") as tf:
+        t0 = time.perf_counter()
+        p = subprocess.run(["/usr/bin/time", "-f", "%M", "-o", tf.name, *cmd],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        wall = time.perf_counter() - t0
+        if p.returncode:
+            sys.exit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr}")
+        return wall, float(tf.read().split()[-1]) / 1024.0  # kB
 
 
 def main() -> None:

@@ -106,9 +106,9 @@ void sd_batch_gyro(const sd_triad_ref *ref, const sd_real *q0, sd_real dt0, size
 
 /* the one loop of both EKFs (sd_kf.h): n_x = 4 or 7 */
 static void batch_kf(int n_x, sd_real *x, sd_real *P, const sd_kf_model *m, int *initialized,
-                     const sd_triad_ref *ref, sd_real dt0, size_t n, const sd_real *t, const sd_real *gyr,
-                     const sd_real *acc, const sd_real *mag, sd_real *q, sd_real *bias,
-                     unsigned char *flags)
+                     const sd_triad_ref *ref, sd_real dt0, size_t n, const sd_real *t,
+                     const sd_real *gyr, const sd_real *acc, const sd_real *mag, sd_real *q,
+                     sd_real *bias, unsigned char *flags)
 {
     size_t k;
     for (k = 0; k < n; k++) {
@@ -133,9 +133,9 @@ void sd_batch_ekf(sd_ekf *f, const sd_triad_ref *ref, sd_real dt0, size_t n, con
     batch_kf(4, f->q, f->P, &f->m, &f->initialized, ref, dt0, n, t, gyr, acc, mag, q, 0, flags);
 }
 
-void sd_batch_ekf_rw(sd_ekf_rw *f, const sd_triad_ref *ref, sd_real dt0, size_t n,
-                     const sd_real *t, const sd_real *gyr, const sd_real *acc, const sd_real *mag,
-                     sd_real *q, sd_real *bias, unsigned char *flags)
+void sd_batch_ekf_rw(sd_ekf_rw *f, const sd_triad_ref *ref, sd_real dt0, size_t n, const sd_real *t,
+                     const sd_real *gyr, const sd_real *acc, const sd_real *mag, sd_real *q,
+                     sd_real *bias, unsigned char *flags)
 {
     batch_kf(7, f->x, f->P, &f->m, &f->initialized, ref, dt0, n, t, gyr, acc, mag, q, bias, flags);
 }

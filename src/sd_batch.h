@@ -45,9 +45,9 @@ void sd_batch_ekf(sd_ekf *f, const sd_triad_ref *ref, sd_real dt0, size_t n, con
                   const sd_real *gyr, const sd_real *acc, const sd_real *mag, sd_real *q,
                   unsigned char *flags);
 /* bias may be NULL; else n*3 estimated gyro biases */
-void sd_batch_ekf_rw(sd_ekf_rw *f, const sd_triad_ref *ref, sd_real dt0, size_t n,
-                     const sd_real *t, const sd_real *gyr, const sd_real *acc, const sd_real *mag,
-                     sd_real *q, sd_real *bias, unsigned char *flags);
+void sd_batch_ekf_rw(sd_ekf_rw *f, const sd_triad_ref *ref, sd_real dt0, size_t n, const sd_real *t,
+                     const sd_real *gyr, const sd_real *acc, const sd_real *mag, sd_real *q,
+                     sd_real *bias, unsigned char *flags);
 
 #ifdef __cplusplus
 }

@@ -212,8 +212,8 @@ void bind_filters(nb::module_ &m)
             {
                 nb::gil_scoped_release nogil;
                 if (n_x == 4)
-                    sd_batch_ekf(&f4, &ref, dt0, n, t.data(), gyr.data(), acc.data(), data(mag), out.o,
-                                 out.fl);
+                    sd_batch_ekf(&f4, &ref, dt0, n, t.data(), gyr.data(), acc.data(), data(mag),
+                                 out.o, out.fl);
                 else
                     sd_batch_ekf_rw(&f7, &ref, dt0, n, t.data(), gyr.data(), acc.data(), data(mag),
                                     out.o, out.b, out.fl);

@@ -65,8 +65,7 @@ void bind_mekf(nb::module_ &m)
     m.def(
         "mekf",
         [](const V &t, const M &gyr, const M &acc, const M &mag, const V &mag_ref, int up,
-           const nb::dict &params, sd_real dt0, std::optional<nb::bytes> state,
-           bool return_state) {
+           const nb::dict &params, sd_real dt0, std::optional<nb::bytes> state, bool return_state) {
             size_t n = t.shape(0);
             check_rows(gyr, n, 3, "gyr");
             check_rows(acc, n, 3, "acc");
@@ -87,8 +86,8 @@ void bind_mekf(nb::module_ &m)
             FilterOut out(n, true);
             {
                 nb::gil_scoped_release nogil;
-                sd_batch_mekf(&f, dt0, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o, out.b,
-                              out.fl);
+                sd_batch_mekf(&f, dt0, n, t.data(), gyr.data(), acc.data(), mag.data(), out.o,
+                              out.b, out.fl);
             }
             if (return_state)
                 return nb::make_tuple(out.q, out.bias, out.flags, state_bytes(f));

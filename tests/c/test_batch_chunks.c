@@ -71,8 +71,7 @@ static void start(state *s)
 }
 
 /* samples [a, b) of the log as one call continuing the previous ones */
-static void run(int f, state *s, size_t a, size_t b, sd_real *q, sd_real *bias,
-                unsigned char *fl)
+static void run(int f, state *s, size_t a, size_t b, sd_real *q, sd_real *bias, unsigned char *fl)
 {
     size_t n = b - a;
     sd_real dt0 = a == 0 ? SD_C(0.0) : t[a] - t[a - 1];

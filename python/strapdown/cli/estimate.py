@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 from .inputs import add_input_options, input_kwargs
-from .. import attitude, io
+from .. import attitude
 from ..attitude.stream import Stream
 from ..errors import InputError
 from ..io.atomic import atomic_write

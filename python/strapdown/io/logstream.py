@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
 from ..recording import Recording, nominal_rate
 from ._checks import Checks, summary, summary_line, time_hints
 

@@ -263,7 +263,8 @@ def _turn_ratio_hint(t, gyr, acc, mag, window: float, min_deg: float):
     turned = np.cumsum(np.where(np.isfinite(gyr), gyr, 0.0) * steps, axis=0)
     g = np.linalg.norm(turned[i + k] - turned[i], axis=1)
     seen = []
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), pywarnings.catch_warnings():
+        pywarnings.simplefilter("ignore", RuntimeWarning)  # windows with neither vector: NaN
         for v in (acc, mag):
             u = v / np.linalg.norm(v, axis=1, keepdims=True)
             seen.append(np.arccos(np.clip(np.sum(u[i] * u[i + k], axis=1), -1.0, 1.0)))

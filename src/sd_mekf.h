@@ -91,8 +91,6 @@ typedef struct {
     sd_real q[4];     /* body -> navigation (filter state) */
     sd_real q_out[4]; /* q propagated over par.latency: the estimate to report */
     sd_real b[3];     /* gyro bias, rad/s */
-    sd_real P[36];    /* 6x6 row-major, symmetric: [dtheta (nav), db] */
-    sd_mekf_params par;
     sd_real up;       /* +1 ENU, -1 NED: sign of the specific force's z at rest */
     sd_real head_ref; /* atan2(y, x) of the reference field's horizontal part */
     /* rest detection */
@@ -111,9 +109,12 @@ typedef struct {
     sd_real acc_t; /* s since the low-pass (re)started, up to acc_lp_tau: plain mean until then */
     sd_real gyr_out_t; /* s of the current gyro outage */
     sd_real nu_lp;     /* heading innovation, mean over 1 s, rad */
+    sd_real head_var;  /* variance of the start's heading mean, rad^2; 0: no sample yet */
     int head_free;     /* no field seen since the start: heading from the gyro only */
     int restart;       /* restarting after a gap: keep bias and field reference */
     int initialized;
+    sd_real P[36];      /* 6x6 row-major, symmetric: [dtheta (nav), db] */
+    sd_mekf_params par; /* last: sd_mekf_init zeroes everything before it */
 } sd_mekf;
 
 void sd_mekf_default_params(sd_mekf_params *p);

@@ -22,6 +22,7 @@
 
 #include "modes.h"
 #include "sen10724.h"
+#include "uart.h"
 
 #define FW_VERSION 2
 #define BAUD 115200
@@ -40,18 +41,27 @@
 #define STILL_GYR_COUNTS 57
 #define STILL_ACC_COUNTS 13
 #define START_MAX_STEP16 9200
-// Rest refresh (ekf only), four windows long (~1.3 s): gyro range <= 2 deg/s
-// (29 counts), acc range <= 0.03 g (8 counts); each refresh moves the offsets
-// by at most 0.3 deg/s and all refreshes together by at most 1 deg/s from the
-// start-up (or stored) offsets: a slow steady turn must not become an offset.
-#define REST_GYR_COUNTS 29
-#define REST_ACC_COUNTS 8
+// Rest refresh (ekf only), four windows long (~1.3 s): gyro range <= 2.6 deg/s
+// (38 counts), acc range <= 0.055 g (14 counts): the largest ranges of such
+// windows at rest with datasheet-noise chips (docs/firmware.md says on which
+// simulation); each refresh moves the offsets by at most 0.3 deg/s and all
+// refreshes together by at most 1 deg/s from the start-up (or stored)
+// offsets: a slow steady turn must not become an offset.
+#define REST_GYR_COUNTS 38
+#define REST_ACC_COUNTS 14
 #define REST_MAX_STEP16 69
 #define REST_MAX_DRIFT16 230
 
 static const fw_mode *mode; // NULL: raw streaming
 static fw_filter filt;
-static sd_triad_ref ref;
+#if defined(FW_NO_EKF) && defined(FW_NO_EKF_RW)
+// no mode of this image runs TRIAD per sample: the reference is only checked
+// (in apply_config, on its stack) and the steps get none
+#define FW_REF 0
+#else
+static sd_triad_ref ref; // the reference triad of the EKF modes
+#define FW_REF (&ref)
+#endif
 static sd_proto_calib cal;  // in use: acc/mag applied in to_si
 static int16_t goff16[3];   // gyro offsets in use, 1/16 count
 static uint8_t cal_src, gyr_cal, cfg_src;
@@ -104,13 +114,13 @@ static void send_parts(uint8_t type, uint32_t t_us, const struct part *pt, uint8
     sd_proto_put_u16(h + 4, seq++);
     sd_proto_put_u32(h + 6, t_us);
     uint16_t crc = sd_proto_crc16(0xFFFF, h + 2, SD_PROTO_HEADER - 2);
-    Serial.write(h, SD_PROTO_HEADER);
+    uart_write(h, SD_PROTO_HEADER);
     for (i = 0; i < np; i++) {
         crc = sd_proto_crc16(crc, pt[i].p, pt[i].n);
-        Serial.write(pt[i].p, pt[i].n);
+        uart_write(pt[i].p, pt[i].n);
     }
     sd_proto_put_u16(h, crc);
-    Serial.write(h, 2);
+    uart_write(h, 2);
 }
 
 static void send_frame(uint8_t type, uint32_t t_us, const uint8_t *pl, uint8_t len)
@@ -213,15 +223,15 @@ static void on_calib(const uint8_t *pl)
 // Frames from the PC between samples (CONFIG only counts at start-up).
 static void serve_rx()
 {
-    while (Serial.available()) {
-        if (!sd_proto_feed(&rx, (uint8_t)Serial.read()))
+    while (uart_available()) {
+        if (!sd_proto_feed(&rx, (uint8_t)uart_read()))
             continue;
         if (rx.type == SD_PT_CALIB) {
             on_calib(rx.payload);
         } else if (rx.type == SD_PT_CMD && rx.payload[0] == SD_CMD_CALIB) {
             send_calib_ack(SD_RES_OK);
         } else if (rx.type == SD_PT_CMD && rx.payload[0] == SD_CMD_WDT_TEST) {
-            Serial.flush();
+            uart_flush();
             for (;;) // no wdt_reset: the watchdog must restart the board
                 ;
         } else {
@@ -239,8 +249,8 @@ static uint8_t receive_config(sd_proto_config *c, uint8_t *result)
     *result = SD_RES_NONE;
     while (millis() - t0 < CONFIG_WAIT_MS && !(reset_cause & SD_RST_WATCHDOG)) {
         wdt_reset();
-        while (Serial.available()) {
-            if (!sd_proto_feed(&rx, (uint8_t)Serial.read()))
+        while (uart_available()) {
+            if (!sd_proto_feed(&rx, (uint8_t)uart_read()))
                 continue;
             if (rx.type == SD_PT_CALIB) {
                 on_calib(rx.payload);
@@ -271,6 +281,9 @@ static uint8_t receive_config(sd_proto_config *c, uint8_t *result)
 static void apply_config(sd_proto_config *c, uint8_t *result)
 {
     sd_real acc_ref[3], mag_ref[3];
+#if defined(FW_NO_EKF) && defined(FW_NO_EKF_RW)
+    sd_triad_ref ref;
+#endif
     sd_frame_acc_ref(c->frame ? SD_FRAME_ENU : SD_FRAME_NED, acc_ref);
     for (uint8_t i = 0; i < 3; i++)
         mag_ref[i] = c->mag_ref[i];
@@ -323,7 +336,7 @@ void setup()
     uint8_t pl[SD_PL_CONFIG_ACK], result;
     reset_cause = mcusr_at_reset & 0x0F;
     wdt_enable(WDTO_500MS);
-    Serial.begin(BAUD);
+    uart_begin(BAUD);
     sd_proto_parser_init(&rx);
     wdt_resets = eeprom_read_word((const uint16_t *)EE_WDT);
     if (wdt_resets == 0xFFFF) // erased EEPROM
@@ -366,7 +379,7 @@ void setup()
     sd_proto_config_pack(&c, pl + 2);
     send_frame(SD_PT_CONFIG_ACK, micros(), pl, SD_PL_CONFIG_ACK);
     send_calib_ack(SD_RES_OK);
-    Serial.flush();
+    uart_flush();
 
     chips = sen10724_begin(c.rate_hz); // output data rates for this rate
     still_need = c.rate_hz * 8 / 25;   // 0.32 s of samples
@@ -402,7 +415,8 @@ static void send_status()
 // Sleeps until the next timer tick, sending a due STATUS while the UART has
 // room for it (never blocking; after 2 s overdue it is sent anyway). Counts
 // the ticks skipped and the samples started later than SD_LATE_US.
-static void wait_tick()
+// not inlined into loop(): its frame (and send_status's) stays off the step's stack
+__attribute__((noinline)) static void wait_tick()
 {
     static uint16_t last;
     static uint32_t status_at;
@@ -421,7 +435,7 @@ static void wait_tick()
         uint32_t t = micros();
         if ((int32_t)(t - status_at) >= 0 &&
             ((((uint32_t)left << timer_shift) / 2 > STATUS_COST_US &&
-              Serial.availableForWrite() >= SD_PL_STATUS + SD_PROTO_OVERHEAD) ||
+              uart_tx_room() >= SD_PL_STATUS + SD_PROTO_OVERHEAD) ||
              (int32_t)(t - status_at) > 2 * (int32_t)STATUS_PERIOD_US)) {
             send_status();
             status_at = t + STATUS_PERIOD_US;
@@ -483,10 +497,12 @@ static void to_si(const struct sen10724_raw *r, uint8_t st, sd_real v[9])
             v[i] = (sd_real)NAN;
 }
 
-// Still-window gyro offsets: the mean of a window of samples in which no
-// axis moved more than the still thresholds. The first window is the start-up
-// measurement; later, longer ones refresh the offsets only for filters
-// without a gyro bias state (ekf), within tight bounds.
+// Still-window gyro offsets. At start-up, while the board has not moved since
+// power-on, each still window refines the offsets to the mean of all still
+// samples so far (a first estimate after one window, ~0.32 s), for four
+// windows: as long as a rest refresh's window, so the start-up offsets are as
+// good as a refresh's. Later, four-window refreshes at rest, only for filters
+// without a gyro bias state (ekf), within tight bounds (they follow a drift).
 static int16_t absd(int16_t a, int16_t b)
 {
     int16_t d = (int16_t)(a - b);
@@ -495,10 +511,15 @@ static int16_t absd(int16_t a, int16_t b)
 
 static void still_window(const struct sen10724_raw *r, uint8_t st)
 {
-    static int32_t sum[3];
+    static int32_t sum[3], tot[3];
     static int16_t lo[6], hi[6], ref16[3];
-    static uint16_t n;
-    static bool first_done;
+    static uint16_t n, tot_n;
+    static bool first_done, moved;
+#ifdef FW_NO_EKF
+    // every mode of this image estimates the gyro bias: no refresh at rest
+    if (moved)
+        return;
+#endif
     if (st & (SD_ST_ACC_ERR | SD_ST_GYR_ERR)) {
         n = 0;
         return;
@@ -512,7 +533,7 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
         if (i >= 3)
             sum[i - 3] = (n == 0 ? 0 : sum[i - 3]) + c;
     }
-    bool startup = !first_done;
+    bool startup = !moved;
     uint16_t need = startup ? still_need : (uint16_t)(4 * still_need);
     if (++n < need)
         return;
@@ -524,20 +545,29 @@ static void still_window(const struct sen10724_raw *r, uint8_t st)
         if (hi[i] - lo[i] > lim)
             still = false;
     }
-    if (startup) {
+    if (!first_done) {
         first_done = true;
         for (uint8_t i = 0; i < 3; i++)
             ref16[i] = goff16[i]; // stored (or zero) unless measured now
     }
-    if (!still || (!startup && (!mode || mode->has_bias)))
+    if (startup && (!still || tot_n >= 4 * still_need))
+        moved = true; // the start-up measurement is over
+    if (!still || (!startup && (!mode || mode->has_bias)) || (startup && moved))
         return;
     int16_t m16[3];
+    if (startup)
+        tot_n += need;
     for (uint8_t i = 0; i < 3; i++) {
-        m16[i] = (int16_t)(sum[i] * 16 / (int32_t)need);
+        if (startup)
+            tot[i] += sum[i];
+        m16[i] = startup ? (int16_t)(tot[i] * 16 / (int32_t)tot_n)
+                         : (int16_t)(sum[i] * 16 / (int32_t)need);
         if (startup ? absd(m16[i], goff16[i]) > START_MAX_STEP16
                     : absd(m16[i], goff16[i]) > REST_MAX_STEP16 ||
-                          absd(m16[i], ref16[i]) > REST_MAX_DRIFT16)
+                          absd(m16[i], ref16[i]) > REST_MAX_DRIFT16) {
+            moved = true;
             return;
+        }
     }
     for (uint8_t i = 0; i < 3; i++) {
         goff16[i] = m16[i];
@@ -558,7 +588,6 @@ void loop()
     static struct sen10724_raw r;
     static uint32_t t_prev;
     static bool have_prev;
-    uint8_t pl[SD_PL_EST];
 
     wait_tick();
     uint32_t t_us = micros();
@@ -567,20 +596,28 @@ void loop()
         i2c_err++; // the driver recovers the bus itself after a failed transfer
 
     if (!mode) {
+        uint8_t pl[SD_PL_RAW];
         pl[0] = st;
         sd_proto_put_u16(pl + 1, late);
         put_counts(pl + 3, &r);
         put_cal(pl + 21);
         send_frame(SD_PT_RAW, t_us, pl, SD_PL_RAW);
     } else {
-        sd_real v[9], q[4];
+        // the samples, then (once the step has used them) the frame's payload, in
+        // one stack slot: the step's stack peak is the image's
+        union {
+            sd_real v[9];
+            uint8_t pl[SD_PL_EST];
+        } u;
+        sd_real *v = u.v, q[4];
+        uint8_t *pl = u.pl;
         to_si(&r, st, v);
         sd_real dt = have_prev ? (sd_real)(t_us - t_prev) * SD_C(1e-6) : SD_C(0.0);
         t_prev = t_us;
         have_prev = true;
 
         uint32_t c0 = micros();
-        int fl = mode->step(&filt, &ref, v + SEN_GYR, v + SEN_ACC, v + SEN_MAG, dt, q);
+        int fl = mode->step(&filt, FW_REF, v + SEN_GYR, v + SEN_ACC, v + SEN_MAG, dt, q);
         uint32_t busy = micros() - c0;
 
         pl[0] = st;

@@ -151,9 +151,12 @@ static inline int sd_mekf_get_bias(const sd_mekf *f, sd_real b[3])
     return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
 }
 
-/* Batch over n samples (row-major arrays, dt from t). bias may be NULL. */
-void sd_batch_mekf(sd_mekf *f, size_t n, const sd_real *t, const sd_real *gyr, const sd_real *acc,
-                   const sd_real *mag, sd_real *q, sd_real *bias, unsigned char *flags);
+/* Batch over n samples (row-major arrays, dt from t; dt of sample 0 is dt0:
+ * 0 for a first call, t[0] - the previous call's last t for a call that
+ * continues it with the same f). bias may be NULL. */
+void sd_batch_mekf(sd_mekf *f, sd_real dt0, size_t n, const sd_real *t, const sd_real *gyr,
+                   const sd_real *acc, const sd_real *mag, sd_real *q, sd_real *bias,
+                   unsigned char *flags);
 
 #ifdef __cplusplus
 }

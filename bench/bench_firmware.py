@@ -265,16 +265,19 @@ def real_board(a, work: Path) -> None:
     limits(kept, modes, rec)
     print()
     print("## Gyro absent 10 s (20-30 s), published chips: error after its return, deg")
-    print(f"{'mode':<8}{'cal':>6}{'rms 30-35 s':>12}{'max 30-35 s':>12}{'rms 35-40 s':>12}"
-          f"{'flagged':>8}")
+    print(f"{'mode':<8}{'cal':>6}{'max 20-30 s':>12}{'rms 30-35 s':>12}{'max 30-35 s':>12}"
+          f"{'<= 3 deg after':>15}{'max 35-40 s':>12}{'flagged':>8}")
     for mode in modes:
         for cal in (None, "published"):
             rows, dec, conv, log = run(mode, pub, cal, "--nack", "gyr", "20", "30")
             t, err, _, _ = errors(rows, rec)
             st = np.array([r["status"] for r in rows])
-            w1, w2 = (t >= 30) & (t < 35), (t >= 35) & (t < 40)
-            print(f"{mode:<8}{'yes' if cal else 'no':>6}{rms(err[w1]):>12.2f}"
-                  f"{np.nanmax(err[w1]):>12.2f}{rms(err[w2]):>12.2f}"
+            w0, w1, w2 = (t >= 20) & (t < 30), (t >= 30) & (t < 35), (t >= 35) & (t < 40)
+            # the time from the return after which the error stays within 3 deg
+            late = np.flatnonzero((t >= 30) & ~(err <= 3.0))
+            settle = f"{t[late[-1]] - 30:.2f} s" if len(late) else "0 s"
+            print(f"{mode:<8}{'yes' if cal else 'no':>6}{np.nanmax(err[w0]):>12.2f}{rms(err[w1]):>12.2f}"
+                  f"{np.nanmax(err[w1]):>12.2f}{settle:>15}{np.nanmax(err[w2]):>12.2f}"
                   f"{int(np.sum(st & sp.ST_GYR_ERR != 0)):>8}")
     print()
     print("## Magnetometer absent from power-on, published chips")

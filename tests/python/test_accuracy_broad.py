@@ -118,7 +118,7 @@ def conditions(broad_dir):
         for cond in ("block 50 Hz", "mag missing middle 1/3", "6D", "bias step 1 deg/s"):
             t, g, a, m, q_ref, mv = bc.apply(rec, cond)
             q = bc.run_mekf(t, g, a, m, np.asarray(inp.mag_ref), 1, {})
-            qv = bc.run_vqf(t, g, a, m, cond == "6D")
+            qv = bc.run_baseline("vqf", t, g, a, m)
             out.setdefault(cond, []).append(
                 (ev.rmse(q, q_ref, mv), ev.rmse(qv, q_ref, mv), np.isfinite(q).all()))
     return out

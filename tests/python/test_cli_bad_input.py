@@ -354,7 +354,7 @@ def test_record_input_without_frames(tmp_path, capsys, data):
 # ---- hil: NaN rows are filled from their neighbours and counted ------------------------------
 
 def test_hil_board_samples_fill_nan_and_drop_repeated_times():
-    from strapdown.board_cmp.compare import board_samples
+    from strapdown.board.compare import board_samples
     t = np.array([0.0, 0.1, 0.1, 0.2, 0.3])
     gyr = np.array([[0, 0, 0], [1, 1, 1], [9, 9, 9], [np.nan] * 3, [3, 3, 3]], float)
     acc = np.tile([0, 0, -9.8], (5, 1))

@@ -45,6 +45,6 @@ def build(mode: str = "ekf") -> None:
             excess = int(near.group(2)) if near else int(over.group(1)) + 32768 - room
             raise InputError(f"the {image} firmware image does not fit the ATmega328P's flash "
                              f"({excess} B over the {room:,} B beside the "
-                             f"bootloader); run --mode {mode} on the host (strapdown estimate)")
+                             f"bootloader); the {mode} filter runs on the host (strapdown.estimate)")
         tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
         raise InputError("firmware build failed: " + " | ".join(tail))

@@ -25,7 +25,7 @@
 
 /* a[0] b[0] + a[1] b[sb] + a[2] b[2 sb]. Out of line on the AVR: one copy
  * for the bias coupling's 21 dot products, and less flash. */
-SD_AVR_NOINLINE sd_real dot3(const sd_real *SD_RESTRICT a, const sd_real *SD_RESTRICT b, int sb)
+SD_HELPER sd_real dot3(const sd_real *SD_RESTRICT a, const sd_real *SD_RESTRICT b, int sb)
 {
     return a[0] * b[0] + a[1] * b[sb] + a[2] * b[2 * sb];
 }
@@ -33,8 +33,8 @@ SD_AVR_NOINLINE sd_real dot3(const sd_real *SD_RESTRICT a, const sd_real *SD_RES
 /* p[j] -= k x[j] for j < m (m >= 1): a row of the update's rank-one
  * downdate from the diagonal on. Out of line on the AVR: few live values
  * across the float calls, so the pointers stay in registers. */
-SD_AVR_NOINLINE void row_sub(sd_real *SD_RESTRICT p, const sd_real *SD_RESTRICT x, sd_real k,
-                             unsigned char m)
+SD_HELPER void row_sub(sd_real *SD_RESTRICT p, const sd_real *SD_RESTRICT x, sd_real k,
+                       unsigned char m)
 {
     do
         *p++ -= k * *x++;

@@ -8,7 +8,7 @@
 #define IX(i, j) ((i) * 6 + (j))
 
 /* a . b (out of line on the AVR: a call is a fifth of the flash) */
-SD_AVR_NOINLINE sd_real dot3(const sd_real a[3], const sd_real b[3])
+SD_HELPER sd_real dot3(const sd_real a[3], const sd_real b[3])
 {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
@@ -118,7 +118,7 @@ int sd_mekf_init(sd_mekf *f, const sd_mekf_params *p, const sd_real mag_ref[3], 
 /* f->q = q turned about the vertical so that the field's horizontal part
  * (mag seen through q) points along head_ref. Out of line on the AVR: its
  * locals stay off the stack of the TRIAD call before it (the image's peak). */
-SD_AVR_NOINLINE void heading_to_ref(sd_mekf *f, const sd_real q[4], const sd_real mag[3])
+SD_HELPER void heading_to_ref(sd_mekf *f, const sd_real q[4], const sd_real mag[3])
 {
     sd_real R[9], mn[3], h, dq[4];
     sd_quat_to_dcm(q, R);
@@ -137,8 +137,7 @@ SD_AVR_NOINLINE void heading_to_ref(sd_mekf *f, const sd_real q[4], const sd_rea
  * usable field (or one parallel to gravity): the shortest rotation taking acc
  * to up, heading left free (f->head_free) until a field sample sets it.
  * Returns 0 or -1 (no usable acc). */
-SD_AVR_NOINLINE int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[3],
-                                     int mag_ok)
+SD_HELPER int initial_attitude(sd_mekf *f, const sd_real acc[3], const sd_real mag[3], int mag_ok)
 {
     sd_real ar[3], mr[3], q[4], n;
     sd_triad_ref ref;
@@ -212,7 +211,7 @@ static void update_tilt(sd_real P[36], sd_real dx[6], int j, const sd_real *m, s
  * For this masked gain K = M p / s (M = diag(0, 0, 1, 1, 1, 1)) the Joseph
  * form P' = (I-KH)P(I-KH)^T + K r K^T expands to P'_ab = P_ab - p_a p_b / s
  * unless both a and b are tilt states (then unchanged). */
-SD_AVR_NOINLINE void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
+SD_HELPER void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd_real r)
 {
     sd_real p[6], s, k;
     int a, b;
@@ -238,7 +237,7 @@ SD_AVR_NOINLINE void update_heading(sd_real P[36], sd_real dx[6], sd_real nu, sd
 
 /* Variance of angle state i at most cap: row and column i scaled (D P D
  * keeps P symmetric positive semi-definite). */
-SD_AVR_NOINLINE void cap_angle(sd_real P[36], int i, sd_real cap)
+SD_HELPER void cap_angle(sd_real P[36], int i, sd_real cap)
 {
     sd_real c;
     int j;
@@ -251,7 +250,7 @@ SD_AVR_NOINLINE void cap_angle(sd_real P[36], int i, sd_real cap)
     }
 }
 
-SD_AVR_NOINLINE void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
+SD_HELPER void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_real R[9])
 {
     /* Global error: dtheta' = -R db - R n_g. Phi = [[I, -R dt], [0, I]].
      * Ptt' = Ptt - dt (C + C^T) + dt^2 A R^T + Qt,  C = R Pbt, A = R Pbb
@@ -300,7 +299,7 @@ SD_AVR_NOINLINE void predict(sd_mekf *f, const sd_real gyr[3], sd_real dt, sd_re
  * linearly, variance (gyr_hold t)^2 after an outage of t: each step adds
  * gyr_hold^2 ((t)^2 - (t - dt)^2) to every angle variance (capped at pi^2,
  * where an angle stops being a small error). */
-SD_AVR_NOINLINE void hold(sd_mekf *f, sd_real dt)
+SD_HELPER void hold(sd_mekf *f, sd_real dt)
 {
     sd_real g2 = f->par.gyr_hold * f->par.gyr_hold, t, q;
     int i;
@@ -313,7 +312,7 @@ SD_AVR_NOINLINE void hold(sd_mekf *f, sd_real dt)
     }
 }
 
-SD_AVR_NOINLINE void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
+SD_HELPER void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
 {
     const sd_mekf_params *p = &f->par;
     sd_real a = dt / (p->rest_tau + dt), dg = SD_C(0.0), da = SD_C(0.0), gl = SD_C(0.0);
@@ -448,7 +447,7 @@ static int vec_ok(const sd_real v[3])
 /* (Re)start from the attitude just set by initial_attitude. After a gap in
  * the data (f->restart) the gyro bias, its covariance and the magnetic
  * reference stay: they do not depend on the lost attitude. */
-SD_AVR_NOINLINE void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gyr_ok)
+SD_HELPER void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int gyr_ok)
 {
     const sd_mekf_params *p = &f->par;
     sd_real Pbb[9];
@@ -494,7 +493,7 @@ SD_AVR_NOINLINE void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3
  * the middle of the step (sample_delay 1/2), while the prediction, which
  * applies each sample to the whole step ending at it, is dt/2 ahead of the
  * time the sample describes. */
-SD_AVR_NOINLINE void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
+SD_HELPER void output(sd_mekf *f, const sd_real gyr[3], int gyr_ok, sd_real dt)
 {
     const sd_mekf_params *p = &f->par;
     sd_real w[3], h;
@@ -534,7 +533,7 @@ static int start(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
 }
 
 /* (x, y) <- rotation by the angle of (cos, sin) = (c, s) */
-SD_AVR_NOINLINE void rot2(sd_real *x, sd_real *y, sd_real c, sd_real s)
+SD_HELPER void rot2(sd_real *x, sd_real *y, sd_real c, sd_real s)
 {
     sd_real a = *x;
     *x = c * a - s * *y;

@@ -46,12 +46,12 @@ typedef float sd_real;
 #define SD_HOT_INLINE static
 #endif
 
-/* Small helpers kept out of line on the AVR (their operands stay in
- * registers around the float calls, and flash is short); inlined on hosts. */
+/* A small helper: out of line on the AVR (one copy in the short flash, its
+ * operands in registers around the float calls), inlined on hosts (speed). */
 #if defined(__GNUC__) && defined(__AVR__)
-#define SD_AVR_NOINLINE static __attribute__((noinline))
+#define SD_HELPER static __attribute__((noinline))
 #else
-#define SD_AVR_NOINLINE SD_HOT_INLINE
+#define SD_HELPER SD_HOT_INLINE
 #endif
 
 /* Runtime CPU dispatch for the host's long loops (the Allan kernels): the

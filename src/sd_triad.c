@@ -169,7 +169,7 @@ static void rot_between(const sd_real u[3], const sd_real v[3], const sd_real ax
 }
 
 /* o = v / |v|; 0 when v is not finite or has no length */
-SD_AVR_NOINLINE int unit(const sd_real v[3], sd_real o[3])
+SD_HELPER int unit(const sd_real v[3], sd_real o[3])
 {
     sd_real n = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
     int i;

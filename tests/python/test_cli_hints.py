@@ -67,3 +67,16 @@ def test_record_progress_has_no_carriage_return_when_piped(tmp_path, capsys):
     rec.show()  # throttled: not again within 10 s
     assert capsys.readouterr().err == ""
     assert np.isfinite(rec._last_print)
+
+
+def test_a_log_without_time_stamps_is_told_about_the_rate(tmp_path, capsys):
+    p = tmp_path / "notime.csv"
+    rec = simulate("static", rate=50, duration=2, seed=1)
+    rows = np.column_stack([rec.gyr, rec.acc, rec.mag])
+    p.write_text("gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z\n"
+                 + "\n".join(",".join(f"{v:.6g}" for v in r) for r in rows) + "\n")
+    assert cli(["estimate", str(p), "-o", str(tmp_path / "e.csv")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("no time column (found: gyr_x, gyr_y, gyr_z, acc_x, acc_y, acc_z, mag_x, "
+                        "mag_y, mag_z): give --rate HZ"), err
+    assert cli(["estimate", str(p), "-o", str(tmp_path / "e.csv"), "--rate", "50"]) == 0

@@ -87,6 +87,13 @@ def test_replay_streams_every_sample_at_its_pace(tmp_path):
     assert st["rate_hz"] == pytest.approx(100.0)
 
 
+def write_all(fd, data: bytes) -> None:
+    """All of data into a pty: a write to the master may take only part of a large buffer."""
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
 def pty_board(link):
     """A pty standing for the board's USB serial port at the path `link`."""
     import tty
@@ -105,7 +112,7 @@ def test_board_port_that_disappears_shows_disconnected_and_resumes(tmp_path, hil
     with view_server("--port", link) as (base, token, _):
         # pyserial flushes what came before it opened the port: write once it has
         wait_for(lambda: status(base, token)["state"] == "streaming", 30, "port open")
-        os.write(master, hil_uart[: len(hil_uart) // 2])
+        write_all(master, hil_uart[: len(hil_uart) // 2])
         wait_for(lambda: status(base, token)["samples"] > 10, 30, "samples")
         os.close(master)
         os.close(slave)
@@ -114,7 +121,7 @@ def test_board_port_that_disappears_shows_disconnected_and_resumes(tmp_path, hil
         n0 = status(base, token)["samples"]
         master, slave = pty_board(link)  # plugged in again
         wait_for(lambda: status(base, token)["state"] == "streaming", 30, "streaming again")
-        os.write(master, hil_uart[len(hil_uart) // 2:])
+        write_all(master, hil_uart[len(hil_uart) // 2:])
         wait_for(lambda: status(base, token)["samples"] > n0 + 10, 30, "samples after the return")
     os.close(master)
     os.close(slave)
@@ -129,7 +136,7 @@ def test_board_port_records_on_request(tmp_path, hil_uart):
     n_rows = sum(conv.row(f) is not None for f in dec.feed(hil_uart))
     with view_server("--port", link, "--record", out) as (base, token, _):
         wait_for(lambda: status(base, token)["state"] == "streaming", 30, "port open")
-        os.write(master, hil_uart)
+        write_all(master, hil_uart)
         wait_for(lambda: status(base, token)["samples"] == n_rows, 30, "all samples")
     os.close(master)
     os.close(slave)
@@ -141,3 +148,27 @@ def test_board_port_records_on_request(tmp_path, hil_uart):
 def hil_uart(tmp_path_factory):
     from view_helpers import hil_capture
     return hil_capture(tmp_path_factory.mktemp("hil"))[1]
+
+
+def test_counts_of_the_last_bytes_are_published_when_the_link_goes_quiet(hil_uart):
+    """The status is published at most every 0.25 s; corrupted bytes right after a publish,
+    with nothing after them, reach the page once the link is quiet (BoardStream.idle, the
+    port reader's empty read). Without idle() the page kept the older counts (the flaky
+    browser test's 8 instead of 11 CRC errors under load)."""
+    from strapdown.view.hub import Hub
+    from strapdown.view.sources import BoardStream
+    hub = Hub()
+    stream = BoardStream(hub)
+    cut = len(hil_uart) // 2
+    for fr in stream.frames(hil_uart[:cut]):
+        stream.handle(fr)
+    bad = bytearray(hil_uart[cut:cut + 400])
+    bad[40] ^= 0x41  # one corrupted frame in the tail
+    import time
+    stream._last_status = time.monotonic()  # a publish just happened: the tail is throttled
+    for fr in stream.frames(bytes(bad)):
+        stream.handle(fr)
+    want = stream.dec.stats()["corrupted"]
+    assert want >= 1 and hub.status.get("crc_errors") != want
+    stream.idle()
+    assert hub.status["crc_errors"] == want

@@ -168,7 +168,7 @@ def test_hil_board_live_angles_match_its_stream(browser, tmp_path):
 
 @pytest.mark.hil
 def test_corrupted_board_link_shows_its_error_count(browser, tmp_path):
-    from test_view import pty_board
+    from test_view import pty_board, write_all
     d = browser
     _, uart = hil_capture(tmp_path, seconds=4.0, rate=50)
     bad = bytearray(uart)
@@ -185,9 +185,11 @@ def test_corrupted_board_link_shows_its_error_count(browser, tmp_path):
         with view_server("--port", link) as (base, token, _):
             d.get(f"{base}/?token={token}")
             wait_for(lambda: text(d, "state") == "streaming", 30, "port open")
-            os.write(master, bad)
-            wait_for(lambda: text(d, "st-crc") == str(expect.crc_errors) and
-                     text(d, "st-dropped") == str(expect.dropped), 30, "the error counts")
+            write_all(master, bad)
+            want = (str(expect.crc_errors), str(expect.dropped))
+            wait_for(lambda: (text(d, "st-crc"), text(d, "st-dropped")) == want, 30,
+                     lambda: f"the error counts {want} (page: {text(d, 'st-crc')}, "
+                             f"{text(d, 'st-dropped')})")
             assert int(text(d, "st-garbage")) == expect.garbage_bytes
             # unplugged: "disconnected" in the page
             os.close(master)
@@ -261,14 +263,14 @@ def raw_capture(tmp_path_factory):
 @contextmanager
 def page_on_raw_board(d, tmp_path, uart, *server_args, query=""):
     """A pty board that sends `uart`, `strapdown view --port` on it, the page open; yields."""
-    from test_view import pty_board
+    from test_view import pty_board, write_all
     link = str(tmp_path / "ttyRAW")
     master, slave = pty_board(link)
     try:
         with view_server("--port", link, *server_args) as (base, token, _):
             d.get(f"{base}/{token}/{query}")
             wait_for(lambda: text(d, "state") == "streaming", 30, "port open")
-            os.write(master, uart)
+            write_all(master, uart)
             yield base, token
     finally:
         os.close(master)

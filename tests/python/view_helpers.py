@@ -60,7 +60,7 @@ def wait_for(cond, timeout=60.0, what="condition", period=0.05):
         if v:
             return v
         if time.monotonic() > t_end:
-            raise AssertionError(f"timed out waiting for {what}")
+            raise AssertionError(f"timed out waiting for {what() if callable(what) else what}")
         time.sleep(period)
 
 

@@ -321,6 +321,7 @@ class PortSource(Source):
             if not chunk:
                 if not Path(self.port).exists():  # a USB adapter unplugged: no error from read
                     raise OSError(f"{self.port} went away")
+                stream.idle()
                 continue
             now = time.time()
             if self.recorder is not None:

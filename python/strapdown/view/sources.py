@@ -119,10 +119,14 @@ class BoardStream:
         self.dec = sp.Decoder()
         self.conv = sp.SampleConverter()
         self._last_status = 0.0
+        self._unpublished = False
         self._resets = 0
 
     def frames(self, data: bytes) -> list:
-        return self.dec.feed(data)
+        out = self.dec.feed(data)
+        if not out:
+            self._unpublished = True  # garbage or a corrupted frame: counts changed
+        return out
 
     def handle(self, fr, sent: float | None = None) -> None:
         r = self.conv.row(fr)
@@ -137,10 +141,18 @@ class BoardStream:
         self._row = r
         self._publish()
 
+    def idle(self) -> None:
+        """The link went quiet: publish what the last bytes changed (a throttled publish
+        may have skipped them, and with no frame coming none would follow)."""
+        if self._unpublished:
+            self._publish(force=True)
+
     def _publish(self, force: bool = False) -> None:
         now = time.monotonic()
         if not force and now - self._last_status < 0.25:
+            self._unpublished = True
             return
+        self._unpublished = False
         self._last_status = now
         s = self.dec.stats()
         st = self.conv.status or {}

@@ -159,11 +159,13 @@ def test_counts_of_the_last_bytes_are_published_when_the_link_goes_quiet(hil_uar
     from strapdown.view.sources import BoardStream
     hub = Hub()
     stream = BoardStream(hub)
-    cut = len(hil_uart) // 2
-    for fr in stream.frames(hil_uart[:cut]):
+    from strapdown.io import serial_protocol as sp
+    k = hil_uart.find(sp.SYNC, len(hil_uart) // 2)  # a frame start mid-capture
+    k2 = hil_uart.find(sp.SYNC, k + 2)
+    for fr in stream.frames(hil_uart[:k]):
         stream.handle(fr)
-    bad = bytearray(hil_uart[cut:cut + 400])
-    bad[40] ^= 0x41  # one corrupted frame in the tail
+    bad = bytearray(hil_uart[k:k2])
+    bad[-3] ^= 0x41  # that frame corrupted, and nothing after it
     import time
     stream._last_status = time.monotonic()  # a publish just happened: the tail is throttled
     for fr in stream.frames(bytes(bad)):

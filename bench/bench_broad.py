@@ -12,12 +12,12 @@ strapdown.analysis.evaluate and strapdown.io (one implementation)."""
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from _docs import write_section
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DIR = REPO.parent / "shared" / "data" / "broad"
@@ -83,15 +83,7 @@ def tables(r: ev.Evaluation) -> str:
 
 
 def write_docs(text: str) -> None:
-    p = REPO / "docs" / "benchmarks.md"
-    doc = p.read_text() if p.exists() else "# Benchmarks\n"
-    section = "## Accuracy on BROAD\n\n" + text
-    pat = re.compile(r"^## Accuracy on BROAD\n.*?(?=^## |\Z)", re.S | re.M)
-    if pat.search(doc):
-        doc = pat.sub(lambda _: section + "\n", doc, count=1)
-    else:
-        doc = doc.rstrip("\n") + "\n\n" + section
-    p.write_text(doc)
+    write_section('Accuracy on BROAD', text)
 
 
 def main(argv=None) -> int:

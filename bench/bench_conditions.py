@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _docs import write_section
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DIR = REPO.parent / "shared" / "data" / "broad"
@@ -222,17 +223,7 @@ def per_trial(res, conds):
 
 
 def write_docs(text: str) -> None:
-    p = REPO / "docs" / "benchmarks.md"
-    doc = p.read_text()
-    section = "## Accuracy under conditions (BROAD)\n\n" + text
-    pat = re.compile(r"^## Accuracy under conditions \(BROAD\)\n.*?(?=^## |\Z)", re.S | re.M)
-    if pat.search(doc):
-        doc = pat.sub(lambda _: section + "\n", doc, count=1)
-    else:  # right after "Accuracy on BROAD"
-        m = re.search(r"^## Accuracy on BROAD\n.*?(?=^## |\Z)", doc, re.S | re.M)
-        at = m.end() if m else len(doc)
-        doc = doc[:at].rstrip("\n") + "\n\n" + section + "\n" + doc[at:]
-    p.write_text(doc)
+    write_section('Accuracy under conditions (BROAD)', text, after='Accuracy on BROAD')
 
 
 def main(argv=None) -> int:

@@ -76,10 +76,7 @@ int sd_ekf_step(sd_ekf *f, const sd_triad_ref *ref, const sd_real gyr[3], const 
  * SD_ERR_NOT_INIT before the first usable sample (q is then the identity). */
 static inline int sd_ekf_get_quat(const sd_ekf *f, sd_real q[4])
 {
-    int i;
-    for (i = 0; i < 4; i++)
-        q[i] = f->initialized ? f->q[i] : (i == 0 ? SD_C(1.0) : SD_C(0.0));
-    return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
+    return sd_get_state(f->q, f->initialized, 4, SD_C(1.0), q);
 }
 
 /* Table 2 of the paper (rad/s, per-sample at 50 Hz), shared with ekf_rw. */

@@ -34,18 +34,12 @@ int sd_ekf_rw_step(sd_ekf_rw *f, const sd_triad_ref *ref, const sd_real gyr[3],
  * frame). SD_OK, or SD_ERR_NOT_INIT before the first usable sample (identity, zero). */
 static inline int sd_ekf_rw_get_quat(const sd_ekf_rw *f, sd_real q[4])
 {
-    int i;
-    for (i = 0; i < 4; i++)
-        q[i] = f->initialized ? f->x[i] : (i == 0 ? SD_C(1.0) : SD_C(0.0));
-    return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
+    return sd_get_state(f->x, f->initialized, 4, SD_C(1.0), q);
 }
 
 static inline int sd_ekf_rw_get_bias(const sd_ekf_rw *f, sd_real b[3])
 {
-    int i;
-    for (i = 0; i < 3; i++)
-        b[i] = f->initialized ? f->x[4 + i] : SD_C(0.0);
-    return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
+    return sd_get_state(f->x + 4, f->initialized, 3, SD_C(0.0), b);
 }
 
 #ifdef __cplusplus

@@ -33,10 +33,7 @@ void sd_gyro_set(sd_gyro *g, const sd_real q0[4]);
 /* the attitude [w, x, y, z]; SD_OK, or SD_ERR_NOT_INIT before sd_gyro_set (identity) */
 static inline int sd_gyro_get_quat(const sd_gyro *g, sd_real q[4])
 {
-    int i;
-    for (i = 0; i < 4; i++)
-        q[i] = g->initialized ? g->q[i] : (i == 0 ? SD_C(1.0) : SD_C(0.0));
-    return g->initialized ? SD_OK : SD_ERR_NOT_INIT;
+    return sd_get_state(g->q, g->initialized, 4, SD_C(1.0), q);
 }
 
 #ifdef __cplusplus

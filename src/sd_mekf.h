@@ -137,18 +137,12 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
  * SD_OK, or SD_ERR_NOT_INIT before the first usable sample (identity, zero). */
 static inline int sd_mekf_get_quat(const sd_mekf *f, sd_real q[4])
 {
-    int i;
-    for (i = 0; i < 4; i++)
-        q[i] = f->initialized ? f->q_out[i] : (i == 0 ? SD_C(1.0) : SD_C(0.0));
-    return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
+    return sd_get_state(f->q_out, f->initialized, 4, SD_C(1.0), q);
 }
 
 static inline int sd_mekf_get_bias(const sd_mekf *f, sd_real b[3])
 {
-    int i;
-    for (i = 0; i < 3; i++)
-        b[i] = f->initialized ? f->b[i] : SD_C(0.0);
-    return f->initialized ? SD_OK : SD_ERR_NOT_INIT;
+    return sd_get_state(f->b, f->initialized, 3, SD_C(0.0), b);
 }
 
 /* Batch over n samples (row-major arrays, dt from t; dt of sample 0 is dt0:

@@ -2,6 +2,8 @@
 #ifndef SD_STATUS_H
 #define SD_STATUS_H
 
+#include "sd_real.h"
+
 enum sd_status {
     SD_OK = 0,
     SD_ERR_NAN = 1,      /* an input component is NaN or infinite */
@@ -21,5 +23,17 @@ enum sd_status {
 #define SD_FLAG_NO_MAG 0x20   /* no usable magnetometer: tilt-only update, heading from the gyro */
 #define SD_FLAG_REST 0x40     /* rest detected */
 #define SD_FLAG_MAG_DIST 0x80 /* magnetic field disturbed: heading update down-weighted or gated */
+
+/* The getters' one body: the n values of src once initialised, else first, 0, 0...
+ * (the identity quaternion with first = 1, a zero bias with 0). SD_OK or
+ * SD_ERR_NOT_INIT. */
+static inline int sd_get_state(const sd_real *src, int initialized, int n, sd_real first,
+                               sd_real *out)
+{
+    int i;
+    for (i = 0; i < n; i++)
+        out[i] = initialized ? src[i] : (i == 0 ? first : SD_C(0.0));
+    return initialized ? SD_OK : SD_ERR_NOT_INIT;
+}
 
 #endif

@@ -36,11 +36,12 @@ def mag_ref_choice(args, rec=None):
     the filters take it from the first second of data (heading from magnetic north)."""
     if args.mag_ref is not None:
         return np.array(args.mag_ref, float), "given"
-    if args.lat is not None or args.lon is not None:
-        if args.lat is None or args.lon is None:
+    lat, lon = getattr(args, "lat", None), getattr(args, "lon", None)  # hil has no place options
+    if lat is not None or lon is not None:
+        if lat is None or lon is None:
             raise InputError("--lat and --lon go together")
         from ..calibration.field import model_name, reference_field
-        f = reference_field(args.lat, args.lon, args.alt, args.date, model=args.model)
+        f = reference_field(lat, lon, args.alt, args.date, model=args.model)
         return f.ned_uT, f"{model_name(f.model)} at the given place and date"
     if rec is not None and rec.meta.get("mag_ref_ned") is not None:
         return np.array(rec.meta["mag_ref_ned"], float), "from the log header"

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from .common import mag_ref_choice
 from .messages import render
 from ..io import serial_protocol as sp
 
@@ -170,13 +171,9 @@ def run(args) -> int:
     for n in notes:
         print(f"strapdown hil: {src}: {n}", file=sys.stderr)
     args.frame = args.frame or getattr(rec, "frame", None) or "ned"
-    if args.mag_ref is not None:
-        mag_ref_ned, ref_src = np.array(args.mag_ref, float), "given"
-    elif rec.meta.get("mag_ref_ned") is not None:
-        mag_ref_ned, ref_src = np.array(rec.meta["mag_ref_ned"], float), "from the log header"
-    else:
+    mag_ref_ned, ref_src = mag_ref_choice(args, rec)
+    if mag_ref_ned is None:  # the board needs a field: the one of the first second
         mag_ref_ned, _ = mag_ref_from_rest(rec.t, rec.acc, rec.mag)
-        ref_src = "from the first second: heading from magnetic north"
     if not np.linalg.norm(mag_ref_ned) > 0:
         raise InputError("--mag-ref must not be zero")
     print(f"strapdown hil: frame {args.frame.upper()}, reference field N E D = "

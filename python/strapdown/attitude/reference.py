@@ -10,24 +10,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import Fix, InputError
-
-FRAMES = ("ned", "enu")
-
-
-def check_frame(frame: str) -> str:
-    f = str(frame).lower()
-    if f not in FRAMES:
-        raise InputError(f"unknown frame {frame!r} (use ned or enu)")
-    return f
+from ..frames import FRAMES, check_frame, ned_to_frame  # noqa: F401  (re-exported)
 
 
 def acc_ref(frame: str) -> np.ndarray:
     return np.array([0.0, 0.0, -1.0 if check_frame(frame) == "ned" else 1.0])
-
-
-def ned_to_frame(v_ned, frame: str) -> np.ndarray:
-    n, e, d = np.asarray(v_ned, float).reshape(3)
-    return np.array([n, e, d]) if check_frame(frame) == "ned" else np.array([e, n, -d])
 
 
 def mag_ref_from_rest(t: np.ndarray, acc: np.ndarray, mag: np.ndarray, seconds: float = 1.0):

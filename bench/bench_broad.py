@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DIR = REPO.parent / "shared" / "data" / "broad"
 
 import strapdown.attitude.mekf  # noqa: E402,F401  (registers "mekf")
-from strapdown import io  # noqa: E402
+from strapdown import io, pipeline  # noqa: E402
 from strapdown.analysis import evaluate as ev  # noqa: E402
 from strapdown.attitude import core as _core  # noqa: E402
 
@@ -52,9 +52,9 @@ def run(broad_dir: Path) -> ev.Evaluation:
     result = ev.Evaluation()
     for f in files:
         rec = io.load(f)
-        qs = ev.estimate_all(rec, filters=FILTERS, baselines=["vqf", "imufusion"])
-        qs["mekf (latency 0)"] = ev.estimate_all(rec, filters=["mekf"], baselines=[],
-                                                 params={"mekf": {"latency": 0.0}})["mekf"]
+        qs, _ = pipeline.estimate_all(rec, filters=FILTERS, baselines=["vqf", "imufusion"])
+        qs["mekf (latency 0)"] = pipeline.estimate_all(
+            rec, filters=["mekf"], baselines=[], params={"mekf": {"latency": 0.0}})[0]["mekf"]
         qs["vqf + latency"] = vqf_with_latency(rec, LATENCY)
         res, _ = ev.score(rec, {m: qs[m] for m in METHODS if m in qs})
         ev.add_trial(result, f.stem, res)

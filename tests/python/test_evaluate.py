@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from strapdown.analysis import evaluate as E
+from strapdown import pipeline
 from strapdown.cli.main import main
 from strapdown.errors import InputError
 from strapdown.recording import Recording, write_csv
@@ -130,7 +131,7 @@ def test_enu_to_ned_constant():
 def test_broad_trial_with_baselines(broad_dir):
     import strapdown.io as sio
     rec = sio.load(broad_dir / "01_undisturbed_slow_rotation_A.mat")
-    res, _ = E.evaluate_recording(rec)
+    res, _, _ = pipeline.evaluate_trial(rec)
     assert {"ekf", "ekf_rw", "vqf", "imufusion"} <= set(res)
     for r in res.values():
         assert np.isfinite([r["total_rmse_deg"], r["heading_rmse_deg"], r["inclination_rmse_deg"]]).all()
@@ -159,7 +160,7 @@ def test_any_data_with_truth_and_baseline_frames(tmp_path, frame):
     import strapdown.io as sio
     rec = sio.load(_sim_csv(tmp_path, frame))
     assert rec.frame == frame and rec.movement is None
-    ev = E.evaluate([("sim", rec)], filters=["ekf_rw"])
+    ev = pipeline.evaluate([("sim", rec)], filters=["ekf_rw"])
     # a NED/ENU mix-up would show as ~180 deg; everything here is within a few degrees
     for m in ev.methods:
         assert ev.mean[m]["total_rmse_deg"] < 8.0, (m, ev.mean[m])
@@ -178,16 +179,21 @@ def test_declination_turn_of_baselines(frame):
 
 
 def test_declination_needs_the_reference(tmp_path):
-    # with declination, heading from magnetic north is off by it unless mag_ref is given
+    # with declination, heading from magnetic north is off by it unless the field is known:
+    # given, or from the log's header (the simulated log has one), as `strapdown evaluate`
     import strapdown.io as sio
     ref = [17.0, -6.5, 46.5]
     rec = sio.load(_sim_csv(tmp_path, mag_ref=ref))
+    assert rec.meta["mag_ref_ned"] == pytest.approx(ref)
     dec = math.degrees(math.atan2(6.5, 17.0))
-    bare = E.evaluate([("s", rec)], filters=["ekf_rw"]).mean
-    told = E.evaluate([("s", rec)], filters=["ekf_rw"], mag_ref=ref).mean
+    header = pipeline.evaluate([("s", rec)], filters=["ekf_rw"]).mean
+    told = pipeline.evaluate([("s", rec)], pipeline.Setup(mag_ref=ref), filters=["ekf_rw"]).mean
+    rec.meta.pop("mag_ref_ned")
+    bare = pipeline.evaluate([("s", rec)], filters=["ekf_rw"]).mean
     for m in bare:  # ours and the baselines alike
         assert bare[m]["heading_rmse_deg"] == pytest.approx(dec, abs=3.0), m
         assert told[m]["heading_rmse_deg"] < 3.0, m
+        assert header[m]["heading_rmse_deg"] == told[m]["heading_rmse_deg"], m
 
 
 def test_cli_json_and_errors(tmp_path, capsys):
@@ -236,3 +242,39 @@ def test_cli_six_axis_log_says_heading_is_gyro_only(tmp_path, capsys):
     assert d["meta"]["heading_gyro_only"] == ["six"]
     for m in d["methods"]:
         assert d["mean"][m]["inclination_rmse_deg"] < 2.0, m
+
+
+def test_cli_and_library_are_one_evaluation(tmp_path, capsys):
+    """`strapdown evaluate` and strapdown.pipeline.evaluate give the same figures, with the
+    reference field from the log's header in both."""
+    import strapdown.io as sio
+    ref = [17.0, -6.5, 46.5]
+    p = _sim_csv(tmp_path, mag_ref=ref)
+    out = tmp_path / "ev.json"
+    assert main(["evaluate", str(p), "--filter", "ekf_rw", "--filter", "mekf", "--json", str(out)]) == 0
+    assert "from the log header" in capsys.readouterr().err
+    cli = json.loads(out.read_text())["mean"]
+    lib = pipeline.evaluate([("sim", sio.load(p))], filters=["ekf_rw", "mekf"]).mean
+    assert set(cli) == set(lib)
+    for m in lib:
+        assert cli[m]["total_rmse_deg"] == pytest.approx(lib[m]["total_rmse_deg"], rel=1e-12), m
+
+
+def test_reference_choice_order_and_place_errors(tmp_path, capsys):
+    import strapdown.io as sio
+    from strapdown.cli.messages import render
+    rec = sio.load(_sim_csv(tmp_path, mag_ref=[17.0, -6.5, 46.5]))
+    given, src = pipeline.reference_choice(pipeline.Setup(mag_ref=[1.0, 2.0, 3.0]), rec)
+    assert src == "given" and list(given) == [1.0, 2.0, 3.0]
+    place, src = pipeline.reference_choice(pipeline.Setup(lat=52.5, lon=13.4, date="2026-06-01"), rec)
+    assert "at the given place" in src and 45 < np.linalg.norm(place) < 55
+    header, src = pipeline.reference_choice(pipeline.Setup(), rec)
+    assert src == "from the log header" and list(header) == [17.0, -6.5, 46.5]
+    rec.meta.pop("mag_ref_ned")
+    assert pipeline.reference_choice(pipeline.Setup(), rec)[0] is None
+    with pytest.raises(InputError) as e:
+        pipeline.reference_choice(pipeline.Setup(lat=52.5))
+    assert str(e.value) == "a place needs both lat and lon: give lon=DEG"
+    assert render(e.value) == "a place needs both lat and lon: give --lon DEG"
+    assert main(["evaluate", str(tmp_path / "sim.csv"), "--lat", "52", "--no-baselines"]) == 2
+    assert capsys.readouterr().err.strip().endswith("give --lon DEG")

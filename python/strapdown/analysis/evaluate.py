@@ -10,9 +10,9 @@ RMSE over the `movement` samples (all samples when there is no mask), NaN
 (reference lost, filter not yet initialised) ignored. Works on any Recording
 with q_ref, in its own frame (BROAD: ENU).
 
-Baselines from other projects run on the same data in the same call when
-installed: `vqf` (Laidig & Seel 2023, default parameters, 9D) and `imufusion`
-(x-io Fusion AHRS, default settings).
+Baselines from other projects, run on the same data: `vqf` (Laidig & Seel 2023,
+default parameters, 9D) and `imufusion` (x-io Fusion AHRS, default settings). Running
+the filters and the baselines on a log and scoring them: strapdown.pipeline.evaluate.
 """
 from __future__ import annotations
 
@@ -207,33 +207,6 @@ class Evaluation:
                 "groups": self.groups, "meta": self.meta}
 
 
-def estimate_all(rec, filters=None, baselines=None, mag_ref=None, precision="float64",
-                 mag_cal=None, params=None) -> dict[str, np.ndarray]:
-    """Quaternions of every requested Strapdown filter and baseline on one Recording."""
-    from .. import attitude
-    names = list(filters) if filters else list(attitude.FILTERS)
-    mag = rec.mag
-    if mag_cal is not None:
-        from ..calibration import magcal
-        mag = magcal.apply(mag_cal, mag)
-    inp, _ = attitude.prepare(rec.gyr, rec.acc, mag, t=rec.t, frame=rec.frame, mag_ref=mag_ref,
-                              precision=precision)
-    out = {k: r.q for k, r in attitude.run(inp, names, params).items()}
-    for b in (available_baselines() if baselines is None else baselines):
-        if b not in BASELINE_RUNNERS:
-            raise InputError(f"unknown baseline {b!r} (known: {', '.join(BASELINES)})")
-        if importlib.util.find_spec(b) is None:
-            continue
-        out[b] = run_baseline(b, rec if mag_cal is None else _with_mag(rec, mag), mag_ref)
-    return out
-
-
-def _with_mag(rec, mag):
-    r = rec.slice(slice(None))
-    r.mag = mag
-    return r
-
-
 def require_truth(rec) -> None:
     if rec.q_ref is None:
         raise InputError(f"{rec.meta.get('source', 'input')}: no reference quaternion to evaluate "
@@ -250,21 +223,6 @@ def score(rec, qs: dict) -> tuple[dict, dict]:
         res[name] = rmse(q, rec.q_ref, rec.movement)
         err[name] = np.degrees(error_angles(q, rec.q_ref)["total"])
     return res, err
-
-
-def evaluate_recording(rec, **kw) -> tuple[dict, dict]:
-    """Runs the filters and baselines (estimate_all keywords) on one Recording and scores them."""
-    require_truth(rec)
-    return score(rec, estimate_all(rec, **kw))
-
-
-def evaluate(recordings, keep_errors: bool = False, **kw) -> Evaluation:
-    """recordings: iterable of (name, Recording). Means are over trials (BROAD's averaging)."""
-    ev = Evaluation()
-    for name, rec in recordings:
-        res, err = evaluate_recording(rec, **kw)
-        add_trial(ev, name, res, err if keep_errors else None)
-    return finish(ev)
 
 
 def add_trial(ev: Evaluation, name: str, res: dict, err: dict | None = None) -> None:

@@ -23,7 +23,6 @@ SI units (rad/s, m/s^2, uT), null where a term is not significant.
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +34,7 @@ from ..errors import InputError
 from ..constants import DEFAULT_MAG_REF_NED_UT, G0
 from ..frames import ned_to_frame
 from ..io.atomic import atomic_path, figure_path, write_text
+from ..io.jsonfile import write_json
 from .allan import AllanResult, edf_simple
 
 TERMS = ("Q", "N", "B", "K", "R")
@@ -243,20 +243,8 @@ def simulate(params: dict, n: int, rate: float, rng=None) -> np.ndarray:
 
 # --- files ------------------------------------------------------------------------------
 
-def _clean(v):
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return [_clean(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        return None if not np.isfinite(v) else float(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
-
-
 def save_noise(noise: dict, path) -> None:
-    write_text(path, json.dumps(_clean(noise), indent=1) + "\n")
+    write_json(path, noise, indent=1)
 
 
 def load_noise(path) -> dict:

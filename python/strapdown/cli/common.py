@@ -1,10 +1,6 @@
 """Options and output shared by the commands that run the filters."""
 from __future__ import annotations
 
-import numpy as np
-
-from .. import attitude
-from ..errors import InputError
 from ..io.estimates import write_estimates  # noqa: F401  (the commands' writer)
 
 
@@ -30,51 +26,13 @@ def add_attitude_options(p) -> None:
                    "or zero, as in the paper's Fig. 3")
 
 
-def mag_ref_choice(args, rec=None):
-    """The reference field N E D and where it came from: --mag-ref, else --lat/--lon
-    (and --date) through the geomagnetic model, else the log's header; (None, ...) means
-    the filters take it from the first second of data (heading from magnetic north)."""
-    if args.mag_ref is not None:
-        return np.array(args.mag_ref, float), "given"
-    lat, lon = getattr(args, "lat", None), getattr(args, "lon", None)  # hil has no place options
-    if lat is not None or lon is not None:
-        if lat is None or lon is None:
-            raise InputError("--lat and --lon go together")
-        from ..calibration.field import model_name, reference_field
-        f = reference_field(lat, lon, args.alt, args.date, model=args.model)
-        return f.ned_uT, f"{model_name(f.model)} at the given place and date"
-    if rec is not None and rec.meta.get("mag_ref_ned") is not None:
-        return np.array(rec.meta["mag_ref_ned"], float), "from the log header"
-    return None, "from the first second: heading from magnetic north"
-
-
-def mag_calibrator(args):
-    """mag -> calibrated mag with --mag-cal (the identity without)."""
-    if not args.mag_cal:
-        return lambda mag: mag
-    from ..calibration import magcal
-    cal = magcal.load(args.mag_cal)
-    return lambda mag: magcal.apply(cal, mag)
-
-
-def attitude_inputs(rec, args, calibrate=None, has_mag=None):
-    """Prepared inputs, info and per-filter parameters from a Recording and CLI args
-    (for a streamed log: a Recording of its first block, calibrate: mag_calibrator's,
-    has_mag: whether the whole log has a magnetometer row)."""
-    mag = (calibrate or mag_calibrator(args))(rec.mag)
-    frame = args.frame or rec.frame or "ned"
-    from ..io._checks import frame_hint
-    hint = frame_hint(rec.t, rec.acc, frame)
-    if hint is not None and hint not in rec.meta.setdefault("warnings", []):
-        rec.meta["warnings"].append(hint)
-    mag_ref, ref_src = mag_ref_choice(args, rec)
-    inp, info = attitude.prepare(rec.gyr, rec.acc, mag, t=rec.t, frame=frame, mag_ref=mag_ref,
-                                 precision=args.precision, triad=args.triad, has_mag=has_mag)
-    info["mag_ref_source"] = ref_src
-    params = {"gyro": {"q0": "zero" if getattr(args, "gyro_start", "triad") == "zero" else None}}
-    if args.noise:
-        from ..analysis.noise import filter_params_for, load_noise
-        p = filter_params_for(load_noise(args.noise), inp, mag, rec.rate, frame)
-        params.update({"ekf": p, "ekf_rw": p, "mekf": p})
-        info["noise_params"] = p
-    return inp, info, params
+def setup_from_args(args):
+    """The pipeline's Setup from the options above (hil has no place options)."""
+    from ..pipeline import Setup
+    return Setup(frame=getattr(args, "frame", None), mag_ref=getattr(args, "mag_ref", None),
+                 lat=getattr(args, "lat", None), lon=getattr(args, "lon", None),
+                 alt=getattr(args, "alt", 0.0), date=getattr(args, "date", None),
+                 model=getattr(args, "model", "auto"), mag_cal=getattr(args, "mag_cal", None),
+                 noise=getattr(args, "noise", None), triad=getattr(args, "triad", "balanced"),
+                 precision=getattr(args, "precision", "float64"),
+                 gyro_start=getattr(args, "gyro_start", "triad"))

@@ -16,7 +16,8 @@ from ..io.atomic import atomic_write
 from ..io.estimates import EstimatesWriter
 from ..io.logstream import open_log
 from .messages import render
-from .common import add_attitude_options, attitude_inputs, mag_calibrator
+from .common import add_attitude_options, setup_from_args
+from ..pipeline import inputs, mag_calibrator
 
 
 DEFAULT_FILTER = "mekf"
@@ -105,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"unknown filter {unknown[0]!r} (known: {', '.join(attitude.FILTERS)}, all)")
     names = list(attitude.FILTERS) if "all" in filters else filters
     log = open_log(args.input, **input_kwargs(args), require_mag=False)
-    calibrate = mag_calibrator(args)
+    setup = setup_from_args(args)
+    calibrate = mag_calibrator(setup)
     stream = Stream(names)
     counts = {name: np.zeros(8, np.int64) for name in names}
     keep = _PlotKeep(log.total) if args.plot else None
@@ -124,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
                     first = log.block_recording(t, gyr, acc, mag, q_ref)
                     # 6D or not is the whole log's property: a magnetometer may start late
                     has_mag = True if np.isfinite(mag).all(axis=1).any() else log.any_mag()
-                    inp, info, params = attitude_inputs(first, args, calibrate=lambda m: m,
+                    inp, info, params = inputs(first, setup, calibrate=lambda m: m,
                                                         has_mag=has_mag)
                     stream.params, t_first = params, t[0]
                     stream.begin(inp, t_first, info)

@@ -3,16 +3,15 @@ BROAD accuracy metrics of the filters, and of vqf / imufusion when installed,
 on any logs with a reference quaternion (a directory means every trial in it)."""
 from __future__ import annotations
 
-import json
-import math
 import sys
 from pathlib import Path
 
 from .inputs import add_input_options, load_from_args
 from .. import attitude
 from ..errors import InputError
+from ..io.jsonfile import write_json
 from .messages import render
-from .common import add_attitude_options, attitude_inputs
+from .common import add_attitude_options, setup_from_args
 
 TRIAL_SUFFIXES = (".mat", ".hdf5", ".h5")
 
@@ -52,12 +51,11 @@ def expand(paths) -> list[Path]:
 
 def run(args) -> int:
     from ..analysis import evaluate as ev_mod
-    from ..calibration import magcal
+    from ..pipeline import evaluate_trial
     baselines = [] if args.no_baselines else args.baselines  # None: every installed one
-    if baselines:
-        for b in baselines:
-            if b not in ev_mod.BASELINES:
-                raise InputError(f"unknown baseline {b!r} (known: {', '.join(ev_mod.BASELINES)})")
+    for b in baselines or []:
+        if b not in ev_mod.BASELINES:
+            raise InputError(f"unknown baseline {b!r} (known: {', '.join(ev_mod.BASELINES)})")
     missing = [b for b in (baselines or []) if b not in ev_mod.available_baselines()]
     if missing:
         raise InputError(f"baseline(s) not installed: {', '.join(missing)}")
@@ -67,35 +65,24 @@ def run(args) -> int:
         if absent:  # said, not silently dropped
             print(f"strapdown evaluate: baseline(s) not installed, not compared: {', '.join(absent)} "
                   f"(pip install {' '.join(absent)}; --no-baselines to silence)", file=sys.stderr)
+    setup = setup_from_args(args)
     ev = ev_mod.Evaluation()
     six_d = []  # trials without a magnetometer
     for path in expand(args.trials):
         rec = load_from_args(args, path, require_mag=False)
-        if args.frame:
-            rec.frame = args.frame
         ev_mod.require_truth(rec)
+        res, err, info = evaluate_trial(rec, setup, args.filters, baselines)
         for w in rec.meta.get("warnings", []):
             print(f"strapdown evaluate: {Path(path).name}: warning: {render(w)}", file=sys.stderr)
-        inp, info, params = attitude_inputs(rec, args)
-        if inp.has_mag:
+        if info.get("heading") == "gyro only":
+            six_d.append(Path(path).stem)
+            print(f"strapdown evaluate: {Path(path).name}: no magnetometer: heading is gyro-only "
+                  "(from yaw 0 at the start, baselines 6D); compare inclination", file=sys.stderr)
+        else:
             ref = info["mag_ref_ned"]
             print(f"strapdown evaluate: {Path(path).name}: frame {info['frame'].upper()}, reference "
                   f"field N E D = {ref[0]:.4g} {ref[1]:.4g} {ref[2]:.4g} uT "
                   f"({info['mag_ref_source']})", file=sys.stderr)
-        if not inp.has_mag:
-            six_d.append(Path(path).stem)
-            print(f"strapdown evaluate: {Path(path).name}: no magnetometer: heading is gyro-only "
-                  "(from yaw 0 at the start, baselines 6D); compare inclination", file=sys.stderr)
-        # a given field (not one taken from the data) puts true north in play for the baselines
-        given_ref = None if "mag_ref_from_data" in info else info["mag_ref_ned"]
-        qs = {k: r.q for k, r in attitude.run(inp, args.filters, params).items()}
-        base_rec = rec
-        if args.mag_cal:
-            base_rec = rec.slice(slice(None))
-            base_rec.mag = magcal.apply(magcal.load(args.mag_cal), rec.mag)
-        for b in baselines:
-            qs[b] = ev_mod.run_baseline(b, base_rec, given_ref)
-        res, err = ev_mod.score(rec, qs)
         name = Path(path).stem
         ev_mod.add_trial(ev, name, res, err if args.plot else None)
         ev.trial_groups[name] = ev_mod.broad_groups(path)
@@ -111,9 +98,7 @@ def run(args) -> int:
         print(f"\n{len(six_d)} trial(s) without a magnetometer: heading is gyro-only there "
               "(the heading and total figures include its arbitrary start)")
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(_jsonable(ev.to_dict()), fh, indent=2)
-            fh.write("\n")
+        write_json(args.json, ev.to_dict())
         print(f"results -> {args.json}")
     if args.plot:
         plot(ev, args.plot)
@@ -130,16 +115,6 @@ def _versions(baselines) -> dict:
         except PackageNotFoundError:
             pass
     return out
-
-
-def _jsonable(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_jsonable(v) for v in x]
-    return x
 
 
 def table(ev) -> str:

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .common import mag_ref_choice
+from .common import setup_from_args
+from ..pipeline import reference_choice
 from .messages import render
 from ..io import serial_protocol as sp
 
@@ -171,7 +172,7 @@ def run(args) -> int:
     for n in notes:
         print(f"strapdown hil: {src}: {n}", file=sys.stderr)
     args.frame = args.frame or getattr(rec, "frame", None) or "ned"
-    mag_ref_ned, ref_src = mag_ref_choice(args, rec)
+    mag_ref_ned, ref_src = reference_choice(setup_from_args(args), rec)
     if mag_ref_ned is None:  # the board needs a field: the one of the first second
         mag_ref_ned, _ = mag_ref_from_rest(rec.t, rec.acc, rec.mag)
     if not np.linalg.norm(mag_ref_ned) > 0:

@@ -8,7 +8,8 @@ FLAGS = {"mag_ref": "--mag-ref", "rate": "--rate", "columns": "--columns",
          "gyr_unit": "--gyr-unit", "acc_unit": "--acc-unit", "mag_unit": "--mag-unit",
          "t_unit": "--time-unit", "frame": "--frame", "inflate": "--inflate", "force": "--force",
          "model": "--model", "topic": "--topic", "names": "--names", "format": "--format",
-         "channels": "--channels", "scale": "--scale", "allow_outside": "--allow-outside"}
+         "channels": "--channels", "scale": "--scale", "allow_outside": "--allow-outside",
+         "lat": "--lat", "lon": "--lon", "gyro_start": "--gyro-start", "triad": "--triad"}
 # hil and view read a trajectory without unit options: a unit is fixed in the header
 HEADER_UNITS = {"gyr_unit": "gyr_x", "acc_unit": "acc_x", "mag_unit": "mag_x", "t_unit": "t"}
 

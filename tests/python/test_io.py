@@ -146,12 +146,12 @@ HDR = "t,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z\n"
     ("t,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z\n0,0,0,0,0,0,9.8\n", r"missing column\(s\) mag_x, mag_y, mag_z"),
     ("time,a,b,c\n0,1,2,3\n", "missing column"),
     (HDR + "0,0,0,0,0,0,9.8,1,2,3\nnan,0,0,0,0,0,9.8,1,2,3\n,0,0,0,0,0,9.8,1,2,3\n0.3,0,0,0,0,0,9.8,1,2,3\n",
-     r"2 row\(s\) with no valid time \(rows 2, 3\)"),
+     r"2 row\(s\) with no valid time \(lines 3, 4\)"),
     (HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.2,0,0,0,0,0,9.8,1,2,3\n0.1,0,0,0,0,0,9.8,1,2,3\n",
-     "time goes backwards at row 3"),
+     "time goes backwards at line 4 "),
     (HDR + "0,nan,nan,nan,nan,nan,nan,nan,nan,nan\n0.1,,,,,,,,,\n", "no row with finite"),
-    (HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.1,0,zero,0,0,0,9.8,1,2,3\n", r"row 3, column 3: not a number: 'zero'"),
-    (HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.1,0,0\n0.2,0,0,0,0,0,9.8,1,2,3\n", "row 3 has 3 fields"),
+    (HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.1,0,zero,0,0,0,9.8,1,2,3\n", r"line 3, column 3: not a number: 'zero'"),
+    (HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.1,0,0\n0.2,0,0,0,0,0,9.8,1,2,3\n", "line 3 has 3 fields"),
     ("1,2,3\n4,5,6\n", "no header and 3 columns"),
 ])
 def test_bad_csv(tmp_path, text, match):

@@ -3,6 +3,7 @@ STRAPDOWN_CSV_CHUNK): the output file is byte for byte the whole-file path's
 (io.load + attitude.run + write_estimates) for every filter in both precisions,
 the errors are the whole-file reader's word for word, the output appears whole or
 not at all, and memory does not grow with the log's length."""
+import re
 import tracemalloc
 
 import numpy as np
@@ -102,13 +103,21 @@ def test_errors_name_the_same_rows_as_the_whole_file_reader(tmp_path, monkeypatc
         rows[333] = rows[333].replace("-9.8", "-9.8x")
     else:
         rows[250] = ",".join(rows[250].split(",")[:5])
-    code, err, whole = _error(tmp_path, monkeypatch, capsys, COLS + "\n" + "\n".join(rows) + "\n")
+    # a header line, then a comment and a blank line inside the data (across chunk edges)
+    text = "# frame: ned\n" + COLS + "\n" + "\n".join(rows[:150]) + "\n# a note\n\n" + \
+        "\n".join(rows[150:]) + "\n"
+    code, err, whole = _error(tmp_path, monkeypatch, capsys, text)
     assert code == 2 and err.count("\n") == 1
     assert whole in err, (whole, err)
-    # (the time checks count data rows, the parser file lines: the whole-file reader's words)
-    where = {"backwards": "row 204 ", "nan_time": "4 row(s) with no valid time (rows 121, 122, 301, "
-             "400)", "not_a_number": "row 335, column 7", "short_row": "row 252 has 5 fields"}[case]
+    # every message names file lines, as an editor shows them: data row k (0-based) is on
+    # line k + 3 before the note, k + 5 after it (counting data rows instead gives other
+    # numbers: the mutant fails here)
+    where = {"backwards": "at line 208 ", "nan_time": "4 row(s) with no valid time (lines 123, 124, 305, "
+             "404)", "not_a_number": "line 338, column 7", "short_row": "line 255 has 5 fields"}[case]
     assert where in err
+    lines = text.splitlines()
+    n = int(re.search(r"lines? (\d+)", err).group(1))
+    assert lines[n - 1] in (rows[203], rows[120], rows[333], rows[250])  # the line shown is that row
 
 
 def test_a_truncated_last_row_is_dropped_with_the_same_warning(tmp_path, monkeypatch, capsys):
@@ -118,9 +127,9 @@ def test_a_truncated_last_row_is_dropped_with_the_same_warning(tmp_path, monkeyp
     monkeypatch.setenv("STRAPDOWN_CSV_CHUNK", "7")
     assert main(["estimate", str(path), "-o", str(tmp_path / "o.csv"), "--filter", "triad"]) == 0
     so = capsys.readouterr().out
-    assert "warning: last row 302 is truncated and was dropped" in so
+    assert "warning: the last row (line 302) is truncated and was dropped" in so
     assert "300 samples" in so
-    assert io.load(path).meta["warnings"][0] == "last row 302 is truncated and was dropped"
+    assert io.load(path).meta["warnings"][0] == "the last row (line 302) is truncated and was dropped"
 
 
 def _peak(path, out, chunk, monkeypatch, capsys):

@@ -11,17 +11,22 @@ from ..recording import Recording
 GAP_FACTOR = 1.5  # a step longer than this times the median step is a gap
 
 
-def _rows(idx: np.ndarray, limit: int = 5) -> str:
-    # 1-based data rows, as a user counts them (header excluded)
-    shown = ", ".join(str(int(i) + 1) for i in idx[:limit])
-    return shown + (", ..." if len(idx) > limit else "")
+def where(word: str, pos, limit: int = 5) -> str:
+    """'line 12' / 'lines 3, 4, ...' (file lines) or 'sample 11' (0-based, data without
+    lines): how every reader names a row in a message."""
+    pos = list(pos)
+    shown = ", ".join(str(int(i)) for i in pos[:limit]) + (", ..." if len(pos) > limit else "")
+    return f"{word}{'s' if len(pos) > 1 else ''} {shown}"
 
 
 class Checks:
     """finish()'s checks over a log read in chunks: add() each chunk in order, then
     raise_errors() and meta(). One chunk (finish) or many give the same messages,
     rows and counts; memory does not grow with the length (the time steps are
-    kept as distinct values with counts, for their exact median)."""
+    kept as distinct values with counts, for their exact median).
+
+    Messages name a row by its file line (add(..., lines=) from a CSV), else by its
+    0-based sample index."""
 
     def __init__(self, source: str, mag_optional: bool = False):
         self.source, self.mag_optional = source, mag_optional
@@ -33,11 +38,20 @@ class Checks:
         self.nan_any, self.nan_idx = 0, []
         self.ga_ok = False
         self.steps = _Steps()
+        self.word = "sample"
 
-    def add(self, t, gyr, acc, mag):
-        """One chunk: returns (t, gyr, acc, mag) as float arrays, inf read as NaN."""
+    def add(self, t, gyr, acc, mag, lines=None):
+        """One chunk: returns (t, gyr, acc, mag) as float arrays, inf read as NaN.
+        lines: the rows' file lines (a CSV's), for the messages."""
         t = np.ascontiguousarray(t, dtype=float).reshape(-1)
         n, i0 = len(t), self.n
+        if lines is not None:
+            self.word = "line"
+            pos = np.asarray(lines, dtype=np.int64)
+            if pos.shape != (n,):
+                raise InputError(f"{self.source}: {pos.size} line numbers for {n} rows")
+        else:
+            pos = np.arange(i0, i0 + n)
         arrays = {"gyr": gyr, "acc": acc, "mag": mag}
         for k, a in arrays.items():
             a = np.ascontiguousarray(a, dtype=float)
@@ -50,7 +64,7 @@ class Checks:
             return t, arrays["gyr"], arrays["acc"], arrays["mag"]
         bad = np.flatnonzero(~np.isfinite(t))
         self.bad_t += len(bad)
-        self.bad_t_idx += (bad[:6 - len(self.bad_t_idx)] + i0).tolist()
+        self.bad_t_idx += pos[bad[:6 - len(self.bad_t_idx)]].tolist()
         # steps, the one into this chunk first: step j is from sample j to j + 1
         dt = np.diff(t) if self.t_last is None else np.diff(np.concatenate([[self.t_last], t]))
         j0 = i0 if self.t_last is None else i0 - 1
@@ -58,7 +72,9 @@ class Checks:
         if len(back) and self.back_first is None:
             b = back[0]
             ext = t if self.t_last is None else np.concatenate([[self.t_last], t[:b + 1]])
-            self.back_first = (int(b + j0), float(ext[b]), float(ext[b + 1]))
+            # the row that goes back: b + 1 of the chunk, b of it after the previous chunk
+            self.back_first = (int(pos[b + 1 if self.t_last is None else b]), float(ext[b]),
+                               float(ext[b + 1]))
         self.back += len(back)
         if not self.bad_t and not self.back:
             self.steps.add(dt, j0)
@@ -90,10 +106,10 @@ class Checks:
             raise InputError(f"{src}: no data rows")
         if self.bad_t:
             raise InputError(f"{src}: {self.bad_t} row(s) with no valid time "
-                             f"(rows {_rows(np.asarray(self.bad_t_idx))})")
+                             f"({where(self.word, self.bad_t_idx)})")
         if self.back:
             i, ta, tb = self.back_first
-            raise InputError(f"{src}: time goes backwards at row {i + 2} ({ta:.6g} s -> "
+            raise InputError(f"{src}: time goes backwards at {self.word} {i} ({ta:.6g} s -> "
                              f"{tb:.6g} s; {self.back} such step(s))")
         if n > 1 and self.t_last == self.t_first:
             raise InputError(f"{src}: time does not advance (all {n} rows at t = {self.t_first:.6g} s)")
@@ -184,8 +200,9 @@ def _threshold(med: float) -> float:
 
 def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="ned",
            meta: dict | None = None, mag_optional: bool = False, checks: Checks | None = None,
-           hints_from=None) -> Recording:
-    """Checks the arrays and builds the Recording. Raises InputError on bad input.
+           hints_from=None, lines=None) -> Recording:
+    """Checks the arrays and builds the Recording. Raises InputError on bad input
+    (naming rows by `lines`, their file lines, when given; else by sample index).
 
     Policy: NaN in t is rejected; NaN sensor rows are kept (the filters predict
     through them) and counted in meta["nan_rows"]; a file without one finite
@@ -194,7 +211,7 @@ def finish(t, gyr, acc, mag, *, source: str, q_ref=None, movement=None, frame="n
     meta = dict(meta or {})
     meta.setdefault("source", source)
     c = Checks(source, mag_optional)
-    t, gyr, acc, mag = c.add(t, gyr, acc, mag)
+    t, gyr, acc, mag = c.add(t, gyr, acc, mag, lines)
     c.raise_errors()
     meta.update(c.meta())
     n = len(t)

@@ -69,7 +69,7 @@ class LogStream:
             return
         buf = []
         for part in self._csv.chunks():
-            t, gyr, acc, mag = self.checks.add(*part[:4])
+            t, gyr, acc, mag = self.checks.add(*part[:4], lines=part[5])
             part = (t, gyr, acc, mag, part[4])
             self.rows += len(t)
             if buf is not None:

@@ -148,6 +148,31 @@ def test_npy_and_csv_sources(tmp_path):
     assert r.rate == pytest.approx(FS, rel=1e-9) and warn == []
 
 
+def test_csv_through_the_io_table_reader(tmp_path):
+    # the Allan CSV path is io's reader: comment and blank lines inside the data are
+    # skipped, a chunk edge changes nothing, a truncated last row is dropped with the
+    # estimation reader's warning, and a bad value is named by its file line
+    y = noisy(5000, 9)
+    t = np.arange(len(y)) / FS
+    write_csv(Recording(t, y[:, :3], y[:, 3:6], y[:, 6:]), tmp_path / "y.csv")
+    text = (tmp_path / "y.csv").read_text().splitlines()
+    head = next(i for i, ln in enumerate(text) if not ln.startswith("#"))
+    text[head + 2000:head + 2000] = ["# moved the cable", ""]
+    (tmp_path / "c.csv").write_text("\n".join(text) + "\n0.5,1,2\n")
+    ref = allan_deviation(np.loadtxt(text[head + 1:], delimiter=",")[:, 1:4], FS)  # as written
+    for chunk in (777, 1 << 16):
+        src = open_source(tmp_path / "c.csv", chunk_rows=chunk).select("gyr")
+        r, warn = allan_from_source(src, progress=False)
+        np.testing.assert_allclose(r.adev, ref.adev, rtol=1e-12)
+        assert warn == [f"the last row (line {len(text) + 1}) is truncated and was dropped"]
+    cells = text[head + 3000].split(",")
+    cells[2] = ""  # an empty cell is a missing value: refused by the engine, with its line
+    text[head + 3000] = ",".join(cells)
+    (tmp_path / "e.csv").write_text("\n".join(text) + "\n")
+    with pytest.raises(InputError, match=f"non-finite value \\(nan\\) in gyr_y at line {head + 3001}:"):
+        allan_from_source(open_source(tmp_path / "e.csv", chunk_rows=777), progress=False)
+
+
 def test_broad_trial(broad_dir):
     path = sorted(broad_dir.glob("*.mat"))[0]
     r, warn = allan_from_source(open_source(path).select("gyr"), max_tau=10.0, progress=False)

@@ -431,4 +431,43 @@ def test_same_bad_row_same_words_in_allan_and_estimate(tmp_path, capsys):
                 ["estimate", str(bad), "-o", str(tmp_path / "e.csv")]):
         assert main(cmd) == 2
         msgs.append(capsys.readouterr().err.split("error: ", 1)[1])
-    assert msgs[0] == msgs[1] == "b.csv: row 51, column 3: not a number: 'abc'\n"
+    assert msgs[0] == msgs[1] == "b.csv: line 51, column 3: not a number: 'abc'\n"
+
+
+@pytest.mark.parametrize("case", ["not_a_number", "short_row", "nan_time", "backwards"])
+def test_same_bad_line_through_estimate_allan_and_load(tmp_path, capsys, monkeypatch, case):
+    # one bad row in a log with its '# key: value' head, a comment and a blank line in
+    # the data: `strapdown estimate` (streamed, in chunks of 64 rows), `strapdown allan`
+    # and strapdown.io.load name the same line, the one an editor shows the row on
+    # (counting data rows instead, or forgetting the comment lines, fails here)
+    import re
+    good = tmp_path / "g.csv"
+    write_csv(simulate("static", rate=50.0, duration=4.0, seed=0), good)
+    text = good.read_text().splitlines()
+    head = next(i for i, ln in enumerate(text) if not ln.startswith("#"))
+    text[head + 80:head + 80] = ["# operator note", ""]  # lines head + 81, head + 82
+    k = head + 150                                        # 0-based: file line k + 1
+    cells = text[k].split(",")
+    if case == "not_a_number":
+        cells[4] = "1.2.3"
+    elif case == "short_row":
+        cells = cells[:4]
+    elif case == "nan_time":
+        cells[0] = "nan"
+    else:
+        cells[0] = "0.5"  # back from ~2.9 s
+    text[k] = ",".join(cells)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(text) + "\n")
+    monkeypatch.setenv("STRAPDOWN_CSV_CHUNK", "64")
+    found = []
+    for cmd in (["estimate", str(bad), "-o", str(tmp_path / "e.csv")],
+                ["allan", str(bad), "--no-progress", "-o", str(tmp_path / "a.json")]):
+        code, err = main(cmd), capsys.readouterr().err
+        assert_one_line_error(code, err, cmd[0])
+        found.append(err)
+    with pytest.raises(InputError) as e:
+        sio.load(bad)
+    found.append(str(e.value))
+    at = [int(re.search(r"\blines? (\d+)", m).group(1)) for m in found]
+    assert at == [k + 1] * 3, found

@@ -215,7 +215,9 @@ class AllanStream:
     def mem_bytes(self) -> int:
         return int(self._engine.mem_bytes)
 
-    def push(self, chunk) -> None:
+    def push(self, chunk, lines=None) -> None:
+        """Adds (n, C) samples; `lines`, the rows' file lines (a CSV's), name a bad
+        value's row in the error (else its 0-based sample index)."""
         x = np.asarray(chunk, dtype=np.float64)
         if x.ndim == 1:
             x = x[:, None] if self.channels == 1 else x[None, :]
@@ -230,8 +232,9 @@ class AllanStream:
             if not bad.any():
                 raise
             r, c = np.argwhere(bad)[0]
-            raise InputError(f"non-finite value ({x[r, c]}) in {self.columns[c]} at sample "
-                             f"{self._rows + r}: remove or fill gaps before an Allan analysis") from None
+            at = f"line {lines[r]}" if lines is not None else f"sample {self._rows + r}"
+            raise InputError(f"non-finite value ({x[r, c]}) in {self.columns[c]} at {at}: "
+                             f"remove or fill gaps before an Allan analysis") from None
         self._rows += x.shape[0]
 
     def result(self, ci: float = ONE_SIGMA, alpha=0) -> AllanResult:

@@ -13,6 +13,7 @@ fit in memory). Bad input raises InputError.
 from __future__ import annotations
 
 import sys
+import warnings as pywarnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
@@ -43,7 +44,8 @@ def default_names(c: int) -> list[str]:
 
 @dataclass
 class TimeCheck:
-    """Streaming check of a time column: gaps, non-increasing steps, jitter."""
+    """Streaming check of a time column: gaps, non-increasing steps, jitter. Rows are
+    named by their file line (push(t, lines) from a CSV), else by 0-based sample."""
     nominal: float | None = None
     n: int = 0
     t0: float | None = None
@@ -52,34 +54,46 @@ class TimeCheck:
     steps: int = 0
     gaps: int = 0
     backwards: int = 0
-    worst: tuple = (0.0, 0.0)  # (dt, t)
+    worst: tuple = (0.0, 0.0, 0)   # (dt, t, row) of the longest step
+    first_back: int | None = None  # row of the first non-increasing step
+    word: str = "sample"
+    pos_last: int | None = None
 
-    def push(self, t: np.ndarray) -> None:
+    def push(self, t: np.ndarray, lines=None) -> None:
         t = np.asarray(t, float).ravel()
         if t.size == 0:
             return
+        if lines is None:
+            pos = np.arange(self.n, self.n + t.size)
+        else:
+            pos, self.word = np.asarray(lines, np.int64), "line"
         if not np.all(np.isfinite(t)):
             i = int(np.flatnonzero(~np.isfinite(t))[0])
-            raise InputError(f"time column: non-finite value at sample {self.n + i}")
+            raise InputError(f"time column: non-finite value at {self.word} {pos[i]}")
         full = t if self.t_last is None else np.concatenate([[self.t_last], t])
+        fpos = pos if self.pos_last is None else np.concatenate([[self.pos_last], pos])
         dt = np.diff(full)
         if self.t0 is None:
             self.t0 = float(t[0])
         if self.nominal is None and dt.size:
-            pos = dt[dt > 0]
-            self.nominal = float(np.median(pos)) if pos.size else None
+            pos_dt = dt[dt > 0]
+            self.nominal = float(np.median(pos_dt)) if pos_dt.size else None
         if dt.size and self.nominal:
             bad = dt > GAP_FACTOR * self.nominal
             self.gaps += int(bad.sum())
-            self.backwards += int((dt <= 0).sum())
+            back = np.flatnonzero(dt <= 0)
+            if back.size and self.first_back is None:
+                self.first_back = int(fpos[back[0] + 1])
+            self.backwards += back.size
             k = int(np.argmax(dt))
             if dt[k] > self.worst[0]:
-                self.worst = (float(dt[k]), float(full[k]))
+                self.worst = (float(dt[k]), float(full[k]), int(fpos[k]))
             ok = dt[~bad & (dt > 0)]
             self.sum_dev2 += float(((ok - self.nominal) ** 2).sum())
             self.steps += ok.size
         self.n += t.size
         self.t_last = float(t[-1])
+        self.pos_last = int(pos[-1])
 
     @property
     def jitter(self) -> float:
@@ -97,13 +111,13 @@ class TimeCheck:
     def check(self) -> str | None:
         """Raises InputError on gaps/reversals/strong jitter; returns a warning or None."""
         if self.backwards:
-            raise InputError(f"time column: {self.backwards} non-increasing step(s): "
-                             f"duplicated or reordered samples")
+            raise InputError(f"time column: {self.backwards} non-increasing step(s), the first at "
+                             f"{self.word} {self.first_back}: duplicated or reordered samples")
         if self.gaps:
             raise InputError(f"time column: {self.gaps} gap(s) longer than {GAP_FACTOR:g} x the "
-                             f"{self.nominal:.6g} s step (largest {self.worst[0]:.6g} s at t = "
-                             f"{self.worst[1]:.6g} s); the Allan variance needs evenly spaced "
-                             f"samples: analyse the pieces separately")
+                             f"{self.nominal:.6g} s step (largest {self.worst[0]:.6g} s after t = "
+                             f"{self.worst[1]:.6g} s at {self.word} {self.worst[2]}); the Allan "
+                             f"variance needs evenly spaced samples: analyse the pieces separately")
         j = self.jitter
         if j > JITTER_ERROR:
             raise InputError(f"time column: timing jitter {100 * j:.1f}% RMS of the step "
@@ -119,12 +133,13 @@ class Source:
     columns: list
     rate: float | None               # nominal rate known before reading (file or given)
     total: int | None                # samples, when known (progress bar)
-    _chunks: Callable[[], Iterator[tuple[np.ndarray, np.ndarray | None]]]
+    _chunks: Callable[[], Iterator[tuple]]  # (x, t or None, file lines or None) per chunk
     scale: np.ndarray | None = None  # per-channel factor applied to the deviations (raw counts)
     timing: TimeCheck = field(default_factory=TimeCheck)
     select_idx: list | None = None
     notes: list = field(default_factory=list)  # warnings known from the file itself
     si: bool = False  # columns named from the data's own labels, in SI units (not raw counts)
+    late: list = field(default_factory=list)  # warnings found while reading (a truncated last row)
 
     def select(self, names) -> "Source":
         """Keep some columns: names, groups ('gyr', 'acc', 'mag') or indices."""
@@ -150,15 +165,20 @@ class Source:
         base = self.select_idx if self.select_idx is not None else list(range(len(self.columns)))
         return Source(self.name, [self.columns[i] for i in idx], self.rate, self.total, self._chunks,
                       None if self.scale is None else self.scale[idx], self.timing,
-                      [base[i] for i in idx], list(self.notes), self.si)
+                      [base[i] for i in idx], list(self.notes), self.si, self.late)
 
     def chunks(self) -> Iterator[np.ndarray]:
-        for x, t in self._chunks():
+        for x, _ in self.numbered_chunks():
+            yield x
+
+    def numbered_chunks(self) -> Iterator[tuple]:
+        """(x (n, C), the rows' file lines or None) per chunk; the time column checked."""
+        for x, t, lines in self._chunks():
             if t is not None:
-                self.timing.push(t)
+                self.timing.push(t, lines)
             if self.select_idx is not None:
                 x = x[:, self.select_idx]
-            yield x
+            yield x, lines
 
 
 def _sensor_names(names: list[str], given) -> list[str]:
@@ -170,44 +190,21 @@ def _sensor_names(names: list[str], given) -> list[str]:
     return given
 
 
-def _bad_line(name, lines, row0, delim, usecols, err) -> str:
-    """The same words as the CSV reader's (io/csvfile.py): the file's line number,
-    the 1-based column, the text that is not a number."""
-    for r, line in enumerate(lines):
-        fields = line.rstrip("\r\n").split(delim) if delim else line.split()
-        if len(fields) <= max(usecols):
-            return f"{name}: row {row0 + r + 1} has {len(fields)} fields, expected {max(usecols) + 1}"
-        for c in usecols:
-            text = fields[c].strip()
-            try:
-                float(text)
-            except ValueError:
-                return f"{name}: row {row0 + r + 1}, column {c + 1}: not a number: {text[:30]!r}"
-    return f"{name}: unreadable rows {row0 + 1}-{row0 + len(lines)}: {str(err).splitlines()[0]}"
-
-
 def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
-    from ..io import csvfile, units
+    """A CSV through io's table reader: sensor columns by name (and unit, from the
+    name or the '# units:' line), else every column but time; no header: by count."""
+    from ..io import units
+    from ..io.csvfile import canonical_name, split_header
+    from ..io.csvtable import CsvTable
 
-    csvfile.check_text(path)
-    try:
-        fh = open(path, "r", encoding="utf-8-sig", errors="replace")
-    except OSError as e:
-        raise InputError(f"{path}: cannot read ({e.strerror})")
-    with fh:
-        meta, head, skip = csvfile.read_head(fh, path.name)
-        second = fh.readline()
-    if not head.strip():
-        raise InputError(f"{path.name}: empty file")
-    hunits = meta.get("units", {})
-    delim = csvfile._sniff(head)
-    cells = csvfile._split(head.strip(), delim)
-    has_header = not all(csvfile._is_number(c) for c in cells)
+    tab = CsvTable(path, chunk_rows)
+    hunits = tab.meta.get("units", {})
+    cells = tab.names
     tcol, cols, names, factors = None, [], [], []
-    if has_header:
+    if tab.has_header:
         for i, cell in enumerate(cells):
-            canon = csvfile.canonical_name(cell)
-            _, unit = csvfile.split_header(cell)
+            canon = canonical_name(cell)
+            _, unit = split_header(cell)
             if unit is None and canon is not None:  # the '# units:' line, if any
                 unit = hunits.get("t" if canon == "t" else canon[:3])
             if canon == "t":
@@ -218,47 +215,30 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
                 factors.append(units.factor(canon[:3], unit))
         if not cols:  # no sensor names: every numeric column but time
             cols = [i for i in range(len(cells)) if i != tcol]
-            names = [cells[i].strip() or f"ch{i}" for i in cols]
+            names = [cells[i] or f"ch{i}" for i in cols]
             factors = [1.0] * len(cols)
     else:
         cols = list(range(len(cells)))
         names = default_names(len(cols))
         factors = [1.0] * len(cols)
-    if not second.strip():
-        raise InputError(f"{path.name}: no data rows")
-    ncols = len(cells)
     usecols = ([tcol] if tcol is not None else []) + cols
     fac = np.asarray(factors, float)
-    def gen():
-        with open(path, "r", encoding="utf-8-sig", errors="replace") as f:
-            for _ in range(skip + has_header):
-                f.readline()
-            row0 = skip + has_header
-            while True:
-                lines = f.readlines(chunk_rows * 16 * ncols)
-                if not lines:
-                    return
-                try:
-                    a = np.loadtxt(lines, delimiter=delim, usecols=usecols, ndmin=2, dtype=float)
-                except ValueError as e:
-                    raise InputError(_bad_line(path.name, lines, row0, delim, usecols, e)) from None
-                row0 += len(lines)
-                if tcol is not None:
-                    yield a[:, 1:] * fac, a[:, 0] * tfac
-                else:
-                    yield a * fac, None
 
-    size = path.stat().st_size
-    total = None
-    if second.strip():
-        total = max(int(size / max(len(second), 1)), 1)  # estimate for the progress bar
+    def gen():
+        for a, lines in tab.chunks(usecols):
+            if tcol is not None:
+                yield a[:, 1:] * fac, a[:, 0] * tfac, lines
+            else:
+                yield a * fac, None, lines
+
+    total = max(int(tab.size / tab.row_bytes), 1)  # estimate for the progress bar
     if rate is None and tcol is None:
-        rate = meta.get("rate")  # the '# rate:' line of a log without time stamps
-    src = Source(path.name, names, rate, total, gen, si=has_header)
-    _unit_hint(src, path, skip + has_header, delim, cols, names, factors)
+        rate = tab.meta.get("rate")  # the '# rate:' line of a log without time stamps
+    src = Source(path.name, names, rate, total, gen, si=tab.has_header, late=tab.warnings)
+    _unit_hint(src, tab, cols, names, factors)
     if tcol is not None and rate is None:
         # nominal rate from the head of the file (the grid needs it up front)
-        a = np.loadtxt(_head_lines(path, skip + has_header, 2000), delimiter=delim, usecols=[tcol], ndmin=1)
+        a = tab.head_rows([tcol], 2000)[0][:, 0]
         dt = np.diff(a * tfac)
         dt = dt[dt > 0]
         if dt.size:
@@ -269,33 +249,18 @@ def _open_csv(path: Path, rate: float | None, chunk_rows: int) -> Source:
     return src
 
 
-def _unit_hint(src: Source, path: Path, skip: int, delim, cols, names, factors) -> None:
+def _unit_hint(src: Source, tab, cols, names, factors) -> None:
     """The CSV reader's hint for an accelerometer in g read as m/s^2 (static log: norm ~1)."""
     acc = [i for i, nm in enumerate(names) if nm.startswith("acc_")]
     if len(acc) != 3 or any(factors[i] != 1.0 for i in acc):
         return
-    try:
-        a = np.loadtxt(_head_lines(path, skip, 200), delimiter=delim,
-                       usecols=[cols[i] for i in acc], ndmin=2)
-    except ValueError:
-        return  # the full read names the bad row
-    n = float(np.nanmedian(np.linalg.norm(a, axis=1))) if a.size else float("nan")
+    a = tab.head_rows([cols[i] for i in acc], 200)[0]
+    with np.errstate(all="ignore"), pywarnings.catch_warnings():
+        pywarnings.simplefilter("ignore", RuntimeWarning)  # NaN rows: the engine names them
+        n = float(np.nanmedian(np.linalg.norm(a, axis=1))) if a.size else float("nan")
     if 0.5 < n < 1.5:
         src.notes.append(f"accelerometer norm is {n:.2f} m/s2: if it is in g, the acc results "
                          f"are 9.81 times too small (label the header 'acc_x (g)')")
-
-
-def _head_lines(path: Path, skip: int, n: int) -> list[str]:
-    with open(path, "r", encoding="utf-8-sig", errors="replace") as f:
-        for _ in range(skip):
-            f.readline()
-        out = []
-        for line in f:
-            if line.strip() and not line.lstrip().startswith("#"):
-                out.append(line)
-            if len(out) >= n:
-                break
-    return out
 
 
 def _open_npy(path: Path, rate, names, chunk_rows: int) -> Source:
@@ -313,7 +278,7 @@ def _open_npy(path: Path, rate, names, chunk_rows: int) -> Source:
 
     def gen():
         for i in range(0, a.shape[0], chunk_rows):
-            yield np.asarray(a[i:i + chunk_rows], dtype=np.float64), None
+            yield np.asarray(a[i:i + chunk_rows], dtype=np.float64), None, None
 
     return Source(path.name, names, rate, a.shape[0], gen)
 
@@ -359,7 +324,7 @@ def _open_raw(path: str, fmt: str, channels: int | None, rate, names, chunk_rows
                 if whole:
                     with np.errstate(invalid="ignore"):  # NaN in the file: the engine names it
                         a = np.frombuffer(view[:whole], dtype=dt).reshape(-1, channels).astype(np.float64)
-                    yield a, None
+                    yield a, None, None
                 carry = got - whole
                 if got < len(buf):
                     if carry:
@@ -386,7 +351,7 @@ def _open_recording(path: Path, columns=None) -> Source:
 
     def gen():
         for i in range(0, len(t), CHUNK_ROWS):
-            yield x[i:i + CHUNK_ROWS], t[i:i + CHUNK_ROWS]
+            yield x[i:i + CHUNK_ROWS], t[i:i + CHUNK_ROWS], None
 
     rate = float(rec.meta.get("rate") or rec.rate)
     src = Source(path.name, names, rate, len(t), gen, si=True)
@@ -397,12 +362,14 @@ def _open_recording(path: Path, columns=None) -> Source:
 
 
 def open_source(path, fmt: str = "auto", channels: int | None = None, rate: float | None = None,
-                names=None, scale=None, chunk_rows: int = CHUNK_ROWS) -> Source:
+                names=None, scale=None, chunk_rows: int | None = None) -> Source:
     """Opens IN for streaming. fmt: auto (by extension), csv, npy, mat (BROAD
     and anything else strapdown.io.load reads), f32le, f64le, i16le (raw
     interleaved little-endian rows; path '-' is stdin). names: channel names
     for npy/raw. scale: factor(s) turning raw values into SI units (applied
-    to the deviations, so integer counts are still summed exactly)."""
+    to the deviations, so integer counts are still summed exactly). chunk_rows:
+    rows per chunk (a CSV: io's, STRAPDOWN_CSV_CHUNK or 8192, the engine's block;
+    other inputs 65536)."""
     path = str(path)
     if path != "-" and Path(path).is_dir():
         raise InputError(f"{path}: is a directory, not a file")
@@ -420,15 +387,16 @@ def open_source(path, fmt: str = "auto", channels: int | None = None, rate: floa
             raise InputError(f"{Path(path).name}: unknown file type {ext or '(no extension)'!r}",
                              Fix("format", "|".join(FORMATS[1:])))
     if fmt in RAW_FORMATS:
-        src = _open_raw(path, fmt, channels, rate, names, chunk_rows)
+        src = _open_raw(path, fmt, channels, rate, names, chunk_rows or CHUNK_ROWS)
     else:
         p = Path(path)
         if not p.exists():
             raise InputError(f"{path}: no such file")
         if fmt == "csv":
-            src = _open_csv(p, rate, chunk_rows)
+            from ..io.csvfile import chunk_rows as csv_chunk_rows
+            src = _open_csv(p, rate, chunk_rows or csv_chunk_rows())
         elif fmt == "npy":
-            src = _open_npy(p, rate, names, chunk_rows)
+            src = _open_npy(p, rate, names, chunk_rows or CHUNK_ROWS)
         else:
             src = _open_recording(p)
         if rate is not None:
@@ -508,15 +476,15 @@ def allan_from_source(src: Source, taus="octave", max_tau=None, *, rate_given: b
         task = bar.add_task(src.name, total=src.total)
     motion = MotionCheck(src.columns if src.si else [])
     try:
-        for x in src.chunks():
-            stream.push(x)
+        for x, lines in src.numbered_chunks():
+            stream.push(x, lines)
             motion.add(x)
             if bar is not None:
                 bar.update(task, advance=x.shape[0])
     finally:
         if bar is not None:
             bar.stop()
-    warnings = list(src.notes)
+    warnings = list(src.notes) + list(src.late)
     moving = motion.warning(src.scale)
     if moving:
         warnings.append(moving)

@@ -160,6 +160,23 @@ def test_bad_csv(tmp_path, text, match):
     assert "\n" not in str(e.value)
 
 
+def test_arrays_without_lines_name_samples():
+    # data that have no file lines (.mat, bags, arrays) are named by 0-based sample index
+    from strapdown.io._checks import finish
+    t = np.arange(8) * 0.01
+    z = np.zeros((8, 3)) + [0, 0, 9.8]
+    bad = t.copy()
+    bad[[2, 5]] = np.nan
+    with pytest.raises(InputError, match=r"2 row\(s\) with no valid time \(samples 2, 5\)"):
+        finish(bad, z, z, z, source="a.mat")
+    back = t.copy()
+    back[6] = 0.0
+    with pytest.raises(InputError, match="time goes backwards at sample 6 "):
+        finish(back, z, z, z, source="a.mat")
+    with pytest.raises(InputError, match="time goes backwards at line 17 "):  # a CSV's lines
+        finish(back, z, z, z, source="a.csv", lines=np.arange(11, 19))
+
+
 def test_truncated_last_row_dropped_with_warning(tmp_path):
     rec = sio.load(_write(tmp_path, HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.1,0,0,0,0,0,9.8,1,2,3\n0.2,0,0,0"))
     assert len(rec) == 2 and "truncated" in rec.meta["warnings"][0]

@@ -214,6 +214,10 @@ def test_time_gaps_and_jitter(tmp_path, capsys):
     assert main(["allan", str(tmp_path / "gap.csv"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "1 gap(s)" in err and "t = 29.98" in err and len(err.strip().splitlines()) == 1
+    text = (tmp_path / "gap.csv").read_text().splitlines()
+    head = next(i for i, ln in enumerate(text) if not ln.startswith("#"))
+    # the line of the row before the gap (sample 1499: data start on line head + 2)
+    assert f"at line {head + 1501})" in err and text[head + 1500].startswith("29.98")
     rng = np.random.default_rng(0)
     t = np.arange(3000) / FS + rng.uniform(-0.003, 0.003, 3000)  # 12% RMS of the step, no gap
     _csv_with_time(tmp_path / "jit.csv", t)

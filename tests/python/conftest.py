@@ -41,8 +41,9 @@ def built():
     return True
 
 
-# Markers for a contributor without the AVR toolchain or ../shared
-# (`pytest -m "not hil and not data"`); `make test` runs and requires everything.
+# Markers for a contributor without the AVR toolchain, ../shared, Chromium or node
+# (`pytest -m "not hil and not data and not browser and not node"`); `make test` runs and
+# requires everything.
 _DATA_FIXTURES = {"shared_data", "broad_dir", "xio_csv"}
 _HIL_WORDS = ("hil", "board", "firmware")
 
@@ -55,3 +56,5 @@ def pytest_collection_modifyitems(config, items):
         module = item.path.name if hasattr(item, "path") else str(item.fspath)
         if "built" in names or any(w in module for w in _HIL_WORDS):
             item.add_marker(pytest.mark.hil)
+        if "node" in names or "wasm" in module:
+            item.add_marker(pytest.mark.node)

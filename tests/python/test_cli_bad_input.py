@@ -370,12 +370,7 @@ def test_hil_board_samples_fill_nan_and_drop_repeated_times():
         board_samples(Recording(t, gyr, acc, np.full((5, 3), np.nan), q, meta={}))
 
 
-def test_hil_nan_rows_end_to_end(tmp_path, good, capsys):
-    import shutil
-    from strapdown.board import firmware as board_fw
-    if shutil.which("avr-gcc") is None:
-        pytest.fail("avr-gcc not installed (needed by strapdown hil)")
-    board_fw.build()
+def test_hil_nan_rows_end_to_end(tmp_path, good, capsys, built):
     lines = good.read_text().splitlines()[:81]
     rows = [ln.split(",") for ln in lines[1:]]
     for r in rows[20:30]:

@@ -207,7 +207,7 @@ def test_cli_magcal(tmp_path, capsys):
 def test_simulated_distortion_recovered_and_improves_estimate():
     # end to end: the simulator distorts the magnetometer, magcal undoes it, and the
     # attitude error against the simulator's truth drops
-    from strapdown.analysis import evaluate as E
+    from strapdown import pipeline
     from strapdown.sensors import PAPER_MAG_REF_NED, simulate
     rec = simulate("random", rate=50, duration=90, seed=1, hard_iron=B.tolist(), soft_iron=S.ravel().tolist())
     cal = magcal.fit(rec.mag, field_uT=float(np.linalg.norm(PAPER_MAG_REF_NED)))
@@ -215,7 +215,8 @@ def test_simulated_distortion_recovered_and_improves_estimate():
     np.testing.assert_allclose(cal.soft_iron @ S, np.eye(3), atol=2e-3)
     assert cal.quality["coverage"] > 0.9 and cal.quality["norm_residual_pct"] < 1.5
     ref = list(PAPER_MAG_REF_NED)
-    raw = E.evaluate([("s", rec)], filters=["ekf_rw"], baselines=[], mag_ref=ref).mean["ekf_rw"]
-    fixed = E.evaluate([("s", rec)], filters=["ekf_rw"], baselines=[], mag_ref=ref,
-                       mag_cal=cal).mean["ekf_rw"]
+    raw = pipeline.evaluate([("s", rec)], pipeline.Setup(mag_ref=ref), filters=["ekf_rw"],
+                            baselines=[]).mean["ekf_rw"]
+    fixed = pipeline.evaluate([("s", rec)], pipeline.Setup(mag_ref=ref, mag_cal=cal),
+                              filters=["ekf_rw"], baselines=[]).mean["ekf_rw"]
     assert fixed["heading_rmse_deg"] < 3.0 < raw["heading_rmse_deg"]

@@ -4,7 +4,8 @@ InputErrors naming the valid ones; other filters' keys are ignored; no magnetome
 import numpy as np
 import pytest
 
-import strapdown.attitude.mekf as mekf
+import strapdown.attitude.mekf  # noqa: F401  (registers mekf)
+from strapdown import attitude
 from strapdown.attitude import core
 from strapdown.attitude.estimate import Inputs
 from strapdown.errors import InputError
@@ -26,11 +27,12 @@ def _inputs(t, gyr, acc, mag, mag_ref=(20.0, 0.0, 45.0)):
 
 
 def run(inp, **params):
-    return mekf._mekf(core.core("float64"), inp, params)
+    r = attitude.run(inp, ["mekf"], {"mekf": params})["mekf"]
+    return {"q": r.q, "flags": r.flags, **r.extra}
 
 
 def test_unknown_parameter_lists_valid_ones():
-    with pytest.raises(InputError, match=r"unknown parameter\(s\) gyro_noise; valid: .*gyr_noise"):
+    with pytest.raises(InputError, match=r"mekf: unknown parameter gyro_noise \(valid: .*gyr_noise"):
         run(_inputs(*_level()), gyro_noise=1e-4)
 
 
@@ -66,3 +68,11 @@ def test_6d_and_9d_agree_on_tilt():
     e = core.core("float64").quat_to_euler(np.ascontiguousarray(q9))
     e6 = core.core("float64").quat_to_euler(np.ascontiguousarray(q6))
     assert np.allclose(np.asarray(e)[-1, :2], np.asarray(e6)[-1, :2], atol=1e-3)
+
+
+@pytest.mark.parametrize("name", ["mekf", "ekf", "ekf_rw", "gyro"])
+def test_every_runner_checks_names(name):
+    """attitude.run (what the pipeline and streaming call, not only estimate()) refuses a
+    misspelled parameter for every filter; dropping the check there lets `lattency` through."""
+    with pytest.raises(InputError, match=f"{name}: unknown parameter lattency"):
+        attitude.run(_inputs(*_level()), [name], {name: {"lattency": 5e-3}})

@@ -37,14 +37,16 @@ def test_arduino_library_is_avr_only():
 
 
 def test_markers_select_the_pure_tests():
-    # the hil and data markers are attached by conftest.py: a pure run selects
-    # neither kind (and still finds tests)
+    # the markers are attached by conftest.py: a hil test uses the built firmware (or lives
+    # in a board module), and the pure selection has no hil, data, browser or node test
     out = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", "hil",
                           str(REPO / "tests/python")], capture_output=True, text=True, cwd=REPO)
     hil = [line for line in out.stdout.splitlines() if "::" in line]
-    assert hil and all("test_hil" in h or "board" in h or "firmware" in h for h in hil)
+    assert any("test_hil.py" in h for h in hil) and any("test_view.py" in h for h in hil)
     out = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-m",
-                          "not hil and not data", str(REPO / "tests/python")],
-                         capture_output=True, text=True, cwd=REPO)
+                          "not hil and not data and not browser and not node",
+                          str(REPO / "tests/python")], capture_output=True, text=True, cwd=REPO)
     pure = [line for line in out.stdout.splitlines() if "::" in line]
-    assert pure and not any("test_hil.py" in p or "test_accuracy_broad" in p for p in pure)
+    assert pure and not any(k in p for p in pure for k in (
+        "test_hil.py", "test_accuracy_broad", "test_view_browser", "test_view_wasm",
+        "test_js_", "test_hil_nan_rows"))

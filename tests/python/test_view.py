@@ -145,7 +145,7 @@ def test_board_port_records_on_request(tmp_path, hil_uart):
 
 
 @pytest.fixture(scope="module")
-def hil_uart(tmp_path_factory):
+def hil_uart(tmp_path_factory, built):  # the simulated board: its tests are hil
     from view_helpers import hil_capture
     return hil_capture(tmp_path_factory.mktemp("hil"))[1]
 

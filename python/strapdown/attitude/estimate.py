@@ -155,6 +155,7 @@ def run(inp: Inputs, filters=None, params: dict | None = None, states: dict | No
         if name not in FILTERS:
             raise InputError(f"unknown filter {name!r} (available: {', '.join(FILTERS)})")
         per = params.get(name, {}) if per_filter else params
+        check_param_names(c, name, per)  # the one name check, for every runner
         kw = {}
         if states is not None:
             if "state" not in inspect.signature(FILTERS[name][0]).parameters:
@@ -190,6 +191,7 @@ def estimate(gyr, acc, mag=None, rate=None, filter="mekf", frame="ned", mag_ref=
     """
     if filter not in FILTERS:
         raise InputError(f"unknown filter {filter!r} (available: {', '.join(FILTERS)})")
+    # names first: a misspelled keyword costs no input checks
     check_param_names(_core.core(precision if precision in _core.PRECISIONS else "float64"),
                       filter, params)
     inp, _ = prepare(gyr, acc, mag, rate, t, frame, mag_ref, precision, triad)

@@ -8,18 +8,6 @@ from ..errors import InputError
 from .core import arr
 from .filters import continuing, register
 
-# keys of the registry's other filters beyond their C parameter sets (one params dict
-# may serve several filters in strapdown.attitude.run): ignored here, not an error
-# keys of the other filters (one parameter set can be given to every filter:
-# strapdown.estimate checks the names against all of them)
-_OTHER_FILTERS_KEYS = {"q0", "meas_var", "p0", "p0_bias", "gap_noise"}
-
-
-def default_params(precision: str = "float64") -> dict:
-    from .core import core
-    return dict(core(precision).mekf_default_params())
-
-
 def _scalar(name, v) -> float:
     """The filter's noise model is isotropic: a per-axis value (e.g. gyr_noise or
     bias_rw from the Allan analysis, strapdown.analysis.noise.filter_params) is
@@ -33,29 +21,15 @@ def _scalar(name, v) -> float:
     return float(a[0]) if a.size == 1 else float(np.sqrt(np.mean(a * a)))
 
 
-def check_params(params: dict, defaults: dict, foreign=()) -> dict:
-    """mekf's overrides from params: None keeps the default, keys of the other
-    filters (foreign) are ignored, any other unknown name is an InputError
-    listing the valid ones."""
-    unknown = sorted(k for k in params if k not in defaults and k not in foreign
-                     and k not in _OTHER_FILTERS_KEYS)
-    if unknown:
-        raise InputError(f"mekf: unknown parameter(s) {', '.join(unknown)}; valid: "
-                         f"{', '.join(sorted(defaults))}")
+def overrides(params: dict, defaults: dict) -> dict:
+    """mekf's values from params (names already checked by attitude.run): None keeps the
+    default, another filter's key (one set may serve every filter) is not mekf's."""
     return {k: _scalar(k, v) for k, v in params.items() if k in defaults and v is not None}
-
-
-def _foreign_keys(c) -> set:
-    keys = set()
-    for name in ("ekf_default_params", "ekf_rw_default_params"):
-        if hasattr(c, name):
-            keys |= set(getattr(c, name)())
-    return keys
 
 
 def _mekf(c, inp, params, state=None):
     defaults = c.mekf_default_params()
-    p = check_params(params, defaults, _foreign_keys(c))
+    p = overrides(params, defaults)
     up = 1 if float(np.asarray(inp.acc_ref)[2]) > 0 else -1
     n = len(inp.t)
     mag = inp.mag

@@ -21,6 +21,7 @@ from .analysis.noise import filter_params_for
 from .io.atomic import write_text
 from .io.estimates import write_estimates
 from .plots import attitude_figure
+from .quat import euler_deg
 from .recording import write_csv
 from .sensors import simulate
 
@@ -66,7 +67,7 @@ def run_scenario(name: str, outdir: Path, seed: int = 1, rate: float = 40.0,
     zero.name = "gyro_zero"
     results["gyro_zero"] = zero
     write_estimates(outdir / f"{name}_estimate.csv", rec.t, results)
-    truth = np.degrees(attitude.core.core().quat_to_euler(np.ascontiguousarray(rec.q_ref)))
+    truth = euler_deg(rec.q_ref)
     attitude_figure(rec.t, {k: r.euler_deg for k, r in results.items()},
                     outdir / f"{name}_attitude.png", truth_deg=truth,
                     title=f"Attitude estimation: {desc}", frame=rec.frame,

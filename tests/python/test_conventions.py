@@ -183,3 +183,28 @@ def test_float32_agrees_with_float64_conversions():
     p = np.ascontiguousarray(q[::-1])
     np.testing.assert_allclose(_core32.quat_mul(q32, p.astype(np.float32)), _core64.quat_mul(q, p),
                                atol=1e-6)
+
+
+def test_quat_module_against_scipy():
+    """strapdown.quat (the package's one set of quaternion helpers) against scipy's
+    Rotation: product, inverse, log/exp, angle, Euler ZYX and DCM, body -> navigation."""
+    from scipy.spatial.transform import Rotation
+
+    from strapdown import quat
+    rng = np.random.default_rng(5)
+    ra, rb = Rotation.random(50, random_state=rng), Rotation.random(50, random_state=rng)
+    a, b = xyzw_to_wxyz(ra.as_quat()), xyzw_to_wxyz(rb.as_quat())
+    ab = Rotation.from_quat(quat.mul(a, b)[:, [1, 2, 3, 0]])
+    np.testing.assert_allclose((ab.inv() * (ra * rb)).magnitude(), 0, atol=1e-12)
+    np.testing.assert_allclose(quat.angle(a, b), (ra.inv() * rb).magnitude(), atol=1e-12)
+    np.testing.assert_allclose(2 * quat.log(a), ra.as_rotvec(), atol=1e-12)  # the shortest way
+    np.testing.assert_allclose(quat.angle(quat.exp(quat.log(a)), a), 0, atol=1e-12)
+    np.testing.assert_allclose(quat.angle(quat.mul(a, quat.conj(a)), [[1.0, 0, 0, 0]] * 50), 0,
+                               atol=1e-12)
+    np.testing.assert_allclose(quat.to_dcm(a), ra.as_matrix(), atol=1e-12)
+    e = quat.euler_deg(a)  # roll, pitch, yaw = scipy's intrinsic ZYX reversed
+    np.testing.assert_allclose(e[:, ::-1], ra.as_euler("ZYX", degrees=True), atol=1e-9)
+    np.testing.assert_allclose(quat.angle(quat.from_euler(np.radians(e)), a), 0, atol=1e-9)
+    flipped = a * np.where(np.arange(50) % 2, -1.0, 1.0)[:, None]
+    s = quat.sign_continuous(np.repeat(flipped[:1], 3, axis=0) * [[1], [-1], [1]])
+    assert (np.einsum("ij,ij->i", s[1:], s[:-1]) > 0).all()

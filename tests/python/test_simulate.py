@@ -17,7 +17,7 @@ from strapdown.recording import SENSOR_COLUMNS, TRUTH_COLUMNS
 from strapdown.sensors import (PAPER_MAG_REF_NED, SensorModel, SensorSet, paper_sensors,
                                parse_duration, sensors_from_noise, simulate)
 from strapdown.sensors import sensor_models as sm
-from strapdown.sensors.trajectory import qconj, qlog, qmul
+from strapdown import quat
 
 G = 9.80665
 REPO = Path(__file__).resolve().parents[2]
@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 def angle_between(qa, qb):
     """Rotation angle of qa* (x) qb, accurate near zero (no arccos)."""
-    return 2.0 * np.linalg.norm(qlog(qmul(qconj(qa), qb)), axis=1)
+    return quat.angle(qa, qb)
 
 
 def only(**kw):

@@ -23,29 +23,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
+from ..quat import conj as quat_conj, mul as quat_mul
 
 METRICS = ("total", "heading", "inclination")
 BASELINES = ("vqf", "imufusion")
 # ENU -> NED: 180 deg about (1, 1, 0)/sqrt(2); v_ned = q * v_enu * q^-1
 Q_NED_FROM_ENU = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])
-
-
-def _core():
-    from ..attitude import core
-    return core.core("float64")
-
-
-def quat_mul(a, b) -> np.ndarray:
-    """Row-wise Hamilton product through the C core (one implementation)."""
-    a = np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), np.broadcast_shapes(np.shape(a), np.shape(b))))
-    b = np.ascontiguousarray(np.broadcast_to(np.asarray(b, float), a.shape))
-    return np.asarray(_core().quat_mul(a.reshape(-1, 4), b.reshape(-1, 4))).reshape(a.shape)
-
-
-def quat_conj(q) -> np.ndarray:
-    q = np.array(q, float)
-    q[..., 1:] *= -1
-    return q
 
 
 def error_quaternion(q_est, q_ref) -> np.ndarray:

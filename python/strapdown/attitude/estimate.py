@@ -57,7 +57,8 @@ class Result:
     @property
     def euler_deg(self) -> np.ndarray:
         """(N, 3) ZYX roll, pitch, yaw in degrees (computed by the C core)."""
-        return np.degrees(_core.core("float64").quat_to_euler(np.ascontiguousarray(self.q)))
+        from ..quat import euler_deg
+        return euler_deg(self.q)
 
 
 # SD_FLAG_* of src/sd_status.h, by name

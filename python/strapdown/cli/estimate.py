@@ -18,6 +18,7 @@ from ..io.logstream import open_log
 from .messages import render
 from .common import add_attitude_options, setup_from_args
 from ..pipeline import inputs, mag_calibrator
+from ..quat import euler_deg
 
 
 DEFAULT_FILTER = "mekf"
@@ -92,11 +93,9 @@ class _PlotKeep:
         self.i += len(t)
         self.t.append(np.asarray(t)[sel])
         for name, r in results.items():
-            self.euler.setdefault(name, []).append(
-                np.degrees(attitude.core.core("float64").quat_to_euler(np.ascontiguousarray(r.q[sel]))))
+            self.euler.setdefault(name, []).append(euler_deg(r.q[sel]))
         if q_ref is not None:
-            self.truth.append(np.degrees(attitude.core.core().quat_to_euler(
-                np.ascontiguousarray(q_ref[sel]))))
+            self.truth.append(euler_deg(q_ref[sel]))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -7,8 +7,7 @@ q_k over dt (w_k = 2 log(q_{k-1}* (x) q_k) / dt), i.e. exactly what the C
 kinematics (sd_kin_step: q <- q (x) exp([0, w dt/2])) integrate. Noise-free
 integration of these rates therefore reproduces the truth to rounding.
 
-Quaternion products, Euler and DCM conversions go through the C core
-(strapdown._core64), never re-implemented here.
+Quaternion products, Euler and DCM conversions: strapdown.quat (the C core's).
 """
 from __future__ import annotations
 
@@ -16,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import _core64 as _c
+from .. import quat
 from ..constants import G0
 from ..errors import InputError
 
@@ -41,52 +40,9 @@ class Trajectory:
     segments: list = field(default_factory=list)  # [(t0, t1, label)] for plots/tests
 
 
-# ---------------------------------------------------------------- quaternion helpers
-def qconj(q: np.ndarray) -> np.ndarray:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def qlog(q: np.ndarray) -> np.ndarray:
-    """Rotation vector / 2 of unit quaternions (N, 4) -> (N, 3), shortest way."""
-    q = np.where(q[:, :1] < 0, -q, q)           # q and -q are the same rotation
-    v = q[:, 1:]
-    s = np.linalg.norm(v, axis=1)
-    ang = np.arctan2(s, q[:, 0])                # half angle in [0, pi/2]
-    # ang / s -> 1 as s -> 0; np.where avoids 0/0 on static samples
-    k = np.where(s > 1e-300, ang / np.where(s > 1e-300, s, 1.0), 1.0)
-    return v * k[:, None]
-
-
-def qexp(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion exp([0, r]) of (N, 3) half rotation vectors."""
-    a = np.linalg.norm(r, axis=1)
-    sinc = np.sinc(a / np.pi)                   # sin(a)/a, exact at a = 0
-    return np.hstack([np.cos(a)[:, None], r * sinc[:, None]])
-
-
-def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return _c.quat_mul(np.ascontiguousarray(a, float), np.ascontiguousarray(b, float))
-
-
-def euler_to_quat(e: np.ndarray) -> np.ndarray:
-    """(N, 3) ZYX [roll, pitch, yaw] rad -> (N, 4), made sign-continuous."""
-    q = _c.euler_to_quat(np.ascontiguousarray(e, float))
-    return sign_continuous(q)
-
-
-def sign_continuous(q: np.ndarray) -> np.ndarray:
-    """Flips signs so consecutive quaternions have a positive dot product."""
-    if len(q) < 2:
-        return q
-    d = np.einsum("ij,ij->i", q[1:], q[:-1])
-    flips = np.concatenate([[False], d < 0])
-    sign = np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)
-    return q * sign[:, None]
-
-
 def rotate_to_body(q: np.ndarray, v_nav: np.ndarray) -> np.ndarray:
     """R(q)^T v for each row: navigation-frame vectors into the body frame."""
-    R = _c.quat_to_dcm(np.ascontiguousarray(q, float)).reshape(-1, 3, 3)
+    R = quat.to_dcm(q)
     v = np.broadcast_to(v_nav, (len(q), 3))
     return np.einsum("nji,nj->ni", R, v)
 
@@ -100,8 +56,8 @@ def body_rates(t: np.ndarray, q: np.ndarray) -> np.ndarray:
     w = np.zeros((n, 3))
     if n < 2:
         return w
-    dq = qmul(qconj(q[:-1]), q[1:])
-    w[1:] = 2.0 * qlog(dq) / np.diff(t)[:, None]
+    dq = quat.mul(quat.conj(q[:-1]), q[1:])
+    w[1:] = 2.0 * quat.log(dq) / np.diff(t)[:, None]
     w[0] = w[1]
     return w
 
@@ -155,12 +111,12 @@ def paper(t: np.ndarray) -> Trajectory:
         e[after, axis] = start + (end - start) * s[after]
         cur[axis] = end
         segs.append((t0, t1, label))
-    return Trajectory(t, euler_to_quat(e), np.zeros((len(t), 3)), segs)
+    return Trajectory(t, quat.sign_continuous(quat.from_euler(e)), np.zeros((len(t), 3)), segs)
 
 
 def static(t: np.ndarray, euler_deg=(0.0, 0.0, 0.0)) -> Trajectory:
     e = np.radians(np.asarray(euler_deg, float).reshape(3))
-    q = np.tile(_c.euler_to_quat(e[None, :])[0], (len(t), 1))
+    q = np.tile(quat.from_euler(e)[0], (len(t), 1))
     return Trajectory(t, q, np.zeros((len(t), 3)), [(0.0, float(t[-1]) if len(t) else 0.0, "rest")])
 
 
@@ -186,8 +142,8 @@ def random(t: np.ndarray, rng: np.random.Generator, lin_acc: float = 0.0,
         raise InputError("lin_acc must be a finite number >= 0 (m/s^2)")
     win = _smooth((t - rest) / ramp)[:, None] if ramp > 0 else (t >= rest)[:, None] * 1.0
     r = win * _random_signal(rng, t, 3, 0.03, 0.25, angle_rms)
-    q0 = euler_to_quat(np.radians([PAPER_EULER0_DEG]))
-    q = sign_continuous(qmul(np.tile(q0, (len(t), 1)), qexp(0.5 * r)))
+    q0 = quat.from_euler(np.radians([PAPER_EULER0_DEG]))
+    q = quat.sign_continuous(quat.mul(np.tile(q0, (len(t), 1)), quat.exp(0.5 * r)))
     a = np.zeros((len(t), 3))
     if lin_acc > 0:
         a = win * _random_signal(rng, t, 3, 0.1, 1.0, lin_acc)

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from ..attitude import core as _core
+from ..quat import euler_deg
 
 HISTORY_S = 30.0          # what a page that connects late is sent (the strip charts' span)
 RATE_WINDOW_S = 2.0       # sample rate measured over the last 2 s of board time
@@ -102,7 +102,7 @@ class Hub:
             return []
         a = np.array([p[2:6] for p in pend], np.float64)
         # the C core's ZYX angles (the same as `strapdown estimate` reports)
-        eul = np.degrees(_core.core("float64").quat_to_euler(np.ascontiguousarray(a)))
+        eul = euler_deg(a)
         out = []
         for p, e in zip(pend, eul):
             row = [p[0], _num(p[1], 6), *(_num(v, 7) for v in p[2:6]),

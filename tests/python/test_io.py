@@ -316,3 +316,29 @@ def test_plausibility_gyro_in_deg_s_and_time_in_ms(tmp_path, capsys):
     assert len(w) == 1 and "pass t_unit=ms" in w[0] and "(0.1 Hz)" in w[0]
     assert not [w for w in sio.load(ms).meta["warnings"] if "gyroscope turns" in w]
     assert not [w for w in sio.load(ms, t_unit="ms").meta["warnings"] if "time step" in w]
+
+
+def test_load_refuses_keywords_it_would_ignore(tmp_path, broad_dir, xio_csv):
+    """A misspelled keyword, or one of another format, is an error naming it (never read
+    with the default silently); a rate for a CSV that has time stamps too."""
+    import strapdown.io as sio
+    mat = broad_dir / "01_undisturbed_slow_rotation_A.mat"
+    with pytest.raises(InputError, match=r"unknown keyword gyro_unit \(valid: .*gyr_unit"):
+        sio.load(xio_csv, gyro_unit="deg/s")
+    with pytest.raises(InputError, match="topic applies to ROS bags only"):
+        sio.load(xio_csv, topic="/imu")
+    with pytest.raises(InputError, match="rate applies to CSV files without a time column only"):
+        sio.load(mat, rate=100)
+    with pytest.raises(InputError, match="frame applies to CSV files"):
+        sio.load(mat, frame="ned")
+    with pytest.raises(InputError, match="has a time column .*rate is for a log without one: drop rate"):
+        sio.load(xio_csv, rate=100)
+    assert len(sio.load(mat, gyr_unit="rad/s", require_mag=True)) > 0  # its own keywords
+
+
+def test_estimate_refuses_t_and_rate_together():
+    import strapdown
+    n = 50
+    with pytest.raises(InputError, match="give t or rate, not both"):
+        strapdown.estimate(np.zeros((n, 3)), np.tile([0, 0, -9.81], (n, 1)), t=np.arange(n) / 50.0,
+                           rate=100.0)

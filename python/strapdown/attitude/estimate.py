@@ -88,6 +88,8 @@ def _validate(gyr, acc, mag, rate, t):
             raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
         t = np.arange(n) / float(rate)
     else:
+        if rate is not None:
+            raise InputError("give t or rate, not both (rate is for samples without time stamps)")
         t = np.asarray(t, float).reshape(-1)
         if len(t) != n:
             raise InputError(f"t has {len(t)} samples, sensors have {n}")

@@ -34,15 +34,33 @@ def detect_format(path: Path) -> str:
     return fmt
 
 
-def check_load_args(path: Path, columns, rate) -> str:
-    """The checks of load()'s arguments before any reading; returns the format."""
+# the keywords of load() each format takes (beyond the three units, which all take)
+_UNITS = ("gyr_unit", "acc_unit", "mag_unit")
+FORMAT_KEYWORDS = {"csv": ("columns", *_UNITS, "t_unit", "rate", "frame", "require_mag"),
+                   "broad": (*_UNITS, "require_mag"),
+                   "bag": ("topic", *_UNITS, "require_mag")}
+_WHERE = {"columns": "CSV files", "t_unit": "CSV files", "rate": "CSV files without a time column",
+          "frame": "CSV files (BROAD is ENU; a bag's frame is its own)", "topic": "ROS bags"}
+
+
+def check_load_args(path: Path, columns, rate, kw: dict | None = None) -> str:
+    """The checks of load()'s arguments before any reading; returns the format. A keyword
+    no format takes is an error listing the valid ones; one of another format (given, not
+    None) says which files it applies to."""
     if not path.exists():
         raise InputError(f"{path}: no such file")
     fmt = detect_format(path)
+    given = {"columns": columns, "rate": rate, **(kw or {})}
+    known = {k for ks in FORMAT_KEYWORDS.values() for k in ks}
+    unknown = sorted(k for k in given if k not in known)
+    if unknown:
+        raise InputError(f"load: unknown keyword{'s' * (len(unknown) > 1)} {', '.join(unknown)} "
+                         f"(valid: {', '.join(sorted(known))})")
+    for k, v in given.items():
+        if v is not None and k not in FORMAT_KEYWORDS[fmt]:
+            raise InputError(f"{k} applies to {_WHERE[k]} only, not to {path.name}")
     if rate is not None and not (isinstance(rate, (int, float)) and 0 < rate < float("inf")):
         raise InputError(f"rate must be a positive number of Hz, got {rate}")
-    if fmt != "csv" and columns is not None:
-        raise InputError("columns applies to CSV files only")
     return fmt
 
 
@@ -53,16 +71,18 @@ def load(path, columns=None, gyr_unit=None, acc_unit=None, mag_unit=None, **kw) 
     gyr_unit rad/s|deg/s, acc_unit m/s2|g, mag_unit uT|nT|G: override the units in
     the file's header (CSV default: from the header, else SI).
     Other keywords: t_unit (CSV), rate (CSV without a time column), frame ('ned'|
-    'enu', CSV), topic (bags: str or list), require_mag (default True).
+    'enu', CSV), topic (bags: str or list), require_mag (default True). A keyword the
+    file's format does not take is an InputError (FORMAT_KEYWORDS).
     """
     path = Path(path)
-    fmt = check_load_args(path, columns, kw.get("rate"))
+    fmt = check_load_args(path, columns, kw.get("rate"), {k: v for k, v in kw.items() if k != "rate"})
     opts = dict(gyr_unit=gyr_unit, acc_unit=acc_unit, mag_unit=mag_unit, **kw)
     if fmt == "csv":
         from .csvfile import read_csv
         return read_csv(path, columns=columns, **opts)
     if fmt == "broad":
         from .broad import read_broad
+        opts.pop("require_mag", None)  # a BROAD trial always has its magnetometer
         return read_broad(path, **opts)
     from .bag import read_bag
     return read_bag(path, **opts)

@@ -30,7 +30,7 @@ def _stamp(msg, fallback_ns: int) -> int:
 
 
 def read_bag(path: str | Path, topic=None, gyr_unit=None, acc_unit=None, mag_unit=None,
-             require_mag: bool = True, **_ignored):
+             require_mag: bool = True):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 

@@ -51,7 +51,7 @@ def _read_hdf5(path: Path) -> dict:
         raise InputError(f"{path.name}: not a readable HDF5 file ({e})")
 
 
-def read_broad(path: str | Path, gyr_unit=None, acc_unit=None, mag_unit=None, **_ignored):
+def read_broad(path: str | Path, gyr_unit=None, acc_unit=None, mag_unit=None):
     path = Path(path)
     src = path.name
     d = _read_hdf5(path) if path.suffix.lower() in (".hdf5", ".h5") else _read_mat(path)

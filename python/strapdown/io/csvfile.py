@@ -141,6 +141,9 @@ class CsvStream:
                 index[c] = hits[0]
             col_units[c] = split_header(names[index[c]])[1] if has_header else None
 
+        if rate is not None and "t" in index:
+            raise InputError(f"{src}: has a time column ({names[index['t']]}); rate is for a log "
+                             "without one", Fix("rate", "", "drop"))
         if rate is None and "t" not in index and "rate" in header_meta:
             rate = header_meta["rate"]
         need = ["t"] * (rate is None) + CANONICAL[1:7] + (CANONICAL[7:10] if require_mag else [])
@@ -223,7 +226,7 @@ class CsvStream:
 
 def read_csv(path: str | Path, columns=None, gyr_unit=None, acc_unit=None, mag_unit=None,
              t_unit=None, rate: float | None = None, frame: str | None = None,
-             require_mag: bool = True, **_ignored):
+             require_mag: bool = True):
     """The whole log as a Recording: every chunk of CsvStream, concatenated."""
     s = CsvStream(path, columns, gyr_unit, acc_unit, mag_unit, t_unit, rate, frame, require_mag)
     parts = list(s.chunks())

@@ -306,3 +306,20 @@ def test_moving_log_warned(tmp_path, capsys):
         assert main(["allan", str(f), "-o", str(tmp_path / f"{profile}.json")]) == 0
         err = capsys.readouterr().err
         assert ("the gyroscope moves" in err) == moves, err
+
+
+@pytest.mark.parametrize("kw,msg", [({"ci": 2.0}, "ci must be a probability"),
+                                    ({"ci": -1}, "ci must be a probability"),
+                                    ({"threads": -3}, "threads must be a whole number >= 1"),
+                                    ({"threads": 1.5}, "threads must be a whole number >= 1")])
+def test_bad_ci_and_threads_are_refused(kw, msg):
+    """A ci outside (0, 1) would give NaN or inf bounds, and a thread count below 1 is not
+    clamped in silence: one line each."""
+    x = np.random.default_rng(0).normal(size=(2000, 2))
+    with pytest.raises(InputError, match=msg):
+        allan_deviation(x, 50.0, **kw)
+
+
+def test_rate_as_text_is_refused():
+    with pytest.raises(InputError, match="rate must be a number of Hz, got '50'"):
+        allan_deviation(np.zeros((1000, 1)), "50")

@@ -99,9 +99,15 @@ def edf_simple(n_phase, m, alpha) -> np.ndarray:
     return np.maximum(np.nan_to_num(out, nan=1.0), 1.0)
 
 
+def check_ci(ci) -> float:
+    if isinstance(ci, bool) or not (isinstance(ci, (int, float, np.floating)) and 0 < ci < 1):
+        raise InputError(f"ci must be a probability between 0 and 1 (0.683: one sigma), got {ci!r}")
+    return float(ci)
+
+
 def confidence(adev, edf, ci: float = ONE_SIGMA):
     """Chi-squared interval of a deviation with edf degrees of freedom (SP 1065 eq. 45)."""
-    p = (1 - ci) / 2
+    p = (1 - check_ci(ci)) / 2
     var = np.asarray(adev, float) ** 2
     edf = np.broadcast_to(np.asarray(edf, float), var.shape)
     # the quantiles depend on the EDF only, shared by the channels: compute each once
@@ -193,6 +199,10 @@ class AllanStream:
         if channels > MAX_CHANNELS:
             raise InputError(f"{channels} channels: more than {MAX_CHANNELS} (rows are samples, "
                              f"columns channels: is the data transposed?)")
+        if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)):
+            raise InputError(f"rate must be a number of Hz, got {rate!r}")
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+            raise InputError(f"threads must be a whole number >= 1, got {threads!r}")
         self.rate = float(rate)
         self.channels = int(channels)
         self.columns = list(columns) if columns is not None else [f"ch{i}" for i in range(channels)]
@@ -204,7 +214,7 @@ class AllanStream:
         batch = BATCH if n is None else int(min(BATCH, max(1, n // BLOCK)))
         self.m, self.fine_max = plan(self.channels, m, memory, batch=batch)
         self._engine = core.Allan(self.channels, [int(v) for v in self.m], BLOCK, self.fine_max, batch,
-                                  max(1, int(threads)))
+                                  int(threads))
         self._rows = 0
 
     @property
@@ -277,6 +287,7 @@ def allan_deviation(data, rate, taus="octave", max_tau=None, *, columns=None, ci
     (T,), .adev (T, C), .lo/.hi (T, C) confidence bounds (1 sigma by default),
     .clusters (T,) samples per cluster. A 1-D input gives C = 1.
     """
+    check_ci(ci)  # before the work, not after it
     x = np.asarray(data)
     if x.dtype.kind not in "fiu":
         raise InputError(f"numeric data expected, got dtype {x.dtype}")

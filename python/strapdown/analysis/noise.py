@@ -32,7 +32,7 @@ from scipy.optimize import nnls
 
 from ..errors import InputError
 from ..constants import DEFAULT_MAG_REF_NED_UT, G0
-from ..frames import ned_to_frame
+from ..frames import check_frame, ned_to_frame
 from ..io.atomic import atomic_path, figure_path, write_text
 from ..io.jsonfile import write_json
 from .allan import AllanResult, edf_simple
@@ -316,8 +316,7 @@ def filter_params(noise: dict, rate: float, acc_ref=None, mag_ref=None, frame: s
 
     if not rate > 0:
         raise InputError(f"filter rate must be positive, got {rate}")
-    if frame not in ("ned", "enu"):
-        raise InputError(f"frame must be 'ned' or 'enu', got {frame!r}")
+    frame = check_frame(frame)
     g = noise.get("gyr") or {}
 
     def vec(d, t, fill=0.0):

@@ -5,7 +5,7 @@ import argparse
 
 from ..errors import InputError
 from ..io import load
-from ..io.units import ACC_UNITS, GYR_UNITS, MAG_UNITS
+from ..io.units import ACC_UNITS, GYR_UNITS, MAG_UNITS, TIME_UNITS
 from ..recording import Recording
 
 
@@ -19,7 +19,7 @@ def add_input_options(parser: argparse.ArgumentParser) -> argparse._ArgumentGrou
     g.add_argument("--gyr-unit", choices=list(GYR_UNITS), help="gyroscope unit in the file")
     g.add_argument("--acc-unit", choices=list(ACC_UNITS), help="accelerometer unit in the file")
     g.add_argument("--mag-unit", choices=list(MAG_UNITS), help="magnetometer unit in the file")
-    g.add_argument("--time-unit", dest="t_unit", choices=["s", "ms", "us", "ns"],
+    g.add_argument("--time-unit", dest="t_unit", choices=list(TIME_UNITS),
                    help="time unit in the file")
     g.add_argument("--rate", type=float, metavar="HZ",
                    help="sample rate, for a CSV without a time column")

@@ -16,12 +16,6 @@ IMU = "sensor_msgs/msg/Imu"
 MAG = "sensor_msgs/msg/MagneticField"
 
 
-def is_bag(path: Path) -> bool:
-    if path.is_dir():
-        return (path / "metadata.yaml").exists()
-    return path.suffix.lower() in (".bag", ".db3", ".mcap")
-
-
 def _stamp(msg, fallback_ns: int) -> int:
     # integer ns: a float of Unix seconds only resolves ~0.2 us
     s = msg.header.stamp

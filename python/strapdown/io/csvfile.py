@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import Fix, Hint, InputError
+from ..frames import check_frame
 from ..recording import SENSOR_COLUMNS, TRUTH_COLUMNS
 from . import units
 from ._checks import finish
@@ -183,10 +184,7 @@ class CsvStream:
         if not require_mag and "mag_x" not in index:
             meta["warnings"].append("no magnetometer columns (mag is NaN)")
         self.meta, self.require_mag = meta, require_mag
-        fr = frame or header_meta.get("frame", "ned")
-        if fr not in ("ned", "enu"):
-            raise InputError(f"{src}: unknown frame {fr!r} (ned or enu)")
-        self.frame = fr
+        self.frame = check_frame(frame or header_meta.get("frame", "ned"))
 
     def chunks(self):
         """Yields (t, gyr, acc, mag, q_ref or None, lines) per chunk in SI units; gyr,

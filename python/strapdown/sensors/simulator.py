@@ -9,7 +9,7 @@ import numpy as np
 
 from ..duration import parse_duration  # noqa: F401  (re-exported)
 from ..errors import InputError
-from ..frames import ned_to_frame
+from ..frames import check_frame, ned_to_frame
 from ..recording import Recording
 from . import trajectory as tr
 from .sensor_models import (SENSORS, SensorSet, ideal_sensors, paper_sensors, sensors_from_noise,
@@ -62,8 +62,7 @@ def simulate(profile: str = "paper", rate: float = 40.0, duration=None, seed: in
         raise InputError(f"rate must be a number, got {rate!r}") from None
     if not math.isfinite(rate) or rate <= 0:
         raise InputError(f"rate must be > 0 Hz, got {rate}")
-    if frame not in ("ned", "enu"):
-        raise InputError(f"unknown frame {frame!r} (use ned or enu)")
+    frame = check_frame(frame)
     if duration is None:
         duration = tr.paper_duration() if profile == "paper" else 60.0
     duration = parse_duration(duration)

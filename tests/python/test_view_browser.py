@@ -131,7 +131,7 @@ def test_hil_board_live_angles_match_its_stream(browser, tmp_path):
     rows = [r for r in (conv.row(f) for f in dec.feed(uart)) if r is not None]
     q = np.array([r["q"] for r in rows], float)
     eul = np.degrees(core.core("float64").quat_to_euler(np.ascontiguousarray(q)))
-    with view_server("--hil", traj, "--rate", "50", "--no-build") as (base, token, _):
+    with view_server("--hil", traj, "--mode", "ekf", "--rate", "50", "--no-build") as (base, token, _):
         d.get(f"{base}/?token={token}")
         wait_for(lambda: text(d, "state") == "streaming", 60, "the simulated board streaming")
         seen = set()

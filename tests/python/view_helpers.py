@@ -84,7 +84,7 @@ def turning_log(path, seconds=6.0, rate=100.0, hold=0.0):
     return t
 
 
-def host_angles(path, filt="ekf_rw"):
+def host_angles(path, filt="mekf"):  # the replay source's default
     """What the replay source sends for a log: the host estimate and its ZYX angles."""
     from strapdown import attitude, io
     from strapdown.attitude import core

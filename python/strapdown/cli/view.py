@@ -34,8 +34,9 @@ def add_parser(sub) -> None:
     src.add_argument("--port", metavar="DEV", help="a real board's serial port, e.g. /dev/ttyACM0")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
     p.add_argument("--loop", action="store_true", help="replay: start again at the end")
-    p.add_argument("--filter", default="ekf_rw", help="replay: host filter (default ekf_rw)")
-    p.add_argument("--mode", choices=list(sp.MODES), default="ekf", help="hil: board mode (default ekf)")
+    p.add_argument("--filter", default="mekf", help="replay: host filter (default mekf, as estimate)")
+    p.add_argument("--mode", choices=list(sp.MODES), default="mekf",
+                   help="hil: board mode (default mekf, the board's own)")
     p.add_argument("--rate", type=int, default=50, help="hil: board sample rate, Hz (default 50)")
     p.add_argument("--frame", choices=["ned", "enu"], default=None,
                    help="navigation frame (default: the log's, else NED)")
@@ -136,7 +137,7 @@ class HilSource(Source):
     frames are shown as they come and the sample rate shows it)."""
     kind = "hil"
 
-    def __init__(self, hub: Hub, traj: str, mode: str = "ekf", rate: int = 50,
+    def __init__(self, hub: Hub, traj: str, mode: str = "mekf", rate: int = 50,
                  frame: str | None = None, duration: float | None = None, build: bool = True):
         super().__init__(hub)
         self.args = hil_args(traj, mode, rate, frame, duration)

@@ -66,7 +66,7 @@ class ReplaySource(Source):
     sent at its own time stamps, `speed` times faster."""
     kind = "replay"
 
-    def __init__(self, hub: Hub, path: str, speed: float = 1.0, mode: str = "ekf_rw",
+    def __init__(self, hub: Hub, path: str, speed: float = 1.0, mode: str = "mekf",
                  frame: str | None = None, loop: bool = False):
         super().__init__(hub)
         self.path, self.speed, self.mode, self.frame, self.loop = path, speed, mode, frame, loop

@@ -139,3 +139,18 @@ void sd_batch_ekf_rw(sd_ekf_rw *f, const sd_triad_ref *ref, sd_real dt0, size_t 
 {
     batch_kf(7, f->x, f->P, &f->m, &f->initialized, ref, dt0, n, t, gyr, acc, mag, q, bias, flags);
 }
+
+void sd_batch_mekf(sd_mekf *f, sd_real dt0, size_t n, const sd_real *t, const sd_real *gyr,
+                   const sd_real *acc, const sd_real *mag, sd_real *q, sd_real *bias,
+                   unsigned char *flags)
+{
+    size_t k;
+    for (k = 0; k < n; k++) {
+        flags[k] = (unsigned char)sd_mekf_step(f, gyr + 3 * k, acc + 3 * k, mag + 3 * k,
+                                               step_dt(t, k, dt0));
+        if (sd_mekf_get_quat(f, q + 4 * k) != SD_OK)
+            put_nan(q + 4 * k, 4);
+        if (bias && sd_mekf_get_bias(f, bias + 3 * k) != SD_OK)
+            put_nan(bias + 3 * k, 3);
+    }
+}

@@ -16,6 +16,7 @@
 #include "sd_ekf.h"
 #include "sd_ekf_rw.h"
 #include "sd_kinematics.h"
+#include "sd_mekf.h"
 #include "sd_triad.h"
 
 #ifdef __cplusplus
@@ -48,6 +49,11 @@ void sd_batch_ekf(sd_ekf *f, const sd_triad_ref *ref, sd_real dt0, size_t n, con
 void sd_batch_ekf_rw(sd_ekf_rw *f, const sd_triad_ref *ref, sd_real dt0, size_t n, const sd_real *t,
                      const sd_real *gyr, const sd_real *acc, const sd_real *mag, sd_real *q,
                      sd_real *bias, unsigned char *flags);
+/* the mekf: q is what sd_mekf_get_quat reports (the output timing applied); bias may be
+ * NULL */
+void sd_batch_mekf(sd_mekf *f, sd_real dt0, size_t n, const sd_real *t, const sd_real *gyr,
+                   const sd_real *acc, const sd_real *mag, sd_real *q, sd_real *bias,
+                   unsigned char *flags);
 
 #ifdef __cplusplus
 }

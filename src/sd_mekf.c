@@ -790,21 +790,3 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
     output(f, gyr, gyr_ok, dt);
     return flags;
 }
-
-void sd_batch_mekf(sd_mekf *f, sd_real dt0, size_t n, const sd_real *t, const sd_real *gyr,
-                   const sd_real *acc, const sd_real *mag, sd_real *q, sd_real *bias,
-                   unsigned char *flags)
-{
-    volatile sd_real zero = SD_C(0.0);
-    size_t k;
-    int i;
-    for (k = 0; k < n; k++) {
-        sd_real dt = k == 0 ? dt0 : t[k] - t[k - 1];
-        flags[k] = (unsigned char)sd_mekf_step(f, gyr + 3 * k, acc + 3 * k, mag + 3 * k, dt);
-        for (i = 0; i < 4; i++)
-            q[4 * k + i] = f->initialized ? f->q_out[i] : zero / zero;
-        if (bias)
-            for (i = 0; i < 3; i++)
-                bias[3 * k + i] = f->initialized ? f->b[i] : zero / zero;
-    }
-}

@@ -145,13 +145,6 @@ static inline int sd_mekf_get_bias(const sd_mekf *f, sd_real b[3])
     return sd_get_state(f->b, f->initialized, 3, SD_C(0.0), b);
 }
 
-/* Batch over n samples (row-major arrays, dt from t; dt of sample 0 is dt0:
- * 0 for a first call, t[0] - the previous call's last t for a call that
- * continues it with the same f). bias may be NULL. */
-void sd_batch_mekf(sd_mekf *f, sd_real dt0, size_t n, const sd_real *t, const sd_real *gyr,
-                   const sd_real *acc, const sd_real *mag, sd_real *q, sd_real *bias,
-                   unsigned char *flags);
-
 #ifdef __cplusplus
 }
 #endif

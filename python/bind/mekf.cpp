@@ -7,6 +7,7 @@
 #include <nanobind/stl/tuple.h>
 
 extern "C" {
+#include "sd_batch.h"
 #include "sd_mekf.h"
 }
 

@@ -125,7 +125,7 @@ def test_unusable_sample_is_predicted_and_flagged():
 def test_bad_arguments_raise_input_error(kwargs, msg):
     n = 50
     g, a, m = np.zeros((n, 3)), np.tile([0, 0, -9.81], (n, 1)), np.tile([20.0, 0, 30], (n, 1))
-    kw = dict(rate=50.0)
+    kw = {} if "t" in kwargs else dict(rate=50.0)  # t or rate, not both
     kw.update(kwargs)
     with pytest.raises(InputError, match=msg):
         strapdown.estimate(g, a, m, **kw)

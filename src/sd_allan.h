@@ -38,7 +38,7 @@ typedef struct {
     const size_t *m; /* ntau cluster sizes, strictly ascending, >= 1 (caller memory, kept) */
     size_t block;    /* rows per block, >= 1 (Python uses 8192) */
     size_t fine_max; /* clusters <= fine_max use the full overlap */
-    size_t batch;    /* blocks folded in at once, >= 1 (e.g. 16: cache reuse) */
+    size_t batch;    /* blocks folded in at once, >= 1 (Python uses 32: cache reuse) */
 } sd_allan_config;
 
 typedef struct {

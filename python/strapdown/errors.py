@@ -46,3 +46,13 @@ class Hint(str):
         s = super().__new__(cls, text)
         s.message, s.condition, s.fix = message, condition, fix
         return s
+
+
+def one_line(text: str) -> str:
+    """A message quoting a library's multi-line error (YAML, HDF5...) kept on one line."""
+    return " | ".join(part.strip() for part in str(text).splitlines() if part.strip())
+
+
+def error_line(e: BaseException) -> str:
+    """An exception on one line: an InputError as it is, anything else with its type."""
+    return one_line(e) if isinstance(e, InputError) else f"{type(e).__name__}: {one_line(e)}"

@@ -12,7 +12,7 @@ import importlib
 import os
 import sys
 
-from ..errors import InputError
+from ..errors import InputError, one_line
 
 # command name -> module (pipeline order: sensors, calibration, attitude, analysis, I/O)
 COMMANDS = {
@@ -54,11 +54,6 @@ def _check_outputs(args) -> None:
             raise InputError(f"cannot write {path}: no directory {parent}")
         if not os.access(parent, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
             raise InputError(f"cannot write {path}: permission denied")
-
-
-def _one_line(text: str) -> str:
-    """A message quoting a library's multi-line error (YAML, HDF5...) kept on one line."""
-    return " | ".join(part.strip() for part in text.splitlines() if part.strip())
 
 
 def _interrupted(e: BaseException) -> bool:
@@ -123,7 +118,7 @@ def _main(argv: list[str] | None = None) -> int:
     except InputError as e:
         from .messages import render
         msg = render(e, units_in_header=args.command in ("hil", "view"))
-        print(f"strapdown {args.command}: error: {_one_line(msg)}", file=sys.stderr)
+        print(f"strapdown {args.command}: error: {one_line(msg)}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # `strapdown ... | head`: the reader left; stop quietly, as a shell tool does

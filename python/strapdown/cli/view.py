@@ -20,7 +20,8 @@ from pathlib import Path
 from ..errors import InputError
 from ..io import serial_protocol as sp
 from ..view.hub import Hub
-from ..view.sources import BoardStream, ReplaySource, Source, _one_line
+from ..errors import error_line
+from ..view.sources import BoardStream, ReplaySource, Source
 from ..board import compare as board_cmp
 from ..board import firmware as board_fw
 
@@ -177,7 +178,7 @@ class HilSource(Source):
             self.args.frame = self.args.frame or getattr(rec, "frame", None) or "ned"
             mag_ref, _ = mag_ref_from_rest(rec.t, rec.acc, rec.mag)
         except (InputError, OSError, ValueError) as e:
-            self.hub.update(state="error", error=_one_line(e))
+            self.hub.update(state="error", error=error_line(e))
             return
         with tempfile.TemporaryDirectory(prefix="strapdown-view-") as tmp:
             from ..recording import Recording, write_csv
@@ -191,7 +192,7 @@ class HilSource(Source):
                         board_fw.build(self.args.mode)
                     self._run_once(hil, traj, Path(tmp) / "config.bin", mag_ref)
                 except (InputError, OSError) as e:
-                    self.hub.update(state="error", error=_one_line(e))
+                    self.hub.update(state="error", error=error_line(e))
                     return
                 if not self._restart.is_set() and not self.stop_event.is_set():
                     # the trajectory is over; a CONFIG from the page runs the board again
@@ -270,7 +271,7 @@ class PortSource(Source):
             time.sleep(0.05)
             ser.dtr = True
         except Exception as e:  # noqa: BLE001 - a pty or an adapter without DTR
-            return f"configuration kept, but the board could not be reset ({_one_line(e)}): reset it"
+            return f"configuration kept, but the board could not be reset ({error_line(e)}): reset it"
         return f"board reset, mode {conf.get('mode')} at {conf.get('rate_hz')} Hz sent after its HELLO"
 
     def _close(self) -> None:
@@ -295,7 +296,7 @@ class PortSource(Source):
                 try:
                     ser = serial.Serial(self.port, self.baud, timeout=0.1)
                 except (serial.SerialException, OSError, ValueError) as e:
-                    self.hub.update(state="disconnected", error=f"{self.port}: {_one_line(e)}")
+                    self.hub.update(state="disconnected", error=f"{self.port}: {error_line(e)}")
                     self.stop_event.wait(self.retry_s)
                     continue
                 self._ser = ser
@@ -303,7 +304,7 @@ class PortSource(Source):
                 try:
                     self._read(ser, stream)
                 except (serial.SerialException, OSError) as e:
-                    self.hub.update(state="disconnected", error=f"{self.port}: {_one_line(e)}")
+                    self.hub.update(state="disconnected", error=f"{self.port}: {error_line(e)}")
                 finally:
                     self._ser = None
                     try:

@@ -52,7 +52,7 @@ def canonical_name(name: str) -> str | None:
 
 
 def parse_columns(spec) -> tuple[dict, list | None]:
-    """--columns: 'gyr_x=gx,acc_x=3,...' (map, names or 0-based indices) or a plain
+    """columns: 'gyr_x=gx,acc_x=3,...' (map, names or 0-based indices) or a plain
     list in canonical order 't,gx,gy,gz,ax,...'. Returns (map, ordered list)."""
     if spec is None:
         return {}, None

@@ -4,11 +4,11 @@ the canonical layout; read by io.csvfile, which puts the values in Recording.met
 
 | key | value | used by |
 |---|---|---|
-| frame | ned or enu: the navigation frame of the truth / on-board quaternions | every reader (--frame overrides) |
-| mag_ref_ned | reference field N E D in uT | estimate, evaluate, hil (--mag-ref / --lat --lon override) |
+| frame | ned or enu: the navigation frame of the truth / on-board quaternions | every reader (its frame keyword overrides) |
+| mag_ref_ned | reference field N E D in uT | estimate, evaluate, hil (a given field or place overrides: pipeline.Setup) |
 | field | where the reference came from (model, place, date), free text | shown |
 | units | t s, gyr rad/s, acc m/s2, mag uT | the reader, when the column names carry none |
-| rate | nominal sample rate in Hz | the reader, when there is no time column (--rate overrides) |
+| rate | nominal sample rate in Hz | the reader, when there is no time column (its rate keyword overrides) |
 | axes | the body frame's axes, free text | shown |
 """
 from __future__ import annotations

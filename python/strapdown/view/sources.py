@@ -16,16 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from ..attitude.reference import acc_ref
-from ..errors import InputError
+from ..errors import InputError, error_line
 from ..io import serial_protocol as sp
 from .hub import Hub
 
 NAN4 = (math.nan,) * 4
-
-
-def _one_line(e: BaseException) -> str:
-    msg = " | ".join(p.strip() for p in str(e).splitlines() if p.strip())
-    return msg if isinstance(e, InputError) else f"{type(e).__name__}: {msg}"
 
 
 class Source:
@@ -55,7 +50,7 @@ class Source:
         try:
             self.run()
         except Exception as e:  # noqa: BLE001 - shown in the page, never a dead thread
-            self.hub.update(state="error", error=_one_line(e))
+            self.hub.update(state="error", error=error_line(e))
 
     def run(self) -> None:
         raise NotImplementedError
@@ -84,7 +79,7 @@ class ReplaySource(Source):
         try:
             t, q, flags, frame = self.load()
         except (InputError, OSError, ValueError) as e:
-            self.hub.update(state="error", error=_one_line(e))
+            self.hub.update(state="error", error=error_line(e))
             return
         self.hub.frame = frame
         rate = (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 and t[-1] > t[0] else None

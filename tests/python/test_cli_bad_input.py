@@ -267,7 +267,8 @@ def test_unit_hints(tmp_path, good, capsys):
     rec.acc = rec.acc / 9.80665
     write_csv(rec, static)
     code, _, err = run(capsys, "allan", static, "--no-progress", "--columns", "acc")
-    assert code == 0 and "if it is in g" in err, err
+    # the one hint (io._checks.acc_in_g_hint); allan has no unit flags: the header's label
+    assert code == 0 and "if it is in g, label the column in the header: 'acc_x (g)'" in err, err
     code, _, err = run(capsys, "evaluate", static, "--no-baselines", "--filter", "triad")
     assert code == 0 and "warning: accelerometer norm" in err, err
 

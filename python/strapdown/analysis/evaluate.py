@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..constants import G0
 from ..errors import InputError
 from ..quat import conj as quat_conj, mul as quat_mul
 
@@ -134,7 +135,7 @@ def run_imufusion(rec) -> np.ndarray:
     ahrs = imufusion.Ahrs()
     ahrs.set_settings(settings)
     gyr = np.degrees(_clean(rec.gyr))
-    acc = _clean(rec.acc) / 9.80665
+    acc = _clean(rec.acc) / G0
     six = not has_mag(rec)
     mag = None if six else _clean_mag(rec.mag)
     dt = np.diff(rec.t, prepend=rec.t[0] - 1.0 / rec.rate)

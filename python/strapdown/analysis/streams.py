@@ -21,6 +21,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from ..errors import Fix, InputError
+from ..io._checks import acc_in_g_hint
 from ..recording import SENSOR_COLUMNS
 
 SENSORS = SENSOR_COLUMNS[1:]  # gyr_x .. mag_z
@@ -258,9 +259,9 @@ def _unit_hint(src: Source, tab, cols, names, factors) -> None:
     with np.errstate(all="ignore"), pywarnings.catch_warnings():
         pywarnings.simplefilter("ignore", RuntimeWarning)  # NaN rows: the engine names them
         n = float(np.nanmedian(np.linalg.norm(a, axis=1))) if a.size else float("nan")
-    if 0.5 < n < 1.5:
-        src.notes.append(f"accelerometer norm is {n:.2f} m/s2: if it is in g, the acc results "
-                         f"are 9.81 times too small (label the header 'acc_x (g)')")
+    h = acc_in_g_hint(n)
+    if h is not None:
+        src.notes.append(h)
 
 
 def _open_npy(path: Path, rate, names, chunk_rows: int) -> Source:

@@ -70,7 +70,7 @@ def run(args) -> int:
                                       progress=not args.no_progress, memory=int(args.memory * 2**20),
                                       threads=args.threads)
     for w in warnings:
-        print(f"strapdown allan: warning: {render(w)}", file=sys.stderr)
+        print(f"strapdown allan: warning: {render(w, units_in_header=True)}", file=sys.stderr)  # no unit flags
     noise = nz.identify(res, terms=terms)
     groups = [d for d in noise.values() if isinstance(d, dict) and all(t in d for t in terms)]
     if not any(v is not None for d in groups for t in terms for v in d[t]):

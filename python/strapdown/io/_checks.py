@@ -300,6 +300,14 @@ def _turn_ratio_hint(t, gyr, acc, mag, window: float, min_deg: float):
     return None
 
 
+def acc_in_g_hint(norm: float) -> Hint | None:
+    """An accelerometer in g read as m/s^2 (its median norm about 1): the one wording,
+    for every reader."""
+    if np.isfinite(norm) and 0.5 < norm < 1.5:
+        return Hint(f"accelerometer norm is {norm:.2f} m/s2", "if it is in g", Fix("acc_unit", "g", "pass"))
+    return None
+
+
 def frame_hint(t, acc, frame: str, seconds: float = 1.0) -> Hint | None:
     """A sensor whose first second reads gravity on +z (z up) in a z-down frame (NED), or
     on -z in ENU: roll sits at +-180 deg and flips with noise. One line, with the fix."""

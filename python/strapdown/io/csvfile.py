@@ -14,7 +14,7 @@ from ..errors import Fix, Hint, InputError
 from ..frames import check_frame
 from ..recording import SENSOR_COLUMNS, TRUTH_COLUMNS
 from . import units
-from ._checks import finish
+from ._checks import acc_in_g_hint, finish
 from .csvtable import CsvTable
 
 CANONICAL = SENSOR_COLUMNS + TRUTH_COLUMNS
@@ -242,8 +242,8 @@ def _plausibility(gyr, acc, mag, used, given, meta):
         mn = np.nanmedian(np.linalg.norm(mag, axis=1))
         # a repeating magnetometer (slower than the IMU, sample-and-hold) is normal; note its rate
         same = np.all(mag[1:] == mag[:-1], axis=1)
-    if np.isfinite(an) and 0.5 < an < 1.5 and used["acc"] == "m/s2":
-        w.append(Hint(f"accelerometer norm is {an:.2f} m/s2", "if it is in g", Fix("acc_unit", "g", "pass")))
+    if used["acc"] == "m/s2" and (h := acc_in_g_hint(an)) is not None:
+        w.append(h)
     if np.isfinite(an) and an > 50 and used["acc"] == "g":
         w.append(Hint(f"accelerometer norm is {an / units.G0:.1f} g", "if it is in m/s2",
                       Fix("acc_unit", "g", "drop")))

@@ -25,10 +25,10 @@ static void rot(const sd_real R[9], const sd_real v[3], sd_real out[3])
 static const sd_mekf_params SD_FLASH mekf_defaults = {
     /* Consumer MEMS IMU (datasheet class of the ICM-20x/BMI160 family);
      * reasons for each value in docs/filters.md. */
-    .gyr_noise = SD_C(1e-4), /* 0.006 deg/s/sqrt(Hz) */
-    .gyr_scale = SD_C(0.01), /* 1 % scale factor / 0.6 deg misalignment */
-    .bias_rw = SD_C(1e-4),   /* rad/s/sqrt(s), chosen leave-one-group-out (bench/tune_mekf.py) */
-    .bias_init = SD_C(0.01), /* 0.6 deg/s */
+    .gyr_noise = SD_C(1e-4),  /* 0.006 deg/s/sqrt(Hz) */
+    .gyr_scale = SD_C(0.01),  /* 1 % scale factor / 0.6 deg misalignment */
+    .bias_rw = SD_C(1e-4),    /* rad/s/sqrt(s), chosen leave-one-group-out (bench/tune_mekf.py) */
+    .bias_init = SD_C(0.01),  /* 0.6 deg/s */
     .gravity = SD_C(9.80665), /* standard gravity (python: constants.G0) */
     .acc_noise = SD_C(0.004), /* m/s^2/sqrt(Hz) */
     .acc_dist = SD_C(0.02),   /* m/s^2 left after the low-pass */
@@ -54,6 +54,7 @@ static const sd_mekf_params SD_FLASH mekf_defaults = {
     .head_rw = SD_C(0.01),  /* rad/sqrt(s), chosen leave-one-group-out */
     .tilt_init = SD_C(1.0), /* rad: unknown at a start in motion; leave-one-group-out */
     .heading_init = SD_C(0.2),
+    .mag_off_rw = SD_C(0.02),
 };
 
 void sd_mekf_default_params(sd_mekf_params *p)
@@ -75,7 +76,7 @@ static int params_ok(const sd_mekf_params *p)
         if (x == &p->latency) /* may be negative (a sensor ahead of its timestamps) */
             continue;
         if (x == &p->gyr_scale || x == &p->bias_rw || x == &p->mag_new_gyr || x == &p->head_rw ||
-            x == &p->sample_delay) {
+            x == &p->sample_delay || x == &p->mag_off_rw) {
             if (*x < SD_C(0.0))
                 return 0;
         } else if (!(*x > SD_C(0.0))) {
@@ -695,6 +696,24 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
 
     if (mag_ok) {
         sd_real mn[3], h2, d2, n2, r;
+#if SD_MEKF_MAG_OFFSET
+        sd_real mc[3];
+        if (p->mag_off_rw > SD_C(0.0)) {
+            if (sd_magoff_step(&f->mo, mag, dt, p->mag_off_rw, p->mag_dist, p->mag_gate,
+                               SD_C(0.5) * p->mag_tau)) {
+                /* the field fused changes: its reference is learned afresh and the heading
+                 * it gave is no longer trusted */
+                f->have_mref = 0;
+                if (f->P[IX(2, 2)] < p->heading_init * p->heading_init)
+                    f->P[IX(2, 2)] = p->heading_init * p->heading_init;
+            }
+            if (f->mo.use) {
+                for (i = 0; i < 3; i++)
+                    mc[i] = mag[i] - f->mo.o[i];
+                mag = mc;
+            }
+        }
+#endif
         rot(R, mag, mn);
         h2 = mn[0] * mn[0] + mn[1] * mn[1];
         if (!(h2 > SD_EPS)) {

@@ -24,8 +24,19 @@
 
 #include <stddef.h>
 
+#include "sd_magoff.h"
 #include "sd_real.h"
 #include "sd_status.h"
+
+/* the online magnetometer offset (sd_magoff.h): on hosts; the Uno has neither the
+ * cycles nor the RAM for it */
+#ifndef SD_MEKF_MAG_OFFSET
+#ifdef __AVR__
+#define SD_MEKF_MAG_OFFSET 0
+#else
+#define SD_MEKF_MAG_OFFSET 1
+#endif
+#endif
 
 #ifdef __cplusplus
 extern "C" {
@@ -85,6 +96,9 @@ typedef struct {
     /* initial attitude standard deviations, rad */
     sd_real tilt_init;
     sd_real heading_init;
+    /* fraction of |B| per sqrt(s): how fast a body-fixed magnetometer offset may
+     * change (a magnet fixed to the sensor); 0: not tracked (always so on the Uno) */
+    sd_real mag_off_rw;
 } sd_mekf_params;
 
 typedef struct {
@@ -113,6 +127,9 @@ typedef struct {
     int head_free;     /* no field seen since the start: heading from the gyro only */
     int restart;       /* restarting after a gap: keep bias and field reference */
     int initialized;
+#if SD_MEKF_MAG_OFFSET
+    sd_magoff mo;
+#endif
     sd_real P[36];      /* 6x6 row-major, symmetric: [dtheta (nav), db] */
     sd_mekf_params par; /* last: sd_mekf_init zeroes everything before it */
 } sd_mekf;

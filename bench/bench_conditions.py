@@ -267,8 +267,10 @@ def main(argv=None) -> int:
             "with the largest mekf/VQF ratio (target ≤ 2). How each condition is made: "
             "the docstring of `bench/bench_conditions.py`. mekf's `bias_rw`, `head_rw` and "
             "`tilt_init` were chosen leave-one-group-out on these trials (undisturbed vs disturbed; the held-out "
-            "scores are in docs/filters.md, \"How the defaults were chosen\"), every other value "
-            "from the sensor or the physics of the motion.\n\n" + table(s, res) +
+            "scores are in docs/filters.md, \"How the defaults were chosen\"), the online "
+            "magnetometer offset (`mag_off_rw`) on simulation, but its switch threshold after "
+            "seeing trials 26 and 32, which are not held out for it (docs/filters.md); every other "
+            "value from the sensor or the physics of the motion.\n\n" + table(s, res) +
             "\nPer trial, mekf (VQF) total RMSE in degrees (6D: inclination):\n\n" +
             per_trial(res, conds))
     print(text)

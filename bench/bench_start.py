@@ -48,7 +48,7 @@ def trial(args):
     for cond in CONDITIONS:
         t, g, a, m, q_ref, _ = bc.apply(rec, cond)
         qs = {"mekf": bc.run_mekf(t, g, a, m, np.asarray(inp.mag_ref, float), 1, {}),
-              "vqf": bc.run_vqf(t, g, a, m, False)}
+              "vqf": bc.run_baseline("vqf", t, g, a, m)}
         out[cond] = {k: settle_time(t, np.degrees(ev.error_angles(q, q_ref)["total"]), thr)
                      for k, q in qs.items()}
     return Path(path).stem, out

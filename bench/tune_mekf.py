@@ -24,7 +24,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_conditions as bc  # noqa: E402
 
-GRID = {"bias_rw": [1e-5, 1e-4], "head_rw": [0.0, 1e-2], "tilt_init": [0.1, 1.0]}
+GRID = {"bias_rw": [1e-5, 1e-4], "head_rw": [0.0, 1e-2], "tilt_init": [0.1, 1.0],
+        "mag_tau": [3.0, 5.0, 10.0]}
 CONDITIONS = ["native", "block 50 Hz", "start 5 s into motion", "bias step 1 deg/s",
               "mag missing middle 1/3"]
 GROUPS = {"undisturbed": "undisturbed", "disturbed": "disturbed"}

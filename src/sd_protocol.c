@@ -283,6 +283,7 @@ void sd_proto_calib_defaults(sd_proto_calib *c)
     memset(c, 0, sizeof(*c));
     c->acc_matrix[0] = c->acc_matrix[4] = c->acc_matrix[8] = 1.0f;
     c->mag_matrix[0] = c->mag_matrix[4] = c->mag_matrix[8] = 1.0f;
+    c->gyr_matrix[0] = c->gyr_matrix[4] = c->gyr_matrix[8] = 1.0f;
 }
 
 void sd_proto_calib_pack(const sd_proto_calib *c, uint8_t out[SD_CAL_BYTES])
@@ -293,6 +294,7 @@ void sd_proto_calib_pack(const sd_proto_calib *c, uint8_t out[SD_CAL_BYTES])
     put_fv(&p, c->acc_matrix, 9);
     put_fv(&p, c->mag_offset, 3);
     put_fv(&p, c->mag_matrix, 9);
+    put_fv(&p, c->gyr_matrix, 9);
 }
 
 static int det_ok(const float *m)
@@ -313,25 +315,29 @@ static int det_ok(const float *m)
 int sd_proto_calib_unpack(sd_proto_calib *c, const uint8_t *in, size_t len)
 {
     /* checked on the bytes first, so c is never half written (and no copy
-     * of the record is needed on the board's stack) */
+     * of the record is needed on the board's stack): every float finite,
+     * then the three matrices (at floats 6, 18, 27) */
     float m[9];
     const uint8_t *p = in;
-    if (len != SD_CAL_BYTES || get_fv(&p, m, 9) | get_fv(&p, m, 9) | get_fv(&p, m, 9))
+    uint8_t i;
+    if (len != SD_CAL_BYTES)
         return SD_RES_BAD;
-    p = in + 4 * 6;
-    get_fv(&p, m, 9);
-    if (!det_ok(m))
-        return SD_RES_SINGULAR;
-    p = in + 4 * 18;
-    get_fv(&p, m, 9);
-    if (!det_ok(m))
-        return SD_RES_SINGULAR;
+    for (i = 0; i < SD_CAL_FLOATS / 9; i++)
+        if (get_fv(&p, m, 9))
+            return SD_RES_BAD;
+    for (i = 0; i < 3; i++) {
+        p = in + 4 * (i == 0 ? 6 : i == 1 ? 18 : 27);
+        get_fv(&p, m, 9);
+        if (!det_ok(m))
+            return SD_RES_SINGULAR;
+    }
     p = in;
     get_fv(&p, c->gyr_offset, 3);
     get_fv(&p, c->acc_offset, 3);
     get_fv(&p, c->acc_matrix, 9);
     get_fv(&p, c->mag_offset, 3);
     get_fv(&p, c->mag_matrix, 9);
+    get_fv(&p, c->gyr_matrix, 9);
     return SD_RES_OK;
 }
 

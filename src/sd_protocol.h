@@ -16,12 +16,12 @@
 extern "C" {
 #endif
 
-#define SD_PROTO_VERSION 2
+#define SD_PROTO_VERSION 3
 #define SD_PROTO_SYNC0 0xA5
 #define SD_PROTO_SYNC1 0x5A
 #define SD_PROTO_HEADER 10 /* sync, type, len, seq, t_us */
 #define SD_PROTO_OVERHEAD 12
-#define SD_PROTO_MAX_PAYLOAD 112
+#define SD_PROTO_MAX_PAYLOAD 148 /* CALIB_ACK */
 #define SD_PROTO_MAX_FRAME (SD_PROTO_MAX_PAYLOAD + SD_PROTO_OVERHEAD)
 
 /* frame types; the payload length of each is fixed */
@@ -40,14 +40,15 @@ enum sd_proto_type {
 #define SD_PL_HELLO 24
 #define SD_PL_CONFIG 54
 #define SD_PL_CONFIG_ACK (2 + SD_PL_CONFIG)
-#define SD_CAL_FLOATS 27
+#define SD_CAL_FLOATS 36
 #define SD_CAL_BYTES (4 * SD_CAL_FLOATS) /* the calibration record, hashed */
 #define SD_PL_CALIB (2 + SD_CAL_BYTES)
 #define SD_PL_CALIB_ACK (4 + SD_CAL_BYTES)
 #define SD_PL_CMD 2
 #define SD_PL_RAW 30
 #define SD_PL_EST 50
-#define SD_CAL_CHUNK 27 /* calibration bytes per STATUS frame: 4 frames carry it all */
+#define SD_CAL_CHUNKS 6 /* STATUS frames that carry the whole record */
+#define SD_CAL_CHUNK (SD_CAL_BYTES / SD_CAL_CHUNKS) /* 24 bytes of it per STATUS frame */
 #define SD_PL_STATUS (21 + SD_CAL_CHUNK)
 
 /* estimation modes (protocol ids; the firmware's mode table maps them) */
@@ -96,17 +97,19 @@ enum sd_proto_cmd {
 #define SD_LATE_US 200
 
 /* Sensor calibration, applied by the board before the filters:
- *   gyr = g_raw - gyr_offset
+ *   gyr = G (g_raw - gyr_offset)
  *   acc = A (a_raw - acc_offset)
  *   mag = M (m_raw - mag_offset)
- * SI units (rad/s, m/s^2, uT); A, M row-major 3x3 (M may carry a mounting
- * rotation: it need not be symmetric). */
+ * SI units (rad/s, m/s^2, uT); G, A, M row-major 3x3 (M may carry a mounting
+ * rotation: it need not be symmetric). The board's measured gyro offsets
+ * replace gyr_offset; G applies after them. */
 typedef struct {
     float gyr_offset[3];
     float acc_offset[3];
     float acc_matrix[9];
     float mag_offset[3];
     float mag_matrix[9];
+    float gyr_matrix[9]; /* last: the older record's layout is its prefix */
 } sd_proto_calib;
 
 /* Configuration: mode, rate and reference field reach the board here, not
@@ -155,7 +158,7 @@ typedef struct {
     uint16_t rx_bad;         /* PC -> board bad headers, refused frames */
     uint16_t i2c_err;        /* failed chip reads */
     uint16_t bus_recoveries; /* I2C bus recoveries after a timeout */
-    uint8_t chunk;           /* which SD_CAL_CHUNK bytes of the record follow (0..3) */
+    uint8_t chunk;           /* which SD_CAL_CHUNK bytes of the record follow (0..SD_CAL_CHUNKS-1) */
     uint8_t data[SD_CAL_CHUNK];
 } sd_proto_status;
 
@@ -216,7 +219,7 @@ int sd_proto_rate_ok(uint16_t rate_hz, uint32_t f_cpu);
 
 /* identity matrices, zero offsets: what a board without calibration uses */
 void sd_proto_calib_defaults(sd_proto_calib *c);
-/* the 108-byte record, floats in struct order */
+/* the 144-byte record, floats in struct order */
 void sd_proto_calib_pack(const sd_proto_calib *c, uint8_t out[SD_CAL_BYTES]);
 /* SD_RES_OK, SD_RES_BAD (length, not finite) or SD_RES_SINGULAR (|det| of
  * a matrix outside 0.1..10); c is written only when the result is SD_RES_OK */

@@ -29,12 +29,14 @@
 #define CONFIG_WAIT_MS 1000
 #define STATUS_PERIOD_US 1000000UL
 #define STATUS_COST_US 1600 // building + queueing one STATUS frame, with margin
-// EEPROM layout: configuration, calibration, watchdog reset counter
+// EEPROM layout: configuration, watchdog reset counter, calibration (the
+// record of protocol 3, with the gyro matrix: a new place and magic, so a
+// board updated from protocol 2 starts uncalibrated rather than misread)
 #define EE_CFG 0
 #define EE_CFG_MAGIC 0x5E
-#define EE_CAL 64
-#define EE_CAL_MAGIC 0xCA
 #define EE_WDT 192
+#define EE_CAL 256
+#define EE_CAL_MAGIC 0xCB
 // Start-up still window (~0.32 s of samples): gyro range per axis <= 4 deg/s
 // (57 counts), acc range per axis <= 0.05 g (13 counts); the mean may be up
 // to the ITG-3200's +-40 deg/s zero-rate tolerance (in 1/16 count).
@@ -62,7 +64,7 @@ static fw_filter filt;
 static sd_triad_ref ref; // the reference triad of the EKF modes
 #define FW_REF (&ref)
 #endif
-static sd_proto_calib cal;  // in use: acc/mag applied in to_si
+static sd_proto_calib cal;  // in use: gyro matrix, acc, mag applied in to_si
 static int16_t goff16[3];   // gyro offsets in use, 1/16 count
 static uint8_t cal_src, gyr_cal, cfg_src;
 static uint16_t cal_hash;
@@ -407,7 +409,8 @@ static void send_status()
     s.bus_recoveries = &twi_recoveries ? twi_recoveries : 0;
     s.chunk = status_chunk;
     memcpy(s.data, (const uint8_t *)&cal + SD_CAL_CHUNK * status_chunk, SD_CAL_CHUNK);
-    status_chunk = (uint8_t)((status_chunk + 1) & 3);
+    if (++status_chunk == SD_CAL_CHUNKS)
+        status_chunk = 0;
     sd_proto_status_pack(&s, pl);
     send_frame(SD_PT_STATUS, micros(), pl, SD_PL_STATUS);
 }
@@ -471,14 +474,15 @@ static void put_cal(uint8_t *p)
 }
 
 // counts -> SI in the order acc, gyr, mag (NaN for a failed read), calibrated:
-// gyr = g - offset, acc = A (a - offset), mag = M (m - offset)
+// gyr = G (g - offset), acc = A (a - offset), mag = M (m - offset); the gyro
+// offsets are goff16 (measured or stored, raw domain), subtracted in counts
 static const uint8_t sen_err[3] = {SD_ST_ACC_ERR, SD_ST_GYR_ERR, SD_ST_MAG_ERR | SD_ST_MAG_OVF};
 
 static void apply3(const float *M, const float *off, sd_real *v)
 {
     sd_real m[3];
     for (uint8_t i = 0; i < 3; i++)
-        m[i] = v[i] - off[i];
+        m[i] = off ? v[i] - off[i] : v[i];
     for (uint8_t i = 0; i < 3; i++)
         v[i] = M[3 * i] * m[0] + M[3 * i + 1] * m[1] + M[3 * i + 2] * m[2];
 }
@@ -490,6 +494,7 @@ static void to_si(const struct sen10724_raw *r, uint8_t st, sd_real v[9])
         v[SEN_GYR + i] = ((int32_t)r->c[SEN_GYR + i] * 16 - goff16[i]) * (SEN_GYR_LSB / 16.0f);
         v[SEN_MAG + i] = r->c[SEN_MAG + i] * SEN_MAG_LSB;
     }
+    apply3(cal.gyr_matrix, 0, v + SEN_GYR);
     apply3(cal.acc_matrix, cal.acc_offset, v + SEN_ACC);
     apply3(cal.mag_matrix, cal.mag_offset, v + SEN_MAG);
     for (uint8_t i = 0; i < 9; i++)

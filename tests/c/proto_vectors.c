@@ -1,7 +1,7 @@
 /* Byte vectors of the C protocol code for the Python decoder's agreement test
  * (tests/python/test_protocol.py builds this with the system cc):
  *   proto_vectors frames          HELLO, CONFIG_ACK, CALIB_ACK, STATUS, EST frames, hex, one a line
- *   proto_vectors calib HEX       unpack a 108-byte record: "result hash"
+ *   proto_vectors calib HEX       unpack a 144-byte record: "result hash"
  *   proto_vectors config HEX      unpack a CONFIG payload: "ok mode rate" or "bad"
  *   proto_vectors rates           the accepted rates 1..600, space separated */
 #include <stdio.h>
@@ -67,6 +67,8 @@ static void frames(void)
     }
     k.acc_matrix[4] = 1.02f;
     k.mag_matrix[1] = 0.2f; /* not symmetric */
+    k.gyr_matrix[2] = -0.006f;
+    k.gyr_matrix[4] = 1.015f;
     pl[0] = SD_RES_OK;
     pl[1] = SD_CAL_HOST;
     sd_proto_put_u16(pl + 2, sd_proto_calib_hash(&k));

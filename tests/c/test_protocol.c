@@ -133,16 +133,21 @@ int main(void)
         uint16_t h0;
         sd_proto_calib_defaults(&k);
         CHECK(k.acc_matrix[0] == 1.0f && k.acc_matrix[1] == 0.0f && k.mag_matrix[8] == 1.0f);
+        CHECK(k.gyr_matrix[0] == 1.0f && k.gyr_matrix[4] == 1.0f && k.gyr_matrix[8] == 1.0f &&
+              k.gyr_matrix[5] == 0.0f);
         h0 = sd_proto_calib_hash(&k);
         k.gyr_offset[0] = 0.05f;
         k.acc_offset[2] = -1.2f;
         k.acc_matrix[1] = 0.01f;
         k.mag_matrix[3] = -0.3f; /* a mounting rotation: not symmetric */
         k.mag_offset[1] = 12.5f;
+        k.gyr_matrix[1] = 0.007f; /* cross-axis */
+        k.gyr_matrix[8] = 0.98f;
         CHECK(sd_proto_calib_hash(&k) != h0);
         sd_proto_calib_pack(&k, rec);
         CHECK(sd_proto_crc16(0xFFFF, rec, SD_CAL_BYTES) == sd_proto_calib_hash(&k));
         CHECK(sd_proto_get_f32(rec) == 0.05f && sd_proto_get_f32(rec + 4 * 16) == 12.5f);
+        CHECK(sd_proto_get_f32(rec + 4 * 28) == 0.007f && sd_proto_get_f32(rec + 4 * 35) == 0.98f);
         sd_proto_calib_defaults(&e);
         CHECK(sd_proto_calib_unpack(&e, rec, SD_CAL_BYTES) == SD_RES_OK);
         CHECK(memcmp(&e, &k, sizeof(k)) == 0);
@@ -156,6 +161,16 @@ int main(void)
             sd_proto_put_f32(rec + 4 * (24 + i), sd_proto_get_f32(rec + 4 * (21 + i)));
         CHECK(sd_proto_calib_unpack(&e, rec, SD_CAL_BYTES) == SD_RES_SINGULAR);
         CHECK(sd_proto_calib_hash(&e) == h0);
+        sd_proto_calib_pack(&k, rec); /* gyro matrix all zero: det 0 */
+        for (i = 27; i < 36; i++)
+            sd_proto_put_f32(rec + 4 * i, 0.0f);
+        CHECK(sd_proto_calib_unpack(&e, rec, SD_CAL_BYTES) == SD_RES_SINGULAR);
+        sd_proto_calib_pack(&k, rec); /* a NaN in the gyro matrix, the record's last float */
+        sd_proto_put_f32(rec + 4 * 35, 0.0f / 0.0f);
+        CHECK(sd_proto_calib_unpack(&e, rec, SD_CAL_BYTES) == SD_RES_BAD);
+        CHECK(sd_proto_calib_hash(&e) == h0);
+        CHECK(SD_CAL_CHUNK * SD_CAL_CHUNKS == SD_CAL_BYTES);
+        CHECK(SD_PL_CALIB_ACK <= SD_PROTO_MAX_PAYLOAD);
     }
 
     printf("test_protocol: %d checks, %d failed\n", checks, fails);

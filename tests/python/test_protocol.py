@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from strapdown.errors import InputError
 from strapdown.io import serial_protocol as sp
 
 
@@ -115,8 +116,9 @@ def test_never_raises_on_arbitrary_bytes(data, chunk):
 
 def test_converter_scales_and_calibrates():
     conv = sp.SampleConverter()
-    hello = struct.pack("<BBBBIfffBBH", 2, 2, 7, 7, 16000000, 0.5, 0.25, 0.125, 1, 0, 0)
+    hello = struct.pack("<BBBBIfffBBH", 3, 2, 7, 7, 16000000, 0.5, 0.25, 0.125, 1, 0, 0)
     cal = {"mag_offset": [1.0, 0.0, 0.0], "mag_matrix": [2.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
+           "gyr_matrix": [1.0, 0.5, 0, 0, 1.0, 0, 0, 0, 2.0],
            "acc_offset": [0.0, 0.0, 1.0], "acc_matrix": [1.0, 0, 0, 0, 1.0, 0, 0, 0, 0.5]}
     rec = sp.pack_calib(cal)
     h = sp.crc16(rec)
@@ -131,37 +133,40 @@ def test_converter_scales_and_calibrates():
     assert conv.hello["reset_cause"] == "power-on" and conv.wdt_resets == 0
     assert rows[0]["cal_src"] == "host" and rows[0]["gyr_cal"] == "startup"
     assert np.allclose(rows[0]["acc"], [1, 2, 0.5 * (3 - 1)])
-    assert np.allclose(rows[0]["gyr"], [2 - 0.25, 2.5 + 0.5, 3 - 0.125])  # offsets in 1/16 count
+    g = np.array([2 - 0.25, 2.5 + 0.5, 3 - 0.125])  # offsets in 1/16 count
+    assert np.allclose(rows[0]["gyr_offset_only"], g)
+    assert np.allclose(rows[0]["gyr"], [g[0] + 0.5 * g[1], g[1], 2 * g[2]])  # G after the offsets
     assert np.allclose(rows[0]["mag"], [2 * (2 - 1), 3, 4])
     assert np.allclose(rows[1]["mag"], [2, 3, 4]) and rows[1]["cal_src"] == "default"
     assert rows[1]["t"] > rows[0]["t"]  # 32-bit microsecond clock unwrapped
 
 
 def status_frames(rec: bytes, h: int, seq0=0, **kw):
-    """The four STATUS frames that carry a calibration record."""
-    out = []
-    for k in range(4):
+    """The STATUS frames that carry a calibration record."""
+    out, n = [], sp.CAL_CHUNK
+    for k in range(sp.CAL_CHUNKS):
         pl = struct.pack("<BBHBBHHHHHHHB", 1, 2, h, 2, 0x02, 0, 0, 0, 0, 0, 0, 0, k)
-        out.append(sp.encode_frame(sp.STATUS, seq0 + k, 0, pl + rec[27 * k:27 * (k + 1)]))
+        out.append(sp.encode_frame(sp.STATUS, seq0 + k, 0, pl + rec[n * k:n * (k + 1)]))
     return out
 
 
 def test_converter_learns_the_calibration_mid_stream():
-    """No ACK seen (recorder started late): rows with an unknown hash have NaN acc/mag
-    (raw kept), until four STATUS frames have carried the record; a stale chunk of another
+    """No ACK seen (recorder started late): rows with an unknown hash have NaN gyr/acc/mag
+    (raw kept), until the STATUS frames have carried the record; a stale chunk of another
     record is not mixed in."""
     rec = sp.pack_calib({"acc_offset": [0.5, 0.0, 0.0], "mag_matrix": [0, 1.0, 0, -1.0, 0, 0, 0, 0, 1.0]})
     h = sp.crc16(rec)
-    other = sp.pack_calib({"acc_offset": [9.0, 0.0, 0.0]})
+    other = sp.pack_calib({"mag_offset": [9.0, 0.0, 0.0]})  # differs from rec in chunk 2
     st = status_frames(rec, h)
     bad = bytearray(st[2])  # chunk 2 of another record under this hash (CRC of the frame fine)
-    bad[10 + 21:10 + 48] = other[54:81]
+    bad[10 + 21:10 + 21 + sp.CAL_CHUNK] = other[2 * sp.CAL_CHUNK:3 * sp.CAL_CHUNK]
     bad[-2:] = struct.pack("<H", sp.crc16(bytes(bad[2:-2])))
     conv = sp.SampleConverter()
-    seq = [raw_frame(0, 0, (1,) * 9, 2, h), st[0], st[1], bytes(bad), st[3]]
+    seq = [raw_frame(0, 0, (1,) * 9, 2, h), st[0], st[1], bytes(bad), *st[3:]]
     rows = [conv.row(f) for f in sp.Decoder().feed(b"".join(seq))]
     r0 = rows[0]
     assert not r0["cal_known"] and np.all(np.isnan(r0["acc"])) and np.all(np.isfinite(r0["acc_raw"]))
+    assert np.all(np.isnan(r0["gyr"])) and np.all(np.isfinite(r0["gyr_raw"]))
     assert h not in conv.cals  # the stale chunk failed the hash
     rows = [conv.row(f) for f in sp.Decoder().feed(b"".join(status_frames(rec, h) +
                                                             [raw_frame(9, 0, (1,) * 9, 2, h)]))]
@@ -202,7 +207,7 @@ def test_c_and_python_agree_byte_for_byte(c_proto):
     frames = sp.Decoder().feed(b"".join(lines))
     assert [f.name for f in frames] == ["hello", "config_ack", "calib_ack", "status", "est"]
     hello, ack, cack, status, est = (f.fields for f in frames)
-    assert hello["proto"] == sp.PROTO_VERSION == 2 and hello["wdt_resets"] == 3
+    assert hello["proto"] == sp.PROTO_VERSION == 3 and hello["wdt_resets"] == 3
     assert hello["reset_cause"] == "external+watchdog" and hello["f_cpu"] == 16_000_000
     assert ack["rate_hz"] == 40 and ack["mag_ref"] == [20.0, -6.5, 45.0] and ack["p0"] == 0.25
     assert ack["source"] == "frame" and ack["result"] == "ok" and ack["mode"] == "mekf"
@@ -211,8 +216,10 @@ def test_c_and_python_agree_byte_for_byte(c_proto):
     cal = {k: cack[k] for k, _ in sp.CAL_FIELDS}
     assert cack["hash"] == sp.calib_hash(cal) and sp.pack_calib(cal) == cack["record"]
     assert cal["mag_matrix"][1] == pytest.approx(0.2) and cal["mag_matrix"][3] == 0.0
+    # the gyro matrix, the record's last nine floats (a C/Python order mismatch fails here)
+    assert cal["gyr_matrix"] == pytest.approx([1.0, 0, -0.006, 0, 1.015, 0, 0, 0, 1.0])
     assert status["cal_hash"] == cack["hash"] and status["chunk"] == 2
-    assert status["data"] == cack["record"][54:81]
+    assert status["data"] == cack["record"][2 * sp.CAL_CHUNK:3 * sp.CAL_CHUNK]
     assert (status["cfg_src"], status["cal_src"], status["gyr_cal"]) == ("eeprom", "host", "startup")
     assert [status[k] for k in ("wdt_resets", "late", "skipped", "rx_crc", "rx_bad", "i2c_err",
                                 "bus_recoveries")] == [3, 11, 2, 4, 5, 6, 1]
@@ -223,11 +230,17 @@ def test_c_and_python_agree_byte_for_byte(c_proto):
     # Python -> C: the board's unpacker and hash
     mine = {"gyr_offset": [0.01, -0.02, 0.003], "acc_offset": [0.1, 0.2, -0.3],
             "acc_matrix": [1.01, 0.002, 0, 0, 0.99, 0, 0.001, 0, 1.0], "mag_offset": [12, -3, 40],
-            "mag_matrix": [0.9, 0.3, 0.0, -0.3, 0.9, 0.0, 0.0, 0.0, 1.1]}
+            "mag_matrix": [0.9, 0.3, 0.0, -0.3, 0.9, 0.0, 0.0, 0.0, 1.1],
+            "gyr_matrix": [1.02, 0.007, -0.004, 0.003, 0.99, 0.0, 0.0, -0.005, 1.01]}
     res, h = c_proto("calib", sp.pack_calib(mine).hex())[0].split()
     assert res == "0" and int(h, 16) == sp.calib_hash(mine)
-    sing = sp.pack_calib(mine)[:4 * 21] + sp.pack_calib(mine)[4 * 18:4 * 21] * 2
+    rec = sp.pack_calib(mine)
+    sing = rec[:4 * 21] + rec[4 * 18:4 * 21] * 2 + rec[4 * 27:]
     assert c_proto("calib", sing.hex())[0].split()[0] == "4"  # singular: refused
+    gsing = rec[:4 * 33] + rec[4 * 30:4 * 33]  # gyro matrix row 2 = row 1
+    assert c_proto("calib", gsing.hex())[0].split()[0] == "4"
+    with pytest.raises(InputError, match="gyr_matrix is singular"):
+        sp.pack_calib(dict(mine, gyr_matrix=[1.0, 0, 0, 0, 1.0, 0, 0, 1.0, 0.0 + 1e-3]))
     assert c_proto("calib", sp.pack_calib(mine)[:-1].hex())[0].split()[0] == "2"  # short
     assert c_proto("config", sp.pack_config({"mode": "ekf_rw", "rate_hz": 40}).hex())[0] == "ok 2 40 45"
     # the rates both sides accept

@@ -19,7 +19,8 @@ from strapdown.view.server import STATIC
 CAL = {"gyr_offset": [0.01, -0.02, 0.005], "acc_offset": [0.3, -0.2, 0.15],
        "acc_matrix": [1.02, 0.01, -0.02, 0.0, 0.98, 0.03, 0.01, -0.01, 1.01],
        "mag_offset": [12.5, -7.25, 30.0],
-       "mag_matrix": [1.1, 0.05, 0.0, 0.05, 0.9, -0.04, 0.0, -0.04, 1.05]}
+       "mag_matrix": [1.1, 0.05, 0.0, 0.05, 0.9, -0.04, 0.0, -0.04, 1.05],
+       "gyr_matrix": [1.03, 0.02, -0.01, 0.0, 0.97, 0.015, 0.01, 0.0, 1.02]}
 
 RUNNER = """
 import { Decoder, PAYLOAD_LEN } from %s;
@@ -153,10 +154,10 @@ def status_frame(seq, cal_hash, chunk, record):
 def test_js_sample_converter_agrees_with_python(tmp_path, node):
     """Counts -> SI in the page (SampleConverter of sd_protocol.mjs) against the Python
     converter on a stream that uses all it reads: the HELLO's scale factors, the RAW frames'
-    own gyro offsets, a calibration from a CALIB_ACK, another learned from four STATUS chunks
+    own gyro offsets, a calibration from a CALIB_ACK, another learned from the STATUS chunks
     (unknown, NaN, until the last), a stale chunk, an unknown hash, sensor error bits, the
     32-bit clock wrapping, a board reset and CONFIG_ACK's field and frame. (A JS converter
-    that leaves out the 3x3 matrices, or reads gyr_off16 as whole counts, fails here: tried.)"""
+    that leaves out the 3x3 matrices (the gyro's too), or reads gyr_off16 as whole counts, fails here: tried.)"""
     rng = np.random.default_rng(3)
     cal2 = {k: (np.asarray(v) * 0.9).tolist() for k, v in CAL.items()}
     rec1, rec2 = sp.pack_calib(CAL), sp.pack_calib(cal2)
@@ -180,10 +181,10 @@ def test_js_sample_converter_agrees_with_python(tmp_path, node):
     for st in (0, sp.ST_ACC_ERR, sp.ST_GYR_ERR, sp.ST_MAG_OVF, 0):
         raw(h1, st)
     out.extend(status_frame(seq, h2, 0, rec1))   # a stale chunk (another record's bytes)
-    for k in (1, 2, 3):
+    for k in range(1, sp.CAL_CHUNKS):
         out.extend(status_frame(seq, h2, k, rec2))
         raw(h2)                          # still unknown: the stale chunk spoils the record
-    for k in (0, 1, 2, 3):
+    for k in range(sp.CAL_CHUNKS):
         out.extend(status_frame(seq, h2, k, rec2))
         raw(h2)
     raw(0x1234)                          # never announced
@@ -194,9 +195,9 @@ def test_js_sample_converter_agrees_with_python(tmp_path, node):
     data = bytes(out)
     dec, conv = sp.Decoder(), sp.SampleConverter()
     py = [r for r in (conv.row(f) for f in dec.feed(data)) if r is not None]
-    assert dec.crc_errors == 0 and len(py) == 20
+    assert dec.crc_errors == 0 and len(py) == 12 + 2 * sp.CAL_CHUNKS
     known = [r["cal_known"] for r in py]
-    assert known.count(False) == 8 and known[-1]
+    assert known.count(False) == 2 * sp.CAL_CHUNKS and known[-1]
     script = tmp_path / "conv.mjs"
     script.write_text(CONV_RUNNER % json.dumps((STATIC / "sd_protocol.mjs").as_uri()))
     r = subprocess.run([node, str(script)], input=base64.b64encode(data).decode(), capture_output=True,

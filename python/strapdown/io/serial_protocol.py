@@ -21,12 +21,13 @@ from ..errors import InputError
 SYNC = b"\xa5\x5a"
 HEADER = 10
 OVERHEAD = 12
-PROTO_VERSION = 2
+PROTO_VERSION = 3
 
 HELLO, CONFIG, CONFIG_ACK, CALIB, CALIB_ACK, CMD = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 RAW, EST, STATUS = 0x10, 0x11, 0x12
-CAL_BYTES = 108          # the calibration record: 27 float32
-CAL_CHUNK = 27           # bytes of it per STATUS frame (4 frames carry it all)
+CAL_BYTES = 144          # the calibration record: 36 float32
+CAL_CHUNKS = 6           # STATUS frames that carry it all
+CAL_CHUNK = CAL_BYTES // CAL_CHUNKS  # bytes of it per STATUS frame
 PAYLOAD_LEN = {HELLO: 24, CONFIG: 54, CONFIG_ACK: 56, CALIB: 2 + CAL_BYTES,
                CALIB_ACK: 4 + CAL_BYTES, CMD: 2, RAW: 30, EST: 50, STATUS: 21 + CAL_CHUNK}
 TYPE_NAMES = {HELLO: "hello", CONFIG: "config", CONFIG_ACK: "config_ack", CALIB: "calib",
@@ -55,7 +56,7 @@ _CFG_FLOATS = [("mag_ref", 3), ("gyr_noise", 3), ("bias_rw", 3), ("meas_var", 1)
                ("p0_bias", 1)]
 # the calibration record, in order (SI: rad/s, m/s^2, uT); matrices row-major
 CAL_FIELDS = [("gyr_offset", 3), ("acc_offset", 3), ("acc_matrix", 9), ("mag_offset", 3),
-              ("mag_matrix", 9)]
+              ("mag_matrix", 9), ("gyr_matrix", 9)]
 # keys of a configuration dict that belong to the calibration (CALIB frame);
 # mag_soft is the magnetometer matrix's older name
 _CAL_ALIASES = {"mag_soft": "mag_matrix"}
@@ -97,11 +98,11 @@ def default_calib() -> dict:
     """sd_proto_calib_defaults: zero offsets, identity matrices (an uncalibrated board)."""
     eye = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
     return {"gyr_offset": [0.0] * 3, "acc_offset": [0.0] * 3, "acc_matrix": list(eye),
-            "mag_offset": [0.0] * 3, "mag_matrix": list(eye)}
+            "mag_offset": [0.0] * 3, "mag_matrix": list(eye), "gyr_matrix": list(eye)}
 
 
 def pack_calib(cal: dict) -> bytes:
-    """The 108-byte record; ValueError for a wrong size, a non-finite value or a matrix
+    """The 144-byte record; ValueError for a wrong size, a non-finite value or a matrix
     the board would refuse (|det| outside 0.1..10, sd_proto_calib_unpack)."""
     c = default_calib()
     for k, v in cal.items():
@@ -184,7 +185,7 @@ def unpack_config(p: bytes) -> dict:
 
 def config_frame(cfg: dict, seq: int = 0) -> bytes:
     """The bytes the PC sends after the board's HELLO: a CALIB frame first when cfg holds
-    calibration keys (mag_offset, mag_matrix/mag_soft, acc_*, gyr_offset; a whole record:
+    calibration keys (mag_offset, mag_matrix/mag_soft, acc_*, gyr_offset, gyr_matrix; a whole record:
     the parts not given are the identity; saved when cfg's save is set), then the CONFIG
     frame that ends the board's start-up wait."""
     conf, cal = split_config(cfg)
@@ -342,11 +343,12 @@ DEFAULT_SCALE = {"acc_lsb": 0.0039 * 9.80665, "gyr_lsb": math.pi / 180.0 / 14.37
 class SampleConverter:
     """Counts -> SI rows, with the scale factors of the HELLO and the calibration each
     frame names by its hash (the board applies the same before its filter):
-    gyr = (16 counts - gyr_off16) lsb / 16, acc = A (counts lsb - b), mag = M (counts lsb - h).
+    gyr = G (16 counts - gyr_off16) lsb / 16, acc = A (counts lsb - b), mag = M (counts lsb - h).
     Calibrations are learned from CALIB_ACK frames and from the record the STATUS frames
-    carry in four chunks, so a converter that starts mid-stream or lost the ACK learns it
-    within four STATUS frames. Rows whose calibration is not known (yet) have
-    cal_known False and NaN acc/mag; gyr_raw/acc_raw/mag_raw are always there. Also unwraps the
+    carry in CAL_CHUNKS chunks, so a converter that starts mid-stream or lost the ACK learns
+    it within CAL_CHUNKS STATUS frames. Rows whose calibration is not known (yet) have
+    cal_known False and NaN gyr/acc/mag; gyr_raw/acc_raw/mag_raw are always there (and
+    gyr_offset_only, the rate with the offsets removed but before G). Also unwraps the
     32-bit microsecond clock."""
 
     def __init__(self):
@@ -385,13 +387,13 @@ class SampleConverter:
         elif fr.type == STATUS:
             self.status = fr.fields
             h, k = fr.fields["cal_hash"], fr.fields["chunk"]
-            if h not in self.cals and 0 <= k < 4:
-                parts = self._chunks.setdefault(h, [None] * 4)
+            if h not in self.cals and 0 <= k < CAL_CHUNKS:
+                parts = self._chunks.setdefault(h, [None] * CAL_CHUNKS)
                 parts[k] = fr.fields["data"]
                 if all(x is not None for x in parts):
                     self._learn(h, b"".join(parts))
                     if h not in self.cals:  # a chunk was stale: start again
-                        self._chunks[h] = [None] * 4
+                        self._chunks[h] = [None] * CAL_CHUNKS
 
     def time(self, t_us: int) -> float:
         if self._last_t is not None and t_us < self._last_t and self._last_t - t_us > 2**31:
@@ -402,12 +404,14 @@ class SampleConverter:
         return t
 
     def calibrate(self, r: dict) -> bool:
-        """Fills r's acc/mag from acc_raw/mag_raw with the calibration of r's hash; False
-        (NaN values) while that calibration is unknown."""
+        """Fills r's gyr/acc/mag from gyr_offset_only/acc_raw/mag_raw with the calibration of
+        r's hash; False (NaN values) while that calibration is unknown."""
         cal = self.cals.get(r["cal_hash"])
         if cal is None:
-            r["acc"], r["mag"], r["cal_known"] = np.full(3, np.nan), np.full(3, np.nan), False
+            r["gyr"], r["acc"], r["mag"] = np.full(3, np.nan), np.full(3, np.nan), np.full(3, np.nan)
+            r["cal_known"] = False
             return False
+        r["gyr"] = np.reshape(cal["gyr_matrix"], (3, 3)) @ r["gyr_offset_only"]
         A = np.reshape(cal["acc_matrix"], (3, 3))
         M = np.reshape(cal["mag_matrix"], (3, 3))
         r["acc"] = A @ (r["acc_raw"] - np.asarray(cal["acc_offset"]))
@@ -433,7 +437,7 @@ class SampleConverter:
             gyr[:] = gyr_raw[:] = np.nan
         if st & (ST_MAG_ERR | ST_MAG_OVF):
             mag[:] = np.nan
-        r = {"t": self.time(fr.t_us), "gyr": gyr, "gyr_raw": gyr_raw, "acc_raw": acc, "mag_raw": mag,
+        r = {"t": self.time(fr.t_us), "gyr_offset_only": gyr, "gyr_raw": gyr_raw, "acc_raw": acc, "mag_raw": mag,
              "seq": fr.seq,
              "status": st, "missed": f["missed"], "cal_src": f["cal_src"], "cal_hash": f["cal_hash"],
              "gyr_cal": f["gyr_cal"], "gyr_off16": f["gyr_off16"]}

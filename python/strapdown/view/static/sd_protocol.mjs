@@ -7,8 +7,8 @@
 
 export const HELLO = 0x01, CONFIG = 0x02, CONFIG_ACK = 0x03, CALIB = 0x04, CALIB_ACK = 0x05,
   CMD = 0x06, RAW = 0x10, EST = 0x11, STATUS = 0x12;
-export const PAYLOAD_LEN = { [HELLO]: 24, [CONFIG]: 54, [CONFIG_ACK]: 56, [CALIB]: 110,
-  [CALIB_ACK]: 112, [CMD]: 2, [RAW]: 30, [EST]: 50, [STATUS]: 48 };
+export const PAYLOAD_LEN = { [HELLO]: 24, [CONFIG]: 54, [CONFIG_ACK]: 56, [CALIB]: 146,
+  [CALIB_ACK]: 148, [CMD]: 2, [RAW]: 30, [EST]: 50, [STATUS]: 45 };
 export const MODE_NAMES = { 0: 'raw', 1: 'ekf', 2: 'ekf_rw', 3: 'mekf' };
 const HEADER = 10, OVERHEAD = 12;
 
@@ -21,9 +21,9 @@ export function crc16(bytes, start = 0, end = bytes.length) {
   return c;
 }
 
-// the calibration record (27 float32, SI, matrices row-major), as unpack_calib
+// the calibration record (36 float32, SI, matrices row-major), as unpack_calib
 const CAL_FIELDS = [['gyr_offset', 3], ['acc_offset', 3], ['acc_matrix', 9], ['mag_offset', 3],
-  ['mag_matrix', 9]];
+  ['mag_matrix', 9], ['gyr_matrix', 9]];
 export function unpackCalib(rec) {
   const v = new DataView(rec.buffer, rec.byteOffset, rec.byteLength), c = {};
   let o = 0;
@@ -136,19 +136,19 @@ export const DEFAULT_SCALE = { acc_lsb: 0.0039 * 9.80665, gyr_lsb: Math.PI / 180
   mag_lsb: 100.0 / 1090.0 };
 export const DEFAULT_MAG_REF = [20.0, 0.0, 45.0];   // sd_proto_config_defaults
 export const ST_ACC_ERR = 0x01, ST_GYR_ERR = 0x02, ST_MAG_ERR = 0x04, ST_MAG_OVF = 0x08;
-const CAL_BYTES = 108, CAL_CHUNK = 27;
+const CAL_BYTES = 144, CAL_CHUNKS = 6, CAL_CHUNK = CAL_BYTES / CAL_CHUNKS;
 
 const fromHex = (h) => Uint8Array.from(h.match(/../g) || [], (x) => parseInt(x, 16));
 function defaultRecord() {   // sd_proto_calib_defaults: zero offsets, identity matrices
   const b = new Uint8Array(CAL_BYTES), v = new DataView(b.buffer);
-  for (const o of [6, 10, 14, 18, 22, 26]) v.setFloat32(4 * o, 1.0, true);  // the two diagonals
+  for (const o of [6, 10, 14, 18, 22, 26, 27, 31, 35]) v.setFloat32(4 * o, 1.0, true);  // the diagonals
   return b;
 }
 const mat3 = (M, x) => [0, 1, 2].map((i) => M[3 * i] * x[0] + M[3 * i + 1] * x[1] + M[3 * i + 2] * x[2]);
 
 // RAW/EST frames -> SI rows, with the HELLO's scale factors and the calibration each frame
 // names by its hash (learned from CALIB_ACK frames and from the record the STATUS frames carry
-// in four chunks): gyr = (16 counts - gyr_off16) lsb / 16, acc = A (counts lsb - b),
+// in CAL_CHUNKS chunks): gyr = G (16 counts - gyr_off16) lsb / 16, acc = A (counts lsb - b),
 // mag = M (counts lsb - h); NaN where the status flags a sensor error or the calibration is not
 // known (yet). Float64 arithmetic in the same order as the Python converter's numpy.
 export class SampleConverter {
@@ -176,15 +176,15 @@ export class SampleConverter {
       this.learn(x.hash, fromHex(x.record));
     } else if (f.type === STATUS) {
       const h = x.cal_hash, k = x.chunk;
-      if (!this.cals.has(h) && k < 4) {
-        if (!this.chunks.has(h)) this.chunks.set(h, [null, null, null, null]);
+      if (!this.cals.has(h) && k < CAL_CHUNKS) {
+        if (!this.chunks.has(h)) this.chunks.set(h, new Array(CAL_CHUNKS).fill(null));
         const parts = this.chunks.get(h);
         parts[k] = fromHex(x.data);
         if (parts.every((c) => c !== null)) {
           const rec = new Uint8Array(CAL_BYTES);
           parts.forEach((c, i) => rec.set(c, i * CAL_CHUNK));
           this.learn(h, rec);
-          if (!this.cals.has(h)) this.chunks.set(h, [null, null, null, null]);  // a stale chunk
+          if (!this.cals.has(h)) this.chunks.set(h, new Array(CAL_CHUNKS).fill(null));  // a stale chunk
         }
       }
     }
@@ -217,8 +217,9 @@ export class SampleConverter {
     if (st & ST_GYR_ERR) gyr = nan3();
     if (st & (ST_MAG_ERR | ST_MAG_OVF)) magRaw = nan3();
     const cal = this.cals.get(x.cal_hash);
-    const r = { t: this.time(f.t_us), gyr, acc: nan3(), mag: nan3(), cal_known: !!cal };
+    const r = { t: this.time(f.t_us), gyr: nan3(), acc: nan3(), mag: nan3(), cal_known: !!cal };
     if (cal) {
+      r.gyr = mat3(cal.gyr_matrix, gyr);
       r.acc = mat3(cal.acc_matrix, accRaw.map((v, i) => v - cal.acc_offset[i]));
       r.mag = mat3(cal.mag_matrix, magRaw.map((v, i) => v - cal.mag_offset[i]));
     }

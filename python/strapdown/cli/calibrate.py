@@ -1,14 +1,21 @@
-"""strapdown calibrate accel: the six-position accelerometer calibration, sent to the board.
+"""strapdown calibrate accel: the accelerometer's offset and scale and the gyro's matrix
+from one guided session of still poses, sent to the board.
 
-With --port the board streams (any mode), you are asked to put each axis up and down in
-turn and hold it still; each pose is checked for stillness and averaged, offset and scale
-are fitted (strapdown.calibration.accel), and sent in a CALIB frame (saved in EEPROM
-unless --no-save) that keeps the board's gyro offsets and magnetometer calibration; the
-board's CALIB_ACK must carry the hash of what was sent. With --hil the same runs on the
-simulated board: the six poses are a generated trajectory, then a second run at a tilted
-rest pose sends the calibration, resets the board, and reports the tilt error before and
-after. Any failure (not still, too few positions, singular fit, no or wrong ACK) is a
-one-line error and nothing is sent, or what was sent is reported as not confirmed.
+With --port the board streams (any mode) and you are asked for seven poses
+(gyro_matrix.SESSION: each face up once, each reached from the last by a quarter turn,
+ending on -z again), holding each still; the board is read throughout, turns included.
+Each pose is checked for stillness and averaged; offset and scale are fitted
+(strapdown.calibration.accel), and the gyro matrix from the turns (strapdown.calibration.
+gyro_matrix: the integrated rates must turn gravity's direction, and the field's when the
+board's magnetometer is calibrated, from one pose into the next). Both are sent in a CALIB
+frame (saved in EEPROM unless --no-save) that keeps the board's gyro offsets and
+magnetometer calibration; the board's CALIB_ACK must carry the hash of what was sent.
+--no-gyro fits the accelerometer only. With --hil the same runs on the simulated board:
+the poses are a generated trajectory, then a second run at a tilted rest pose sends the
+calibration, resets the board, and reports the tilt error before and after. Any failure
+(not still, too few positions or turns, moves that do not determine the matrix, singular
+fit, no or wrong ACK) is a one-line error and nothing is sent, or what was sent is
+reported as not confirmed.
 """
 from __future__ import annotations
 
@@ -35,7 +42,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser("calibrate", help="calibrate the board's sensors and send the result to it",
                        description=__doc__.split("\n\n")[0])
     what = p.add_subparsers(dest="sensor", metavar="SENSOR", required=True)
-    a = what.add_parser("accel", help="six-position accelerometer offset and scale",
+    a = what.add_parser("accel", help="accelerometer offset and scale, and the gyro matrix, "
+                                      "from seven still poses",
                         description=__doc__.split("\n\n")[1])
     src = a.add_mutually_exclusive_group(required=True)
     src.add_argument("--port", help="serial port of the board, e.g. /dev/ttyACM0")
@@ -45,6 +53,8 @@ def add_parser(sub) -> None:
                    help="diag: offset + per-axis scale (default); full: offset + 3x3 "
                         "(cross-axis, misalignment; the faces must sit squarely)")
     a.add_argument("--pose-s", type=float, default=POSE_S, help=f"seconds per pose (default {POSE_S})")
+    a.add_argument("--no-gyro", action="store_true",
+                   help="fit the accelerometer only (the board keeps its gyro matrix)")
     a.add_argument("--no-save", action="store_true", help="apply on the board without storing in EEPROM")
     a.add_argument("-o", "--output", help="also write the calibration as JSON")
     a.add_argument("--sim-acc-offset", nargs=3, type=float, metavar=("X", "Y", "Z"), default=None,
@@ -157,54 +167,110 @@ def collect_pose(rows: list[dict]) -> np.ndarray:
     return accel.pose_mean(acc)
 
 
+def _mag_calibrated(cal: dict) -> bool:
+    d = sp.default_calib()
+    return not (np.allclose(cal["mag_offset"], d["mag_offset"]) and
+                np.allclose(cal["mag_matrix"], d["mag_matrix"]))
+
+
+def fit_session(rows: list[dict], windows, cur: dict, model: str = "diag",
+                gyro: bool = True) -> tuple[dict, dict, dict | None]:
+    """The guided session's rows (the whole stream, turns included) and the still window
+    (start, end) of each pose of gyro_matrix.SESSION -> (calibration to send, accelerometer
+    fit, gyro fit or None). cur: the calibration the board used while recording (its gyro
+    matrix is composed with the fitted one; its magnetometer calibration, when it has one,
+    lets the field's directions join the gyro fit)."""
+    from ..calibration import accel, gyro_matrix
+    tt = np.array([r["t"] for r in rows])
+    means, faces, mags = [], [], []
+    for (a, b), (name, up) in zip(windows, gyro_matrix.SESSION):
+        sel = [r for r, ti in zip(rows, tt) if a <= ti <= b]
+        try:
+            means.append(collect_pose(sel))
+        except InputError as e:
+            raise InputError(f"pose {name} up: {e}; nothing sent to the board")
+        faces.append(up)
+        mags.append(np.mean([r["mag"] for r in sel], axis=0))
+    fit = accel.fit(np.array(means), np.array(faces, float), model=model)
+    new = dict(cur, acc_offset=fit["acc_offset"], acc_matrix=fit["acc_matrix"])
+    gfit = None
+    if gyro:
+        acc_cal = accel.apply(fit, np.array(means))
+        mag = np.array(mags) if _mag_calibrated(cur) else None
+        gfit = gyro_matrix.fit(tt, np.array([r["gyr"] for r in rows]), windows, acc_cal, mag)
+        new["gyr_matrix"] = gyro_matrix.compose(gfit["gyr_matrix"], cur["gyr_matrix"])
+        gfit["gyr_matrix_board"] = new["gyr_matrix"]
+    return new, fit, gfit
+
+
+def _wait_enter(board: Board, rows: list) -> None:
+    """Reads the board while waiting for Enter: the turn to the next pose is recorded."""
+    import threading
+    done = threading.Event()
+    threading.Thread(target=lambda: (sys.stdin.readline(), done.set()), daemon=True).start()
+    while not done.is_set():
+        rows += board.poll(0.05)
+
+
 def accel_from_port(args) -> int:
-    from ..calibration import accel
+    from ..calibration import gyro_matrix
     board, s = open_board(args.port, args.baud)
     with s:
         cur = board.current_calib()
-        means, faces = [], []
-        for name, up in accel.FACES:
-            print(f"put the board with its {name} axis up, hold it still and press Enter "
-                  f"({len(means) + 1}/6)", file=sys.stderr)
-            sys.stdin.readline()
-            board.poll(0.3)  # settle
-            try:
-                means.append(collect_pose(board.poll(args.pose_s)))
-            except InputError as e:
-                raise InputError(f"pose {name} up: {e}; nothing sent to the board")
-            faces.append(up)
-        fit = accel.fit(np.array(means), np.array(faces, float), model=args.model)
-        new = dict(cur, acc_offset=fit["acc_offset"], acc_matrix=fit["acc_matrix"])
+        rows, windows = [], []
+        n = len(gyro_matrix.SESSION)
+        for k, (name, up) in enumerate(gyro_matrix.SESSION):
+            how = "put the board" if k == 0 else "tip the board (a quarter turn) onto the face with"
+            print(f"{how} its {name} axis up, hold it still and press Enter ({k + 1}/{n})",
+                  file=sys.stderr)
+            _wait_enter(board, rows)
+            rows += board.poll(0.3)  # settle
+            pose = board.poll(args.pose_s)
+            if not pose:
+                raise InputError(f"pose {name} up: no samples from the board; nothing sent")
+            windows.append((pose[0]["t"], pose[-1]["t"]))
+            rows += pose
+        new, fit, gfit = fit_session(rows, windows, cur, args.model, gyro=not args.no_gyro)
         ack = board.send_calib(new, save=not args.no_save)
-    report(fit, ack, args)
+    report(fit, ack, args, gfit)
     return 0
 
 
 # ---- the simulated board ----------------------------------------------------------------------
 
-def six_poses(pose_s: float, rate: float = 200.0, move_s: float = 1.0):
-    """Trajectory (t, R body->NED per sample) holding each face of accel.FACES up for
-    pose_s + 0.8 s, with a smooth turn of move_s between; returns t, rotations, windows
-    (start, end) of the still part of each pose."""
-    from scipy.spatial.transform import Rotation, Slerp
-    from ..calibration import accel
-    targets = []
-    for _, up in accel.FACES:
-        # body axis `up` along NED up (-z): the rotation taking body `up` to [0, 0, -1]
-        r, _ = Rotation.align_vectors([[0, 0, -1.0]], [up])
-        targets.append(Rotation.from_euler("z", 0.3) * r)  # and some heading (about the vertical)
+def session_poses(pose_s: float, rate: float = 200.0, move_s: float = 1.5):
+    """Trajectory (t, R body->NED per sample) of the guided session: each pose of
+    gyro_matrix.SESSION held for pose_s + 0.8 s, then a smooth 90-degree tip onto the
+    next face (about the body axis the two faces share, eased in and out over move_s);
+    returns t, rotations, windows (start, end) of the still part of each pose."""
+    from scipy.spatial.transform import Rotation
+    from ..calibration import gyro_matrix
+    ups = [np.array(up, float) for _, up in gyro_matrix.SESSION]
+    r, _ = Rotation.align_vectors([[0, 0, -1.0]], [ups[0]])
+    R0 = Rotation.from_euler("z", 0.3) * r  # first face up, some heading
     hold = pose_s + 0.8
-    times, keys = [], []
-    t = 0.0
-    windows = []
-    for k, r in enumerate(targets):
-        times += [t, t + hold]
-        keys += [r, r]
-        windows.append((t + 0.5, t + hold - 0.3))
-        t += hold + move_s
-    slerp = Slerp(times, Rotation.concatenate(keys))
-    ts = np.arange(0.0, times[-1], 1.0 / rate)
-    return ts, slerp(ts), windows
+    ts = np.arange(0.0, len(ups) * hold + (len(ups) - 1) * move_s, 1.0 / rate)
+    rots = np.empty(len(ts), object)
+    windows, Rk, t0 = [], R0, 0.0
+    out = [None] * len(ts)
+    for k in range(len(ups)):
+        windows.append((t0 + 0.5, t0 + hold - 0.3))
+        sel = (ts >= t0) & (ts < t0 + hold)
+        for i in np.flatnonzero(sel):
+            out[i] = Rk
+        t0 += hold
+        if k + 1 == len(ups):
+            break
+        u = np.cross(ups[k + 1], ups[k]) * (np.pi / 2)  # body axis: up_k onto up_k+1
+        for i in np.flatnonzero((ts >= t0) & (ts < t0 + move_s)):
+            s = 0.5 * (1.0 - np.cos(np.pi * (ts[i] - t0) / move_s))
+            out[i] = Rk * Rotation.from_rotvec(s * u)
+        Rk = Rk * Rotation.from_rotvec(u)
+        t0 += move_s
+    for i in range(len(ts)):
+        if out[i] is None:
+            out[i] = Rk
+    return ts, Rotation.concatenate(out), windows
 
 
 SIM_MAG_REF = [20.0, -1.5, 44.0]  # uT NED, the simulated site's field
@@ -298,7 +364,7 @@ def accel_from_hil(args) -> int:
     err = (off, scale)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        t, R, windows = six_poses(args.pose_s)
+        t, R, windows = session_poses(args.pose_s)
         traj = work / "poses.csv"
         _traj_csv(traj, t, R, err)
         data = run_harness("raw", traj, sp.config_frame({"mode": "raw", "rate_hz": 50}), work,
@@ -306,18 +372,8 @@ def accel_from_hil(args) -> int:
         rows, _, conv = board_cmp.decode(data)
         if not rows:
             raise InputError("the simulated board sent no samples")
-        tt = np.array([r["t"] for r in rows])
-        means, faces = [], []
-        for (a, b), (name, up) in zip(windows, accel.FACES):
-            sel = [r for r, ti in zip(rows, tt) if a <= ti <= b]
-            try:
-                means.append(collect_pose(sel))
-            except InputError as e:
-                raise InputError(f"pose {name} up: {e}")
-            faces.append(up)
-        fit = accel.fit(np.array(means), np.array(faces, float), model=args.model)
-        new = dict(conv.calib and {k: conv.calib[k] for k, _ in sp.CAL_FIELDS} or sp.default_calib(),
-                   acc_offset=fit["acc_offset"], acc_matrix=fit["acc_matrix"])
+        cur = (conv.calib and {k: conv.calib[k] for k, _ in sp.CAL_FIELDS}) or sp.default_calib()
+        new, fit, gfit = fit_session(rows, windows, cur, args.model, gyro=not args.no_gyro)
         cfg = {"mode": args.mode, "rate_hz": 50, "save": 1, "mag_ref": SIM_MAG_REF}
         before, _ = rest_tilt(args.mode, sp.config_frame(dict(cfg, save=0)), work, err, imu=args.imu)
         uart_in = sp.calib_frame(new, save=not args.no_save) + sp.config_frame(cfg)
@@ -328,7 +384,7 @@ def accel_from_hil(args) -> int:
     if not acks or acks[0]["result"] != "ok" or acks[0]["hash"] != want:
         raise InputError(f"the simulated board did not confirm the calibration "
                          f"({acks[0]['result'] if acks else 'no ACK'})")
-    report(fit, acks[0], args)
+    report(fit, acks[0], args, gfit)
     print(f"  tilt error at rest: {before[0]:.3f} deg before, {after[0]:.3f} deg after; "
           f"after a reset (calibration from {acks[-1]['source']}): {after[-1]:.3f} deg")
     if not args.no_save and acks[-1]["source"] != "eeprom":
@@ -336,7 +392,7 @@ def accel_from_hil(args) -> int:
     return 0
 
 
-def report(fit: dict, ack: dict, args) -> None:
+def report(fit: dict, ack: dict, args, gfit: dict | None = None) -> None:
     b = fit["acc_offset"]
     A = np.reshape(fit["acc_matrix"], (3, 3))
     print(f"strapdown calibrate accel: {fit['poses']} poses, model {fit['model']}, residual "
@@ -345,13 +401,23 @@ def report(fit: dict, ack: dict, args) -> None:
     print(f"  offset {' '.join(f'{v:8.4f}' for v in b)} m/s^2")
     for i, row in enumerate(A):
         print(f"  {'matrix' if i == 0 else '      '} {' '.join(f'{v:8.5f}' for v in row)}")
+    if gfit is not None:
+        print(f"  gyro matrix from {gfit['turns']} turns ({'gravity and field' if gfit['used_mag'] else 'gravity'}"
+              f" directions, condition {gfit['condition']:.1f}): residual "
+              f"{gfit['residual_deg_before']:.2f} -> {gfit['residual_deg_after']:.3f} deg RMS")
+        for i, row in enumerate(np.reshape(gfit["gyr_matrix_board"], (3, 3))):
+            print(f"  {'gyro  ' if i == 0 else '      '} {' '.join(f'{v:8.5f}' for v in row)}")
+    else:
+        print("  gyro matrix: kept (--no-gyro)")
     print(f"  board: calibration {ack['hash']:04x} acknowledged, source {ack['source']}"
           f"{'' if args.no_save else ', saved in EEPROM'}")
     if args.output:
         with open(args.output, "w") as fh:
-            json.dump({"format": "strapdown-accelcal", "version": 1, "units": "m/s^2",
-                       "formula": "calibrated = acc_matrix @ (raw - acc_offset)",
-                       "hash": f"{ack['hash']:04x}", **fit}, fh, indent=2)
+            json.dump({"format": "strapdown-accelcal", "version": 2, "units": "m/s^2, rad/s",
+                       "formula": "calibrated = acc_matrix @ (raw - acc_offset); "
+                                  "gyr = gyr_matrix @ (raw - offset)",
+                       "hash": f"{ack['hash']:04x}", **fit,
+                       **({"gyro": gfit} if gfit is not None else {})}, fh, indent=2)
             fh.write("\n")
         print(f"  -> {args.output}")
 

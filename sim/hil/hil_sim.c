@@ -7,7 +7,7 @@
  *           [--uart-out UART.bin] [--duration S] [--absent acc|gyr|mag] [--reset-at S]
  *           [--imu ideal|published|datasheet] [--seed N] [--mag-hard X Y Z]
  *           [--mag-soft M11 .. M33] [--nack acc|gyr|mag T0 T1] [--stuck-bus CLOCKS]
- *           [--bus-timing real|simavr] [--eeprom FILE] [--quiet]
+ *           [--bus-timing real|simavr] [--eeprom FILE] [--quiet] [--print-gyro-sens]
  *   --bus-timing: real (default) holds each TWI step to its bit time at the
  *   programmed rate (400 kHz: 2.5 us a bit, 9 a byte); simavr = simavr's own;
  *   --imu: the chips' imperfections (imu_models.h; default published), --seed
@@ -19,6 +19,8 @@
  *   --eeprom: the ATmega328P's 1 KB EEPROM is read from FILE at power-on
  *   (when it exists; erased, 0xFF, otherwise) and written back at the end,
  *   so what one run stores (a calibration) is on the board at the next.
+ *   --print-gyro-sens: print the drawn ITG-3200 sensitivity matrix in the body
+ *   frame (JSON, row-major) and exit: the truth a gyro calibration test checks.
  *   hil_sim --bench BENCH.elf      cycle counts of the bench sections (JSON)
  *   hil_sim --chip-test            the virtual chips' registers at bus level (JSON)
  */
@@ -37,6 +39,7 @@
 #include "bench_ids.h"
 #include "chip_test.h"
 #include "imu_models.h"
+#include "sen10724_board.h"
 #include "sd_protocol.h"
 
 #define F_CPU 16000000UL
@@ -272,7 +275,7 @@ static void usage(void)
             "[--reset-in-read S]\n"
             "               [--imu ideal|published|datasheet] [--seed N] [--mag-hard X Y Z]\n"
             "               [--mag-soft M11..M33] [--nack acc|gyr|mag T0 T1] [--stuck-bus CLOCKS] "
-            "[--eeprom FILE] [--quiet]\n"
+            "[--eeprom FILE] [--quiet] [--print-gyro-sens]\n"
             "       hil_sim --bench BENCH.elf\n");
 }
 
@@ -280,7 +283,7 @@ int main(int argc, char **argv)
 {
     const char *elf = NULL, *traj_path = NULL, *uin = NULL, *uout = NULL, *ee_path = NULL;
     double duration = -1, reset_at = -1;
-    int quiet = 0, i, k, absent[3] = {0, 0, 0}, stuck = 0, have_hard = 0, have_soft = 0;
+    int quiet = 0, print_sens = 0, i, k, absent[3] = {0, 0, 0}, stuck = 0, have_hard = 0, have_soft = 0;
     const char *preset = "published";
     int real_timing = 1, reset_in_read = 0;
     unsigned long long seed = 1;
@@ -316,6 +319,8 @@ int main(int argc, char **argv)
             duration = atof(argv[++i]);
         else if (!strcmp(argv[i], "--quiet"))
             quiet = 1;
+        else if (!strcmp(argv[i], "--print-gyro-sens"))
+            print_sens = 1;
         else if (!strcmp(argv[i], "--eeprom") && i + 1 < argc)
             ee_path = argv[++i];
         else if (!strcmp(argv[i], "--reset-at") && i + 1 < argc)
@@ -362,13 +367,26 @@ int main(int argc, char **argv)
             return 2;
         }
     }
-    if (!elf || !traj_path) {
+    if (!print_sens && (!elf || !traj_path)) {
         usage();
         return 2;
     }
     if (imu_imperf_preset(&im, preset, seed) != 0) {
         fprintf(stderr, "hil_sim: unknown --imu preset %s (ideal, published, datasheet)\n", preset);
         return 2;
+    }
+    if (print_sens) {
+        /* the truth a gyro calibration is checked against (tests only): the
+         * ITG-3200's sensitivity matrix in the body frame, M S M^T, row-major */
+        printf("[");
+        for (i = 0; i < 9; i++) {
+            double v = 0;
+            for (k = 0; k < 9; k++)
+                v += MOUNT_GYR[i / 3][k / 3] * im.gyr_s[k / 3][k % 3] * MOUNT_GYR[i % 3][k % 3];
+            printf("%s%.9g", i ? ", " : "", v);
+        }
+        printf("]\n");
+        return 0;
     }
     if (stuck < 0 || stuck > 9) {
         fprintf(stderr, "hil_sim: --stuck-bus takes 1..9 clocks\n");

@@ -52,51 +52,61 @@ def cfg(mode="ekf", **kw):
 
 
 def test_reported_hash_is_the_hash_of_what_was_sent(tmp_path, built):
-    cal = dict(sp.default_calib(), acc_offset=list(ACC_OFF), **MAG_CAL)
+    cal = dict(sp.default_calib(), acc_offset=list(ACC_OFF), **MAG_CAL,
+               gyr_matrix=[1.02, 0.006, 0, -0.004, 0.99, 0, 0, 0.003, 1.01])
     want = sp.calib_hash(cal)
-    _, frames = board(tmp_path, sp.calib_frame(cal) + cfg(), seconds=5.0)
+    _, frames = board(tmp_path, sp.calib_frame(cal) + cfg(), seconds=8.0)  # six STATUS
     acks = [f.fields for f in frames if f.type == sp.CALIB_ACK]
     assert acks[0]["result"] == "ok" and acks[0]["source"] == "host" and acks[0]["hash"] == want
     assert acks[0]["record"] == sp.pack_calib(cal)  # the board holds exactly what was sent
     st = [f.fields for f in frames if f.type == sp.STATUS]
-    assert len(st) >= 4 and all(s["cal_hash"] == want and s["cal_src"] == "host" for s in st)
-    # the four chunks are the record
+    assert len(st) >= sp.CAL_CHUNKS and all(s["cal_hash"] == want and s["cal_src"] == "host"
+                                            for s in st)
+    # the chunks are the record
     chunks = {s["chunk"]: s["data"] for s in st}
-    assert b"".join(chunks[k] for k in range(4)) == sp.pack_calib(cal)
+    assert b"".join(chunks[k] for k in range(sp.CAL_CHUNKS)) == sp.pack_calib(cal)
     est = [f.fields for f in frames if f.type == sp.EST]
     assert est and all(e["cal_hash"] == want for e in est)
 
 
 def test_bad_calib_frames_change_nothing(tmp_path, built):
-    """After a good CALIB (A): one with a flipped bit (CRC), one singular (valid CRC, det 0),
-    one with NaN, one cut short: the board keeps A throughout, counts the bad ones and
-    ACKs the refused ones with A's hash. (Unpacking into the calibration in use before
-    checking the matrices fails the record checks here and in test_protocol.c: tried.) The frames go in the start-up
-    window: simavr 1.6 loses PC->board bytes while the firmware transmits (see
-    docs/firmware.md), so a frame sent mid-stream rarely arrives whole there."""
+    """After a good CALIB (A): one with a flipped bit (CRC), one singular (valid CRC, det 0
+    of the magnetometer's matrix), one with a singular gyro matrix, one with NaN, one cut
+    short, each on its own boot: the board keeps A throughout, counts the bad one and ACKs
+    a refused one with A's hash. (Unpacking into the calibration in use before checking
+    the matrices fails the record checks here and in test_protocol.c: tried.) The frames go
+    in the start-up window, one bad frame per boot after idle bytes: simavr 1.6 loses
+    PC->board bytes while the firmware transmits (see docs/firmware.md), and a 160-byte
+    CALIB_ACK is long enough that a frame sent right behind the one it answers is lost."""
     a = dict(sp.default_calib(), **MAG_CAL)
     good = sp.calib_frame(a)
     flipped = bytearray(sp.calib_frame(dict(a, acc_offset=[1.0, 0, 0])))
     flipped[40] ^= 0x04
-    sing = sp.pack_calib(a)[:4 * 21] + sp.pack_calib(a)[4 * 18:4 * 21] * 2
-    singular = sp.encode_frame(sp.CALIB, 0, 0, b"\0\0" + sing)
-    nan = bytearray(sp.pack_calib(a))
+    rec = sp.pack_calib(a)
+    sing = rec[:4 * 21] + rec[4 * 18:4 * 21] * 2 + rec[4 * 27:]  # mag matrix rows 1 = 2
+    gsing = rec[:4 * 27] + bytes(4 * 9)  # gyro matrix all zero
+    nan = bytearray(rec)
     nan[4 * 4:4 * 5] = struct.pack("<f", float("nan"))
-    nan_frame = sp.encode_frame(sp.CALIB, 0, 0, b"\0\0" + bytes(nan))
     short = sp.calib_frame(dict(a, acc_offset=[2.0, 0, 0]))[:-30]
-    data, frames = board(tmp_path, good + bytes(flipped) + singular + nan_frame + short + FILL
-                         + cfg(), seconds=3.0)
     h = sp.calib_hash(a)
-    acks = [f.fields for f in frames if f.type == sp.CALIB_ACK]
-    assert [x["result"] for x in acks] == ["ok", "singular matrix", "bad field", "ok"]
-    assert next(f.fields for f in frames if f.type == sp.CONFIG_ACK)["source"] == "frame"
-    assert all(x["hash"] == h and x["record"] == sp.pack_calib(a) for x in acks)
-    st = [f.fields for f in frames if f.type == sp.STATUS]
-    assert all(s["cal_hash"] == h for s in st)
-    assert all(s["data"] == sp.pack_calib(a)[27 * s["chunk"]:27 * (s["chunk"] + 1)] for s in st)
-    assert st[-1]["rx_crc"] == 2 and st[-1]["rx_bad"] == 2  # flipped + short; singular + NaN
-    est = [f.fields for f in frames if f.type == sp.EST]
-    assert all(e["cal_hash"] == h for e in est)
+    n = sp.CAL_CHUNK
+    cases = [(bytes(flipped), [], 1, 0), (sp.encode_frame(sp.CALIB, 0, 0, b"\0\0" + sing),
+                                         ["singular matrix"], 0, 1),
+             (sp.encode_frame(sp.CALIB, 0, 0, b"\0\0" + gsing), ["singular matrix"], 0, 1),
+             (sp.encode_frame(sp.CALIB, 0, 0, b"\0\0" + bytes(nan)), ["bad field"], 0, 1),
+             (short, [], 1, 0)]
+    for bad, refused, crc, rx_bad in cases:
+        data, frames = board(tmp_path, good + FILL + bad + FILL + cfg(), seconds=2.0)
+        acks = [f.fields for f in frames if f.type == sp.CALIB_ACK]
+        assert [x["result"] for x in acks] == ["ok", *refused, "ok"]
+        assert next(f.fields for f in frames if f.type == sp.CONFIG_ACK)["source"] == "frame"
+        assert all(x["hash"] == h and x["record"] == rec for x in acks)
+        st = [f.fields for f in frames if f.type == sp.STATUS]
+        assert st and all(s["cal_hash"] == h for s in st)
+        assert all(s["data"] == rec[n * s["chunk"]:n * (s["chunk"] + 1)] for s in st)
+        assert (st[-1]["rx_crc"], st[-1]["rx_bad"]) == (crc, rx_bad)
+        est = [f.fields for f in frames if f.type == sp.EST]
+        assert all(e["cal_hash"] == h for e in est)
 
 
 def test_gyro_offsets_measured_at_rest(tmp_path, built):

@@ -144,15 +144,23 @@ def test_sending_a_calibration_checks_the_ack(monkeypatch):
 
 
 class PoseBoard(FakeBoard):
-    """A streaming board held in the pose the user was last asked for: RAW frames of
-    that face up (with an accelerometer offset and scale error), answering CALIB."""
+    """A streaming board held in the pose the user was last asked for (gyro_matrix.SESSION):
+    RAW frames of that face up (with an accelerometer offset and scale error); when the
+    pose changes, a one-second quarter turn about the axis the two faces share, read by a
+    gyro with a sensitivity/cross-axis matrix GS; answering CALIB."""
 
     OFF = np.array([-0.245, 0.412, -1.226])
     SCALE = np.array([1.02, 0.97, 1.01])
+    GS = np.array([[1.02, 0.006, 0.0], [-0.004, 0.985, 0.003], [0.0, 0.005, 1.01]])
+    TURN = 50  # frames (1 s at 50 Hz)
 
     def __init__(self, shaky_pose=None):
         super().__init__()
-        self.pose = 0
+        from strapdown.calibration import gyro_matrix
+        self.ups = [np.array(u, float) for _, u in gyro_matrix.SESSION]
+        self.pose = self.shown = 0
+        self.R, _ = Rotation.align_vectors([[0, 0, -1.0]], [self.ups[0]])
+        self.turn = 0
         self.shaky = shaky_pose
         self.rng = np.random.default_rng(3)
         self.out = sp.encode_frame(sp.CALIB_ACK, 0, 0, bytes([0, 0]) + sp.calib_hash(
@@ -161,13 +169,22 @@ class PoseBoard(FakeBoard):
 
     def read(self, n):
         if not self.out:
-            from strapdown.calibration import accel
-            up = np.array(accel.FACES[min(self.pose, 5)][1], float)
+            w = np.zeros(3)
+            if self.turn == 0 and self.pose != self.shown:
+                k = min(self.pose, len(self.ups) - 1)
+                self.u = np.cross(self.ups[k], self.ups[self.shown]) * (np.pi / 2)
+                self.turn, self.shown = self.TURN, k
+            if self.turn:
+                w = self.u / (self.TURN * 0.02)
+                self.R = self.R * Rotation.from_rotvec(w * 0.02)
+                self.turn -= 1
+            up = self.R.inv().apply([0, 0, -1.0])
             a = (G * up * self.SCALE + self.OFF + self.rng.normal(0, 0.03, 3))
             if self.pose == self.shaky:
                 a += self.rng.normal(0, 1.0, 3)
             c = np.round(a / sp.DEFAULT_SCALE["acc_lsb"]).astype(int)
-            pl = struct.pack("<BH9hBH3h", 0, 0, *c, 0, 0, 0, 200, 0, 400, 0,
+            g = np.round(self.GS @ w / sp.DEFAULT_SCALE["gyr_lsb"]).astype(int)
+            pl = struct.pack("<BH9hBH3h", 0, 0, *c, *g, 200, 0, 400, 0,
                              sp.calib_hash(sp.default_calib()), 0, 0, 0)
             self.seq += 1
             self.t += 20000
@@ -191,7 +208,7 @@ import struct  # noqa: E402
 
 @pytest.mark.parametrize("shaky", [None, 2])
 def test_calibrate_accel_from_a_port(monkeypatch, tmp_path, capsys, shaky):
-    """The guided procedure over a (scripted) board: six prompts, each pose averaged, the
+    """The guided procedure over a (scripted) board: seven prompts, each pose averaged, the
     fit sent with the board's other calibration kept and confirmed by the ACK hash; a
     pose that is not still is a one-line error and nothing is sent."""
     fb = PoseBoard(shaky_pose=shaky)
@@ -213,10 +230,13 @@ def test_calibrate_accel_from_a_port(monkeypatch, tmp_path, capsys, shaky):
         assert rc == 2 and "not still enough" in cap.err and fb.received == 0
         return
     assert rc == 0, cap.err
-    assert cap.err.count("axis up, hold it still") == 6 and fb.received == 1
+    assert cap.err.count("axis up, hold it still") == 7 and fb.received == 1
     d = json.loads(out.read_text())
     assert np.allclose(d["acc_offset"], PoseBoard.OFF, atol=0.03)
     assert np.allclose(np.diag(np.reshape(d["acc_matrix"], (3, 3))), 1 / PoseBoard.SCALE, atol=3e-3)
     sent = sp.unpack_calib(fb.cal)
     assert np.allclose(sent["acc_offset"], d["acc_offset"], atol=1e-6)
+    # the gyro matrix from the turns the board was read through (a session read only at
+    # the poses has no turns: "too few turns")
+    assert np.abs(np.reshape(sent["gyr_matrix"], (3, 3)) - np.linalg.inv(PoseBoard.GS)).max() < 2e-3
     assert sent["mag_matrix"] == [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]  # the rest kept

@@ -91,26 +91,25 @@ def magcal_motion(path: Path, seed: int = 7, seconds: float = 60.0, rate: float 
 
 def calibrate_board(work: Path, chips: list[str], tag: str, model: str = "diag") -> tuple[Path, dict]:
     """The README's once-per-board calibration, run against the simulated board as a user
-    runs it (no value taken from the harness): `strapdown calibrate accel`'s six poses in
-    raw mode, its fit, sent and saved; `strapdown magcal` on a slow tumble (fit, mounting
+    runs it (no value taken from the harness): `strapdown calibrate accel`'s seven poses and
+    quarter turns in raw mode, its fits (accelerometer; gyro matrix from the turns), sent and saved; `strapdown magcal` on a slow tumble (fit, mounting
     from the calibrated accelerometer), sent and saved. Returns the EEPROM image the board
     keeps and the calibration it holds. model: calibrate accel --model (diag, its default;
     full: the 3x3, for a board set squarely on each face, as the simulated poses are)."""
     from scipy.spatial.transform import Rotation
-    from strapdown.calibration import accel, magcal
+    from strapdown.calibration import magcal
     from strapdown.cli import calibrate as C
     ee = work / f"eeprom_{tag}.bin"
     ee.unlink(missing_ok=True)
     raw_cfg = sp.config_frame({"mode": "raw", "rate_hz": 50})
-    # 1. six positions (the procedure's own trajectory and pose windows)
-    t, R, windows = C.six_poses(C.POSE_S)
+    # 1. the guided session of still poses and quarter turns (the procedure's own
+    # trajectory and pose windows): accelerometer offset/scale and the gyro matrix
+    t, R, windows = C.session_poses(C.POSE_S)
     poses = work / "poses.csv"
     C._traj_csv(poses, t, R, mag_ref=[float(v) for v in PAPER_MAG_REF])
     rows, _, conv, _ = harness(poses, "ekf", 50, work, *chips, eeprom=ee, uart_in=raw_cfg)
-    tt = np.array([r["t"] for r in rows])
-    means = [C.collect_pose([r for r, ti in zip(rows, tt) if a <= ti <= b]) for a, b in windows]
-    fit = accel.fit(np.array(means), np.array([up for _, up in accel.FACES], float), model=model)
-    cal = dict(sp.default_calib(), acc_offset=fit["acc_offset"], acc_matrix=fit["acc_matrix"])
+    cur = {k: conv.calib[k] for k, _ in sp.CAL_FIELDS}
+    cal, fit, gfit = C.fit_session(rows, windows, cur, model)
     # 2. the magnetometer, with the accelerometer calibration saved on the board
     tumble = work / "tumble.csv"
     magcal_motion(tumble)
@@ -132,6 +131,7 @@ def calibrate_board(work: Path, chips: list[str], tag: str, model: str = "diag")
     assert conv.calib["hash"] == sp.calib_hash(cal), "calibration not acknowledged"
     info = {"acc_offset": fit["acc_offset"], "acc_scale": np.diag(np.reshape(fit["acc_matrix"],
                                                                              (3, 3))),
+            "gyr_matrix": np.reshape(cal["gyr_matrix"], (3, 3)), "gyr_residual": gfit["residual_deg_after"],
             "mag_rotation_deg": mc.quality.get("rotation_deg", float("nan")),
             "mag_residual_pct": mc.quality["norm_residual_pct"], "hash": sp.calib_hash(cal)}
     return ee, info
@@ -236,6 +236,10 @@ def real_board(a, work: Path) -> None:
               f" m/s^2, scale {' '.join(f'{v:6.4f}' for v in info['acc_scale'])}; magcal: "
               f"mounting {info['mag_rotation_deg']:.2f} deg, norm residual "
               f"{info['mag_residual_pct']:.2f} %; stored in EEPROM, hash {info['hash']:04x}")
+        Gm = info["gyr_matrix"]
+        print(f"{'':<15} gyro matrix - I: diagonal {' '.join(f'{100 * (v - 1):+.2f}' for v in np.diag(Gm))} %, "
+              f"largest cross-axis {100 * np.abs(Gm - np.diag(np.diag(Gm))).max():.2f} %, turn "
+              f"residual {info['gyr_residual']:.2f} deg")
     print()
 
     def run(mode, chips, cal, *extra):
@@ -243,7 +247,7 @@ def real_board(a, work: Path) -> None:
         return powered_on(traj, mode, 50, work, ee, info and info["hash"], *chips, *extra)
 
     print(f"## The real board: {a.profile} motion ({a.duration:.0f} s, 50 Hz), truth RMS after "
-          f"1 s, deg (uncal: no calibration stored; cal: calibrate accel + magcal in EEPROM; "
+          f"1 s, deg (uncal: no calibration stored; cal: calibrate accel (with its gyro matrix) + magcal in EEPROM; "
           f"cal full: the same with calibrate accel --model full; all with the board's "
           f"start-up gyro calibration)")
     print(f"{'mode':<8}{'ideal':>8}{'pub uncal':>10}{'ratio':>7}{'pub cal':>9}{'ratio':>7}"

@@ -47,7 +47,7 @@ enum sd_proto_type {
 #define SD_PL_CMD 2
 #define SD_PL_RAW 30
 #define SD_PL_EST 50
-#define SD_CAL_CHUNKS 6 /* STATUS frames that carry the whole record */
+#define SD_CAL_CHUNKS 6                             /* STATUS frames that carry the whole record */
 #define SD_CAL_CHUNK (SD_CAL_BYTES / SD_CAL_CHUNKS) /* 24 bytes of it per STATUS frame */
 #define SD_PL_STATUS (21 + SD_CAL_CHUNK)
 
@@ -158,7 +158,7 @@ typedef struct {
     uint16_t rx_bad;         /* PC -> board bad headers, refused frames */
     uint16_t i2c_err;        /* failed chip reads */
     uint16_t bus_recoveries; /* I2C bus recoveries after a timeout */
-    uint8_t chunk;           /* which SD_CAL_CHUNK bytes of the record follow (0..SD_CAL_CHUNKS-1) */
+    uint8_t chunk; /* which SD_CAL_CHUNK bytes of the record follow (0..SD_CAL_CHUNKS-1) */
     uint8_t data[SD_CAL_CHUNK];
 } sd_proto_status;
 

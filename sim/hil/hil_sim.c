@@ -283,7 +283,8 @@ int main(int argc, char **argv)
 {
     const char *elf = NULL, *traj_path = NULL, *uin = NULL, *uout = NULL, *ee_path = NULL;
     double duration = -1, reset_at = -1;
-    int quiet = 0, print_sens = 0, i, k, absent[3] = {0, 0, 0}, stuck = 0, have_hard = 0, have_soft = 0;
+    int quiet = 0, print_sens = 0, i, k, absent[3] = {0, 0, 0}, stuck = 0, have_hard = 0,
+        have_soft = 0;
     const char *preset = "published";
     int real_timing = 1, reset_in_read = 0;
     unsigned long long seed = 1;

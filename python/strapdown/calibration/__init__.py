@@ -1,1 +1,2 @@
-"""Calibration: geomagnetic reference field, magnetometer and gyro-bias calibration."""
+"""Calibration: geomagnetic reference field, magnetometer, accelerometer, gyro bias and the
+gyro's sensitivity/cross-axis matrix."""

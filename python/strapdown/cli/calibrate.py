@@ -250,7 +250,6 @@ def session_poses(pose_s: float, rate: float = 200.0, move_s: float = 1.5):
     R0 = Rotation.from_euler("z", 0.3) * r  # first face up, some heading
     hold = pose_s + 0.8
     ts = np.arange(0.0, len(ups) * hold + (len(ups) - 1) * move_s, 1.0 / rate)
-    rots = np.empty(len(ts), object)
     windows, Rk, t0 = [], R0, 0.0
     out = [None] * len(ts)
     for k in range(len(ups)):
@@ -355,7 +354,6 @@ def rest_tilt(mode: str, uart_in: bytes, work: Path, acc_err, seconds=5.0, reset
 
 
 def accel_from_hil(args) -> int:
-    from ..calibration import accel
     board_fw.build(args.mode)
     off = np.array(args.sim_acc_offset if args.sim_acc_offset else [0.0, 0.0, 0.0])
     scale = np.array(args.sim_acc_scale if args.sim_acc_scale else [1.0, 1.0, 1.0])

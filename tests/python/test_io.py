@@ -146,18 +146,35 @@ HDR = "t,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z\n"
     ("t,gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z\n0,0,0,0,0,0,9.8\n", r"missing column\(s\) mag_x, mag_y, mag_z"),
     ("time,a,b,c\n0,1,2,3\n", "missing column"),
     (HDR + "0,0,0,0,0,0,9.8,1,2,3\nnan,0,0,0,0,0,9.8,1,2,3\n,0,0,0,0,0,9.8,1,2,3\n0.3,0,0,0,0,0,9.8,1,2,3\n",
-     r"2 row\(s\) with no valid time \(rows 2, 3\)"),
+     r"2 row\(s\) with no valid time \(lines 3, 4\)"),
     (HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.2,0,0,0,0,0,9.8,1,2,3\n0.1,0,0,0,0,0,9.8,1,2,3\n",
-     "time goes backwards at row 3"),
+     "time goes backwards at line 4 "),
     (HDR + "0,nan,nan,nan,nan,nan,nan,nan,nan,nan\n0.1,,,,,,,,,\n", "no row with finite"),
-    (HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.1,0,zero,0,0,0,9.8,1,2,3\n", r"row 3, column 3: not a number: 'zero'"),
-    (HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.1,0,0\n0.2,0,0,0,0,0,9.8,1,2,3\n", "row 3 has 3 fields"),
+    (HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.1,0,zero,0,0,0,9.8,1,2,3\n", r"line 3, column 3: not a number: 'zero'"),
+    (HDR + "0,0,0,0,0,0,9.8,1,2,3\n0.1,0,0\n0.2,0,0,0,0,0,9.8,1,2,3\n", "line 3 has 3 fields"),
     ("1,2,3\n4,5,6\n", "no header and 3 columns"),
 ])
 def test_bad_csv(tmp_path, text, match):
     with pytest.raises(InputError, match=match) as e:
         sio.load(_write(tmp_path, text))
     assert "\n" not in str(e.value)
+
+
+def test_arrays_without_lines_name_samples():
+    # data that have no file lines (.mat, bags, arrays) are named by 0-based sample index
+    from strapdown.io._checks import finish
+    t = np.arange(8) * 0.01
+    z = np.zeros((8, 3)) + [0, 0, 9.8]
+    bad = t.copy()
+    bad[[2, 5]] = np.nan
+    with pytest.raises(InputError, match=r"2 row\(s\) with no valid time \(samples 2, 5\)"):
+        finish(bad, z, z, z, source="a.mat")
+    back = t.copy()
+    back[6] = 0.0
+    with pytest.raises(InputError, match="time goes backwards at sample 6 "):
+        finish(back, z, z, z, source="a.mat")
+    with pytest.raises(InputError, match="time goes backwards at line 17 "):  # a CSV's lines
+        finish(back, z, z, z, source="a.csv", lines=np.arange(11, 19))
 
 
 def test_truncated_last_row_dropped_with_warning(tmp_path):

@@ -154,9 +154,10 @@ class PoseBoard(FakeBoard):
     GS = np.array([[1.02, 0.006, 0.0], [-0.004, 0.985, 0.003], [0.0, 0.005, 1.01]])
     TURN = 50  # frames (1 s at 50 Hz)
 
-    def __init__(self, shaky_pose=None):
+    def __init__(self, shaky_pose=None, jumps=False):
         super().__init__()
         from strapdown.calibration import gyro_matrix
+        self.jumps = jumps  # the next pose at once, without a turn the gyro sees
         self.ups = [np.array(u, float) for _, u in gyro_matrix.SESSION]
         self.pose = self.shown = 0
         self.R, _ = Rotation.align_vectors([[0, 0, -1.0]], [self.ups[0]])
@@ -174,6 +175,8 @@ class PoseBoard(FakeBoard):
                 k = min(self.pose, len(self.ups) - 1)
                 self.u = np.cross(self.ups[k], self.ups[self.shown]) * (np.pi / 2)
                 self.turn, self.shown = self.TURN, k
+                if self.jumps:
+                    self.R, self.turn = self.R * Rotation.from_rotvec(self.u), 0
             if self.turn:
                 w = self.u / (self.TURN * 0.02)
                 self.R = self.R * Rotation.from_rotvec(w * 0.02)
@@ -206,12 +209,12 @@ class Stdin:
 import struct  # noqa: E402
 
 
-@pytest.mark.parametrize("shaky", [None, 2])
+@pytest.mark.parametrize("shaky", [None, 2, "jumps"])
 def test_calibrate_accel_from_a_port(monkeypatch, tmp_path, capsys, shaky):
     """The guided procedure over a (scripted) board: seven prompts, each pose averaged, the
     fit sent with the board's other calibration kept and confirmed by the ACK hash; a
     pose that is not still is a one-line error and nothing is sent."""
-    fb = PoseBoard(shaky_pose=shaky)
+    fb = PoseBoard(shaky_pose=shaky if shaky != "jumps" else None, jumps=shaky == "jumps")
 
     class Port:
         def __enter__(self):
@@ -226,6 +229,10 @@ def test_calibrate_accel_from_a_port(monkeypatch, tmp_path, capsys, shaky):
     out = tmp_path / "acc.json"
     rc = main(["calibrate", "accel", "--port", "/dev/fake", "--pose-s", "1.0", "-o", str(out)])
     cap = capsys.readouterr()
+    if shaky == "jumps":  # poses without the turns between them: the gyro matrix is refused
+        assert rc == 2 and "too few turns" in cap.err and fb.received == 0
+        assert len(cap.err.strip().splitlines()[-1]) < 200 and "Traceback" not in cap.err
+        return
     if shaky is not None:
         assert rc == 2 and "not still enough" in cap.err and fb.received == 0
         return

@@ -29,7 +29,7 @@ static const sd_mekf_params SD_FLASH mekf_defaults = {
     .gyr_scale = SD_C(0.01), /* 1 % scale factor / 0.6 deg misalignment */
     .bias_rw = SD_C(1e-4),   /* rad/s/sqrt(s), chosen leave-one-group-out (bench/tune_mekf.py) */
     .bias_init = SD_C(0.01), /* 0.6 deg/s */
-    .gravity = SD_C(9.81),
+    .gravity = SD_C(9.80665), /* standard gravity (python: constants.G0) */
     .acc_noise = SD_C(0.004), /* m/s^2/sqrt(Hz) */
     .acc_dist = SD_C(0.02),   /* m/s^2 left after the low-pass */
     .acc_tau = SD_C(0.5),     /* s */
@@ -789,22 +789,4 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
     }
     output(f, gyr, gyr_ok, dt);
     return flags;
-}
-
-void sd_batch_mekf(sd_mekf *f, sd_real dt0, size_t n, const sd_real *t, const sd_real *gyr,
-                   const sd_real *acc, const sd_real *mag, sd_real *q, sd_real *bias,
-                   unsigned char *flags)
-{
-    volatile sd_real zero = SD_C(0.0);
-    size_t k;
-    int i;
-    for (k = 0; k < n; k++) {
-        sd_real dt = k == 0 ? dt0 : t[k] - t[k - 1];
-        flags[k] = (unsigned char)sd_mekf_step(f, gyr + 3 * k, acc + 3 * k, mag + 3 * k, dt);
-        for (i = 0; i < 4; i++)
-            q[4 * k + i] = f->initialized ? f->q_out[i] : zero / zero;
-        if (bias)
-            for (i = 0; i < 3; i++)
-                bias[3 * k + i] = f->initialized ? f->b[i] : zero / zero;
-    }
 }

@@ -20,7 +20,8 @@ from pathlib import Path
 from ..errors import InputError
 from ..io import serial_protocol as sp
 from ..view.hub import Hub
-from ..view.sources import BoardStream, ReplaySource, Source, _one_line
+from ..errors import error_line
+from ..view.sources import BoardStream, ReplaySource, Source
 from ..board import compare as board_cmp
 from ..board import firmware as board_fw
 
@@ -34,8 +35,9 @@ def add_parser(sub) -> None:
     src.add_argument("--port", metavar="DEV", help="a real board's serial port, e.g. /dev/ttyACM0")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
     p.add_argument("--loop", action="store_true", help="replay: start again at the end")
-    p.add_argument("--filter", default="ekf_rw", help="replay: host filter (default ekf_rw)")
-    p.add_argument("--mode", choices=list(sp.MODES), default="ekf", help="hil: board mode (default ekf)")
+    p.add_argument("--filter", default="mekf", help="replay: host filter (default mekf, as estimate)")
+    p.add_argument("--mode", choices=list(sp.MODES), default="mekf",
+                   help="hil: board mode (default mekf, the board's own)")
     p.add_argument("--rate", type=int, default=50, help="hil: board sample rate, Hz (default 50)")
     p.add_argument("--frame", choices=["ned", "enu"], default=None,
                    help="navigation frame (default: the log's, else NED)")
@@ -136,7 +138,7 @@ class HilSource(Source):
     frames are shown as they come and the sample rate shows it)."""
     kind = "hil"
 
-    def __init__(self, hub: Hub, traj: str, mode: str = "ekf", rate: int = 50,
+    def __init__(self, hub: Hub, traj: str, mode: str = "mekf", rate: int = 50,
                  frame: str | None = None, duration: float | None = None, build: bool = True):
         super().__init__(hub)
         self.args = hil_args(traj, mode, rate, frame, duration)
@@ -176,7 +178,7 @@ class HilSource(Source):
             self.args.frame = self.args.frame or getattr(rec, "frame", None) or "ned"
             mag_ref, _ = mag_ref_from_rest(rec.t, rec.acc, rec.mag)
         except (InputError, OSError, ValueError) as e:
-            self.hub.update(state="error", error=_one_line(e))
+            self.hub.update(state="error", error=error_line(e))
             return
         with tempfile.TemporaryDirectory(prefix="strapdown-view-") as tmp:
             from ..recording import Recording, write_csv
@@ -190,7 +192,7 @@ class HilSource(Source):
                         board_fw.build(self.args.mode)
                     self._run_once(hil, traj, Path(tmp) / "config.bin", mag_ref)
                 except (InputError, OSError) as e:
-                    self.hub.update(state="error", error=_one_line(e))
+                    self.hub.update(state="error", error=error_line(e))
                     return
                 if not self._restart.is_set() and not self.stop_event.is_set():
                     # the trajectory is over; a CONFIG from the page runs the board again
@@ -269,7 +271,7 @@ class PortSource(Source):
             time.sleep(0.05)
             ser.dtr = True
         except Exception as e:  # noqa: BLE001 - a pty or an adapter without DTR
-            return f"configuration kept, but the board could not be reset ({_one_line(e)}): reset it"
+            return f"configuration kept, but the board could not be reset ({error_line(e)}): reset it"
         return f"board reset, mode {conf.get('mode')} at {conf.get('rate_hz')} Hz sent after its HELLO"
 
     def _close(self) -> None:
@@ -294,7 +296,7 @@ class PortSource(Source):
                 try:
                     ser = serial.Serial(self.port, self.baud, timeout=0.1)
                 except (serial.SerialException, OSError, ValueError) as e:
-                    self.hub.update(state="disconnected", error=f"{self.port}: {_one_line(e)}")
+                    self.hub.update(state="disconnected", error=f"{self.port}: {error_line(e)}")
                     self.stop_event.wait(self.retry_s)
                     continue
                 self._ser = ser
@@ -302,7 +304,7 @@ class PortSource(Source):
                 try:
                     self._read(ser, stream)
                 except (serial.SerialException, OSError) as e:
-                    self.hub.update(state="disconnected", error=f"{self.port}: {_one_line(e)}")
+                    self.hub.update(state="disconnected", error=f"{self.port}: {error_line(e)}")
                 finally:
                     self._ser = None
                     try:

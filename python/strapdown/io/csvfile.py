@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import Fix, Hint, InputError
+from ..frames import check_frame
 from ..recording import SENSOR_COLUMNS, TRUTH_COLUMNS
 from . import units
-from ._checks import finish
+from ._checks import acc_in_g_hint, finish
 from .csvtable import CsvTable
 
 CANONICAL = SENSOR_COLUMNS + TRUTH_COLUMNS
@@ -51,7 +52,7 @@ def canonical_name(name: str) -> str | None:
 
 
 def parse_columns(spec) -> tuple[dict, list | None]:
-    """--columns: 'gyr_x=gx,acc_x=3,...' (map, names or 0-based indices) or a plain
+    """columns: 'gyr_x=gx,acc_x=3,...' (map, names or 0-based indices) or a plain
     list in canonical order 't,gx,gy,gz,ax,...'. Returns (map, ordered list)."""
     if spec is None:
         return {}, None
@@ -141,6 +142,9 @@ class CsvStream:
                 index[c] = hits[0]
             col_units[c] = split_header(names[index[c]])[1] if has_header else None
 
+        if rate is not None and "t" in index:
+            raise InputError(f"{src}: has a time column ({names[index['t']]}); rate is for a log "
+                             "without one", Fix("rate", "", "drop"))
         if rate is None and "t" not in index and "rate" in header_meta:
             rate = header_meta["rate"]
         need = ["t"] * (rate is None) + CANONICAL[1:7] + (CANONICAL[7:10] if require_mag else [])
@@ -180,10 +184,7 @@ class CsvStream:
         if not require_mag and "mag_x" not in index:
             meta["warnings"].append("no magnetometer columns (mag is NaN)")
         self.meta, self.require_mag = meta, require_mag
-        fr = frame or header_meta.get("frame", "ned")
-        if fr not in ("ned", "enu"):
-            raise InputError(f"{src}: unknown frame {fr!r} (ned or enu)")
-        self.frame = fr
+        self.frame = check_frame(frame or header_meta.get("frame", "ned"))
 
     def chunks(self):
         """Yields (t, gyr, acc, mag, q_ref or None, lines) per chunk in SI units; gyr,
@@ -223,7 +224,7 @@ class CsvStream:
 
 def read_csv(path: str | Path, columns=None, gyr_unit=None, acc_unit=None, mag_unit=None,
              t_unit=None, rate: float | None = None, frame: str | None = None,
-             require_mag: bool = True, **_ignored):
+             require_mag: bool = True):
     """The whole log as a Recording: every chunk of CsvStream, concatenated."""
     s = CsvStream(path, columns, gyr_unit, acc_unit, mag_unit, t_unit, rate, frame, require_mag)
     parts = list(s.chunks())
@@ -241,8 +242,8 @@ def _plausibility(gyr, acc, mag, used, given, meta):
         mn = np.nanmedian(np.linalg.norm(mag, axis=1))
         # a repeating magnetometer (slower than the IMU, sample-and-hold) is normal; note its rate
         same = np.all(mag[1:] == mag[:-1], axis=1)
-    if np.isfinite(an) and 0.5 < an < 1.5 and used["acc"] == "m/s2":
-        w.append(Hint(f"accelerometer norm is {an:.2f} m/s2", "if it is in g", Fix("acc_unit", "g", "pass")))
+    if used["acc"] == "m/s2" and (h := acc_in_g_hint(an)) is not None:
+        w.append(h)
     if np.isfinite(an) and an > 50 and used["acc"] == "g":
         w.append(Hint(f"accelerometer norm is {an / units.G0:.1f} g", "if it is in m/s2",
                       Fix("acc_unit", "g", "drop")))

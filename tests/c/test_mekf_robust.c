@@ -169,9 +169,9 @@ int main(void)
 
     /* wrong start: in motion, the first 0.5 s of acc carry 4 m/s^2 (a 22 deg
      * tilt if trusted), against the same start without it. Measured (double):
-     * tilt below 1 deg after 22.6 s, clean start 18.2 s (both limited by
+     * tilt below 1 deg after 22.5 s, clean start 18.2 s (both limited by
      * learning the unknown 0.6-1.1 deg/s biases in motion); total below 2 deg
-     * after 22.9 s (the heading: the start's mean of the field's headings
+     * after 22.7 s (the heading: the start's mean of the field's headings
      * weighted by the tilt certainty; with a plain dt/t mean 46.2 s, without
      * the tilt's share v^2 (P_xx + P_yy) in the weights 37.2 s: the
      * conv_t < 30 check fails in both (tried)). Trusting the first sample (the
@@ -220,10 +220,9 @@ int main(void)
     /* gyro bias step of 1 deg/s on every axis at 90 s, in motion (no rest):
      * the heading drifts from the field until the persistent heading
      * innovation grows the heading variance and the field pulls it back.
-     * Measured (double and float): below 2 deg 118 s after the step (tilt
-     * below 1 deg after 115 s: the bias is learned in motion), 1.34 deg total
-     * over the last 30 s; without the innovation-driven growth 1.53 deg, and
-     * the total check fails (tried). */
+     * Measured (double): below 2 deg 108 s after the step (tilt below 1 deg
+     * after 115 s: the bias is learned in motion), 1.07 deg total over the
+     * last 30 s; with bias_rw 1e-5 1.82 deg, and the total check fails. */
     {
         scen sc = base;
         sc.bias_step_at = 90.0;

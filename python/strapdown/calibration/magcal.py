@@ -22,7 +22,6 @@ are refused (InputError), thin coverage gives a warning.
 from __future__ import annotations
 
 import datetime as _dt
-import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -77,9 +76,9 @@ def apply(cal, mag: np.ndarray) -> np.ndarray:
 
 
 def save(cal: MagCal, path) -> None:
-    with open(path, "w") as fh:
-        json.dump(cal.to_dict(), fh, indent=2)
-        fh.write("\n")
+    """The calibration as JSON, written whole or not at all."""
+    from ..io.jsonfile import write_json
+    write_json(path, cal.to_dict())
 
 
 def from_dict(d: dict) -> MagCal:

@@ -19,7 +19,6 @@ reported as not confirmed.
 """
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import tempfile
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io.jsonfile import write_json
 from ..io import serial_protocol as sp
 from ..board import compare as board_cmp
 from ..board import firmware as board_fw
@@ -410,13 +410,12 @@ def report(fit: dict, ack: dict, args, gfit: dict | None = None) -> None:
     print(f"  board: calibration {ack['hash']:04x} acknowledged, source {ack['source']}"
           f"{'' if args.no_save else ', saved in EEPROM'}")
     if args.output:
-        with open(args.output, "w") as fh:
-            json.dump({"format": "strapdown-accelcal", "version": 2, "units": "m/s^2, rad/s",
-                       "formula": "calibrated = acc_matrix @ (raw - acc_offset); "
-                                  "gyr = gyr_matrix @ (raw - offset)",
-                       "hash": f"{ack['hash']:04x}", **fit,
-                       **({"gyro": gfit} if gfit is not None else {})}, fh, indent=2)
-            fh.write("\n")
+        write_json(args.output, {"format": "strapdown-accelcal", "version": 2,
+                                 "units": "m/s^2, rad/s",
+                                 "formula": "calibrated = acc_matrix @ (raw - acc_offset); "
+                                            "gyr = gyr_matrix @ (raw - offset)",
+                                 "hash": f"{ack['hash']:04x}", **fit,
+                                 **({"gyro": gfit} if gfit is not None else {})})
         print(f"  -> {args.output}")
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from .inputs import add_input_options, load_from_args
 from .. import io
 from ..errors import InputError
+from ..io.atomic import write_text
 from .messages import render
 
 
@@ -91,8 +92,7 @@ def run(args) -> int:
         print(f"warning: {render(w)}", file=sys.stderr)
     print(f"calibration -> {args.output}")
     if args.header:
-        with open(args.header, "w") as fh:
-            fh.write(magcal.c_header(cal))
+        write_text(args.header, magcal.c_header(cal))
         print(f"C header -> {args.header}")
     if args.send:
         from .calibrate import open_board

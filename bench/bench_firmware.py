@@ -82,11 +82,11 @@ def magcal_motion(path: Path, seed: int = 7, seconds: float = 60.0, rate: float 
     """A user turning the board slowly through all orientations for `strapdown magcal`:
     a smooth path through random attitudes (2 s apart, so |acc| stays near g)."""
     from scipy.spatial.transform import Rotation, Slerp
-    from strapdown.cli import calibrate as C
+    from strapdown.board import session as C
     keys_t = np.arange(0.0, seconds + 2.0, 2.0)
     keys = Rotation.random(len(keys_t), random_state=seed)
     t = np.arange(0.0, seconds, 1.0 / rate)
-    C._traj_csv(path, t, Slerp(keys_t, keys)(t), mag_ref=[float(v) for v in PAPER_MAG_REF])
+    C.traj_csv(path, t, Slerp(keys_t, keys)(t), mag_ref=[float(v) for v in PAPER_MAG_REF])
 
 
 def calibrate_board(work: Path, chips: list[str], tag: str, model: str = "diag") -> tuple[Path, dict]:
@@ -97,16 +97,17 @@ def calibrate_board(work: Path, chips: list[str], tag: str, model: str = "diag")
     keeps and the calibration it holds. model: calibrate accel --model (diag, its default;
     full: the 3x3, for a board set squarely on each face, as the simulated poses are)."""
     from scipy.spatial.transform import Rotation
+    from strapdown.board import session as C
     from strapdown.calibration import magcal
-    from strapdown.cli import calibrate as C
+    from strapdown.cli.calibrate import POSE_S
     ee = work / f"eeprom_{tag}.bin"
     ee.unlink(missing_ok=True)
     raw_cfg = sp.config_frame({"mode": "raw", "rate_hz": 50})
     # 1. the guided session of still poses and quarter turns (the procedure's own
     # trajectory and pose windows): accelerometer offset/scale and the gyro matrix
-    t, R, windows = C.session_poses(C.POSE_S)
+    t, R, windows = C.session_poses(POSE_S)
     poses = work / "poses.csv"
-    C._traj_csv(poses, t, R, mag_ref=[float(v) for v in PAPER_MAG_REF])
+    C.traj_csv(poses, t, R, mag_ref=[float(v) for v in PAPER_MAG_REF])
     rows, _, conv, _ = harness(poses, "ekf", 50, work, *chips, eeprom=ee, uart_in=raw_cfg)
     cur = {k: conv.calib[k] for k, _ in sp.CAL_FIELDS}
     cal, fit, gfit = C.fit_session(rows, windows, cur, model)
@@ -124,7 +125,7 @@ def calibrate_board(work: Path, chips: list[str], tag: str, model: str = "diag")
                mag_matrix=[float(v) for v in mc.matrix.ravel()])
     # 3. sent and saved (a short still run); from now on every power-on loads it
     still = work / "still.csv"
-    C._traj_csv(still, np.arange(0, 2.0, 0.005), Rotation.identity(400),
+    C.traj_csv(still, np.arange(0, 2.0, 0.005), Rotation.identity(400),
                 mag_ref=[float(v) for v in PAPER_MAG_REF])
     rows, _, conv, _ = harness(still, "ekf", 50, work, *chips, eeprom=ee,
                                uart_in=sp.calib_frame(cal, save=True) + raw_cfg)

@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from strapdown.calibration import accel
-from strapdown.cli import calibrate as C
+from strapdown.board import session as C
 from strapdown.board import compare as board_cmp
 from strapdown.cli.main import main
 from strapdown.errors import InputError
@@ -33,7 +33,7 @@ def board(tmp_path, uart_in, seconds=3.0, still_after=0.0, gyr_off=None, mode="e
                            0.3 + 0.4 * np.sin(1.7 * m)])
     R = Rotation.from_euler("ZYX", ang)
     path = tmp_path / "traj.csv"
-    C._traj_csv(path, t, R)
+    C.traj_csv(path, t, R)
     if gyr_off is not None:
         from strapdown import io
         rec = io.load(path)

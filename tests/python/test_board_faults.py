@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from strapdown.cli import calibrate as C
+from strapdown.board import session as C
 from strapdown.cli.main import main
 from strapdown.io import serial_protocol as sp
 
@@ -17,7 +17,7 @@ def traj(path, seconds, moving=True):
     t = np.arange(0.0, seconds, 1 / 200.0)
     ang = np.column_stack([0.5 * np.sin(0.9 * t), 0.3 * np.sin(1.3 * t), 0.8 * t]) if moving else \
         np.tile([0.4, -0.15, 0.3], (len(t), 1))
-    C._traj_csv(path, t, Rotation.from_euler("ZYX", ang[:, ::-1] if moving else ang))
+    C.traj_csv(path, t, Rotation.from_euler("ZYX", ang[:, ::-1] if moving else ang))
     return path
 
 

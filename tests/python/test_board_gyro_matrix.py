@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from strapdown.board import compare as board_cmp
 from strapdown.board import firmware as board_fw
-from strapdown.cli import calibrate as C
+from strapdown.board import session as C
 from strapdown.cli.main import main
 from strapdown.io import serial_protocol as sp
 
@@ -54,7 +54,7 @@ def _yaw_turn(tmp_path, cal: dict) -> float:
     s = np.clip((t - 3.0) / 2.0, 0.0, 1.0)
     yaw = 0.2 + (np.pi / 2) * 0.5 * (1 - np.cos(np.pi * s))
     traj = tmp_path / "yaw.csv"
-    C._traj_csv(traj, t, Rotation.from_euler("z", yaw[:, None]))
+    C.traj_csv(traj, t, Rotation.from_euler("z", yaw[:, None]))
     d = board_fw.fw_dir("mekf")
     (tmp_path / "in.bin").write_bytes(sp.calib_frame(cal) + sp.config_frame(
         {"mode": "mekf", "rate_hz": 50, "mag_ref": C.SIM_MAG_REF}))

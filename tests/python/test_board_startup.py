@@ -6,7 +6,7 @@ import subprocess
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from strapdown.cli import calibrate as C
+from strapdown.board import session as C
 from strapdown.board import compare as board_cmp
 from strapdown.board import firmware as board_fw
 from strapdown.io import serial_protocol as sp
@@ -20,7 +20,7 @@ def still_traj(path, seconds, gyr=None):
     from strapdown import io
     from strapdown.recording import Recording, write_csv
     t = np.arange(0.0, seconds, 1 / 200.0)
-    C._traj_csv(path, t, Rotation.from_euler("ZYX", np.tile([0.4, -0.15, 0.3], (len(t), 1))))
+    C.traj_csv(path, t, Rotation.from_euler("ZYX", np.tile([0.4, -0.15, 0.3], (len(t), 1))))
     if gyr is not None:
         rec = io.load(path)
         write_csv(Recording(rec.t, rec.gyr + gyr(rec.t), rec.acc, rec.mag, rec.q_ref), path)

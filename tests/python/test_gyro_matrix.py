@@ -10,14 +10,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from strapdown.calibration import gyro_matrix as gm
-from strapdown.cli import calibrate as C
+from strapdown.board import session as C
 from strapdown.errors import InputError
 
 NOISE = np.radians(0.38)  # ITG-3200 total rms noise (datasheet)
 
 
 def session(S, rate=50.0, seed=1, bias=(0.0, 0.0, 0.0), poses=None):
-    """The guided session (cli.calibrate.session_poses) read by a gyro with sensitivity
+    """The guided session (board.session.session_poses) read by a gyro with sensitivity
     matrix S, white noise and a residual offset; returns t, gyr, windows, acc means
     (unit-free directions suffice) and field means."""
     t, R, windows = C.session_poses(2.0, rate=rate)

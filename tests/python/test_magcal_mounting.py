@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from strapdown.calibration import magcal
-from strapdown.cli import calibrate as C
+from strapdown.board import link
 from strapdown.cli.main import main
 from strapdown.errors import InputError
 from strapdown.io import serial_protocol as sp
@@ -130,17 +130,17 @@ class FakeBoard:
 
 
 def test_sending_a_calibration_checks_the_ack(monkeypatch):
-    monkeypatch.setattr(C, "ACK_TIMEOUT_S", 0.05)
+    monkeypatch.setattr(link, "ACK_TIMEOUT_S", 0.05)
     cal = dict(sp.default_calib(), mag_offset=[1.0, 2.0, 3.0])
     fb = FakeBoard(lose=1)
-    ack = C.Board(fb).send_calib(cal, save=True)  # the first ACK is lost: sent again
+    ack = link.Board(fb).send_calib(cal, save=True)  # the first ACK is lost: sent again
     assert ack["hash"] == sp.calib_hash(cal) and fb.received == 2
     with pytest.raises(InputError, match="not confirmed"):
-        C.Board(FakeBoard(wrong_hash=True)).send_calib(cal, save=True)
+        link.Board(FakeBoard(wrong_hash=True)).send_calib(cal, save=True)
     with pytest.raises(InputError, match="no acknowledgement"):
-        C.Board(FakeBoard(lose=99)).send_calib(cal, save=True)
+        link.Board(FakeBoard(lose=99)).send_calib(cal, save=True)
     with pytest.raises(InputError, match="singular"):  # refused before sending
-        C.Board(FakeBoard()).send_calib(dict(cal, mag_matrix=[0.0] * 9), save=True)
+        link.Board(FakeBoard()).send_calib(dict(cal, mag_matrix=[0.0] * 9), save=True)
 
 
 class PoseBoard(FakeBoard):
@@ -223,8 +223,9 @@ def test_calibrate_accel_from_a_port(monkeypatch, tmp_path, capsys, shaky):
         def __exit__(self, *a):
             return False
 
-    monkeypatch.setattr(C, "open_board", lambda port, baud=115200: (C.Board(fb), Port()))
-    monkeypatch.setattr(C, "ACK_TIMEOUT_S", 0.2)
+    import strapdown.cli.calibrate as cli_cal
+    monkeypatch.setattr(cli_cal, "open_board", lambda port, baud=115200: (link.Board(fb), Port()))
+    monkeypatch.setattr(link, "ACK_TIMEOUT_S", 0.2)
     monkeypatch.setattr("sys.stdin", Stdin(fb))
     out = tmp_path / "acc.json"
     rc = main(["calibrate", "accel", "--port", "/dev/fake", "--pose-s", "1.0", "-o", str(out)])

@@ -95,7 +95,7 @@ def run(args) -> int:
         write_text(args.header, magcal.c_header(cal))
         print(f"C header -> {args.header}")
     if args.send:
-        from .calibrate import open_board
+        from ..board.link import open_board
         board, port = open_board(args.send, args.baud)
         with port:
             cur = board.current_calib()

@@ -64,15 +64,13 @@ def harness(traj: Path, mode: str, rate: int, work: Path, *extra: str, eeprom: P
             uart_in: bytes | None = None):
     """hil_sim directly (the CONFIG frame of `strapdown hil`, or uart_in): rows, decoder,
     converter, log. eeprom: the board's EEPROM image (read at power-on, written back)."""
-    d = board_fw.fw_dir(mode)
     cfg = work / "cfg.bin"
     cfg.write_bytes(uart_in if uart_in is not None else
                     sp.config_frame({"mode": mode, "rate_hz": rate,
                                      "mag_ref": [float(v) for v in PAPER_MAG_REF]}))
     dump = work / "uart.bin"
     ee = ["--eeprom", str(eeprom)] if eeprom is not None else []
-    r = subprocess.run([str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj",
-                        str(traj), "--uart-in", str(cfg), "--uart-out", str(dump), *ee, *extra],
+    r = subprocess.run(board_fw.harness_cmd(mode, traj, cfg, dump, *ee, *extra),
                        capture_output=True, text=True, check=True)
     rows, dec, conv = board_cmp.decode(dump.read_bytes())
     return rows, dec, conv, r.stderr

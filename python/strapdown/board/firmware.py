@@ -21,6 +21,19 @@ def fw_dir(mode: str) -> Path:
     return REPO / "build" / ("firmware-" + v if v else "firmware")
 
 
+def harness_cmd(mode: str, traj, uart_in, uart_out, *extra: str) -> list[str]:
+    """The simulated board's command line (sim/hil): hil_sim with the image that has `mode`,
+    the trajectory CSV, the PC's bytes from uart_in and the board's to uart_out."""
+    d = fw_dir(mode)
+    return [str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj", str(traj),
+            "--uart-in", str(uart_in), "--uart-out", str(uart_out), *extra]
+
+
+def harness_failed(stderr: str) -> InputError:
+    """The one-line error of a harness run that failed (its last line of stderr)."""
+    return InputError("simulator failed: " + (stderr.strip().splitlines() or ["?"])[-1])
+
+
 def build(mode: str = "ekf") -> None:
     """make firmware hil-harness (incremental); clear errors for missing tools."""
     if not (REPO / "mk" / "firmware.mk").is_file():

@@ -127,17 +127,15 @@ def run_harness(mode: str, traj: Path, uart_in: bytes, work: Path, reset_at: flo
     """The simulated board (hil_sim of `strapdown hil`) with the PC's bytes uart_in; imu:
     the chips' imperfection preset where the harness has them (ideal: exactly the
     trajectory, to the chips' resolution)."""
-    d = board_fw.fw_dir(mode)
     (work / "in.bin").write_bytes(uart_in)
-    cmd = [str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj", str(traj),
-           "--uart-in", str(work / "in.bin"), "--uart-out", str(work / "out.bin"), "--quiet"]
+    cmd = board_fw.harness_cmd(mode, traj, work / "in.bin", work / "out.bin", "--quiet")
     if reset_at is not None:
         cmd += ["--reset-at", str(reset_at)]
     if imu is not None and "--imu" in harness_options(mode):
         cmd += ["--imu", imu]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
-        raise InputError("simulator failed: " + (r.stderr.strip().splitlines() or ["?"])[-1])
+        raise board_fw.harness_failed(r.stderr)
     return (work / "out.bin").read_bytes()
 
 

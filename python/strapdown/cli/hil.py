@@ -24,7 +24,7 @@ from ..io import serial_protocol as sp
 
 # the library this command runs (tests and benchmarks use it, not this module)
 from ..board.compare import board_samples, compare, decode, host_params
-from ..board.firmware import build, fw_dir
+from ..board.firmware import build, harness_cmd, harness_failed
 IMU_PRESETS = ("ideal", "published", "datasheet")
 
 
@@ -104,17 +104,14 @@ def simulate(args, rec, mag_ref_ned, workdir: Path):
     cfg = workdir / "config.bin"
     cfg.write_bytes(sp.config_frame(board_config(args, mag_ref_ned)))
     uart = Path(args.uart_dump) if args.uart_dump else workdir / "uart.bin"
-    d = fw_dir(args.mode)
-    cmd = [str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj", str(traj),
-           "--uart-in", str(cfg), "--uart-out", str(uart)]
-    cmd += harness_options(args)
+    cmd = harness_cmd(args.mode, traj, cfg, uart, *harness_options(args))
     if args.duration is not None:
         if not args.duration > 0:
             raise InputError("--duration must be positive")
         cmd += ["--duration", str(args.duration)]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
-        raise InputError("simulator failed: " + (r.stderr.strip().splitlines() or ["?"])[-1])
+        raise harness_failed(r.stderr)
     return uart.read_bytes(), r.stderr.strip()
 
 

@@ -204,9 +204,7 @@ class HilSource(Source):
         with self._lock:
             args = argparse.Namespace(**vars(self.args))
         cfg_path.write_bytes(sp.config_frame(hil.board_config(args, mag_ref)))
-        d = board_fw.fw_dir(args.mode)
-        cmd = [str(d / "hil_sim"), "--firmware", str(d / "strapdown_imu.elf"), "--traj", str(traj),
-               "--uart-in", str(cfg_path), "--uart-out", "/dev/stdout", "--quiet"]
+        cmd = board_fw.harness_cmd(args.mode, traj, cfg_path, "/dev/stdout", "--quiet")
         if args.duration is not None:
             cmd += ["--duration", str(args.duration)]
         stream = BoardStream(self.hub)

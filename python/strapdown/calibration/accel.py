@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..constants import G0
 from ..errors import InputError
 
-G = 9.80665
+G = G0
 # the six faces in the order the procedure asks for them: axis that points up
 FACES = [("+z", (0, 0, 1)), ("-z", (0, 0, -1)), ("+x", (1, 0, 0)), ("-x", (-1, 0, 0)),
          ("+y", (0, 1, 0)), ("-y", (0, -1, 0))]

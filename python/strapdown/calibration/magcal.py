@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..constants import G0
 from ..errors import Fix, InputError
 
 MIN_SAMPLES = 30
@@ -291,7 +292,7 @@ ALIGN_MIN_SAMPLES = 30
 ALIGN_MAX_COND = 1e4
 
 
-def align(cal: MagCal, acc: np.ndarray, mag: np.ndarray, g: float = 9.80665) -> MagCal:
+def align(cal: MagCal, acc: np.ndarray, mag: np.ndarray, g: float = G0) -> MagCal:
     """Sets cal.rotation, the magnetometer's mounting in the accelerometer's frame, from
     samples of both (N, 3; raw magnetometer in uT): R minimises the spread of
     acc . R W (mag - b) over the quasi-static samples. InputError when the log does not

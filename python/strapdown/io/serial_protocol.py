@@ -336,8 +336,12 @@ class Decoder:
 
 
 # the firmware's datasheet scale factors (sen10724.h), used until a HELLO says otherwise
-DEFAULT_SCALE = {"acc_lsb": 0.0039 * 9.80665, "gyr_lsb": math.pi / 180.0 / 14.375,
-                 "mag_lsb": 100.0 / 1090.0}
+def _chip_lsb() -> dict:
+    from ..sensors.sensor_models import ADXL345_LSB, HMC5883L_LSB, ITG3200_LSB
+    return {"acc_lsb": ADXL345_LSB, "gyr_lsb": ITG3200_LSB, "mag_lsb": HMC5883L_LSB}
+
+
+DEFAULT_SCALE = _chip_lsb()
 
 
 class SampleConverter:

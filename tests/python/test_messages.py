@@ -29,14 +29,16 @@ def _strings(tree):
 
 def test_no_library_message_names_a_cli_flag():
     """Every string of the library (outside cli/, docstrings aside) is free of `--flag`
-    text; a message like 'give --mag-ref N E D' in attitude/reference.py fails here."""
+    text; a message like 'give --mag-ref N E D' in attitude/reference.py fails here. A
+    string that is one flag alone is an argument of the simulated board's own command
+    line (board.firmware.harness_cmd), not a message."""
     hits = []
     for f in PKG.rglob("*.py"):
         rel = f.relative_to(PKG)
         if rel.parts[0] in ("cli", "view"):
             continue
         for line, text in _strings(ast.parse(f.read_text())):
-            if FLAG.search(text):
+            if FLAG.search(text) and not FLAG.fullmatch(text):
                 hits.append(f"{rel}:{line}: {text.strip()[:60]}")
     assert not hits, hits
 

@@ -85,7 +85,7 @@ def open_board(port: str, baud: int = 115200) -> tuple[Board, object]:
     try:
         import serial
     except ImportError:
-        raise InputError("pyserial is needed for --port (pip install pyserial)")
+        raise InputError("pyserial is needed to talk to a board (pip install pyserial)")
     try:
         s = serial.Serial(port, baud, timeout=0.05)
     except (serial.SerialException, ValueError) as e:

@@ -1,5 +1,6 @@
-"""Accelerometer offset and scale from the six-position procedure: the board held
-still with each axis up and each axis down in turn.
+"""Accelerometer offset and scale from still poses: the board held still with each axis
+up and each axis down at least once (the guided session of `strapdown calibrate accel`
+asks for seven, board.session).
 
     calibrated = A (raw - b)          (m/s^2, specific force)
 
@@ -26,7 +27,7 @@ from ..constants import G0
 from ..errors import InputError
 
 G = G0
-# the six faces in the order the procedure asks for them: axis that points up
+# the six faces, each axis up and down: the axis that points up
 FACES = [("+z", (0, 0, 1)), ("-z", (0, 0, -1)), ("+x", (1, 0, 0)), ("-x", (-1, 0, 0)),
          ("+y", (0, 1, 0)), ("-y", (0, -1, 0))]
 # stillness of one pose: standard deviation per axis

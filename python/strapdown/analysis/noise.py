@@ -349,8 +349,7 @@ def filter_params(noise: dict, rate: float, acc_ref=None, mag_ref=None, frame: s
     sign[sign == 0] = 1.0
     dq = (q1 * sign - q0)[ok]
     meas_var = np.full(4, float(np.mean(dq ** 2)))  # attitude-averaged: the same on each component
-    return {"gyr_noise": gyr_noise, "bias_rw": bias_rw, "meas_var": meas_var,
-            "meas_var_components": dq.var(axis=0), "rate": float(rate)}
+    return {"gyr_noise": gyr_noise, "bias_rw": bias_rw, "meas_var": meas_var}
 
 
 # --- plot -------------------------------------------------------------------------------

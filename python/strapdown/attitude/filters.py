@@ -36,6 +36,18 @@ def continuing(state) -> bool:
     return state is not None and state.get("dt0") is not None
 
 
+def batch_call(fn, args, state):
+    """(q, bias, flags) of a C batch entry point that carries its filter state between the
+    chunks of a log: state None runs the whole log in one call; else the filter continues
+    from the previous chunk's state bytes (kept in state["blob"]) when there is one."""
+    if state is None:
+        return fn(*args)
+    go = continuing(state)
+    q, bias, flags, state["blob"] = fn(*args, dt0=state["dt0"] if go else 0.0,
+                                       state=state["blob"] if go else None, return_state=True)
+    return q, bias, flags
+
+
 def _triad(c, inp, params, state=None):
     last0 = state.get("last") if continuing(state) else None
     q, flags = c.triad(inp.acc, _mag(inp), inp.acc_ref, inp.mag_ref, inp.method, last0)
@@ -108,13 +120,7 @@ def _kf(name: str) -> Callable:
         args = (n_x, inp.t, inp.gyr, inp.acc, _mag(inp), inp.acc_ref, inp.mag_ref, inp.method,
                 v("gyr_noise"), v("bias_rw"), v("meas_var"), float(full["p0"]),
                 float(full["p0_bias"]), float(full["gap_noise"]))
-        if state is None:
-            q, bias, flags = c.kf(*args)
-        else:
-            go = continuing(state)
-            q, bias, flags, state["blob"] = c.kf(*args, dt0=state["dt0"] if go else 0.0,
-                                                 state=state["blob"] if go else None,
-                                                 return_state=True)
+        q, bias, flags = batch_call(c.kf, args, state)
         out = {"q": q, "flags": flags, "params": p}
         if bias is not None:
             out["bias"] = bias

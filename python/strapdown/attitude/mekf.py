@@ -6,7 +6,7 @@ import numpy as np
 
 from ..errors import InputError
 from .core import arr
-from .filters import continuing, register
+from .filters import batch_call, register
 
 def _scalar(name, v) -> float:
     """The filter's noise model is isotropic: a per-axis value (e.g. gyr_noise or
@@ -42,13 +42,7 @@ def _mekf(c, inp, params, state=None):
         mag_ref = np.array([1.0, 0.0, 0.0])
     args = (inp.t, inp.gyr, inp.acc, mag, arr(mag_ref, inp.precision), up, p)
     try:
-        if state is None:
-            q, bias, flags = c.mekf(*args)
-        else:
-            go = continuing(state)
-            q, bias, flags, state["blob"] = c.mekf(*args, dt0=state["dt0"] if go else 0.0,
-                                                   state=state["blob"] if go else None,
-                                                   return_state=True)
+        q, bias, flags = batch_call(c.mekf, args, state)
     except ValueError as e:  # out-of-range value: one line, no traceback
         raise InputError(f"{e} (given: {p})") from None
     merged = dict(defaults)

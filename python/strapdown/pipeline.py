@@ -113,13 +113,7 @@ def estimate_all(rec, setup: Setup | None = None, filters=None, baselines=None,
         p[name] = {**p.get(name, {}), **extra}
     names = list(filters) if filters else list(attitude.FILTERS)
     qs = {k: r.q for k, r in attitude.run(inp, names, p).items()}
-    base = ev.available_baselines() if baselines is None else list(baselines)
-    for b in base:
-        if b not in ev.BASELINES:
-            raise InputError(f"unknown baseline {b!r} (known: {', '.join(ev.BASELINES)})")
-    missing = [b for b in base if b not in ev.available_baselines()]
-    if missing:
-        raise InputError(f"baseline(s) not installed: {', '.join(missing)}")
+    base = ev.check_baselines(baselines)
     given_ref = None if "mag_ref_from_data" in info or not inp.has_mag else info["mag_ref_ned"]
     brec = rec
     if setup.mag_cal is not None:

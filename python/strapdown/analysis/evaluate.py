@@ -80,6 +80,20 @@ def available_baselines() -> list[str]:
     return [b for b in BASELINES if importlib.util.find_spec(b) is not None]
 
 
+def check_baselines(baselines=None) -> list[str]:
+    """The baselines to run: None means every installed one; a name that is unknown or
+    not installed is an InputError."""
+    if baselines is None:
+        return available_baselines()
+    for b in baselines:
+        if b not in BASELINES:
+            raise InputError(f"unknown baseline {b!r} (known: {', '.join(BASELINES)})")
+    missing = [b for b in baselines if b not in available_baselines()]
+    if missing:
+        raise InputError(f"baseline(s) not installed: {', '.join(missing)}")
+    return list(baselines)
+
+
 def _frame_from_enu(q_enu: np.ndarray, frame: str) -> np.ndarray:
     return q_enu if frame == "enu" else quat_mul(Q_NED_FROM_ENU, q_enu)
 

@@ -52,15 +52,9 @@ def expand(paths) -> list[Path]:
 def run(args) -> int:
     from ..analysis import evaluate as ev_mod
     from ..pipeline import evaluate_trial
-    baselines = [] if args.no_baselines else args.baselines  # None: every installed one
-    for b in baselines or []:
-        if b not in ev_mod.BASELINES:
-            raise InputError(f"unknown baseline {b!r} (known: {', '.join(ev_mod.BASELINES)})")
-    missing = [b for b in (baselines or []) if b not in ev_mod.available_baselines()]
-    if missing:
-        raise InputError(f"baseline(s) not installed: {', '.join(missing)}")
-    if baselines is None:
-        baselines = ev_mod.available_baselines()
+    given = [] if args.no_baselines else args.baselines  # None: every installed one
+    baselines = ev_mod.check_baselines(given)  # before any input is read
+    if given is None:
         absent = [b for b in ev_mod.BASELINES if b not in baselines]
         if absent:  # said, not silently dropped
             print(f"strapdown evaluate: baseline(s) not installed, not compared: {', '.join(absent)} "

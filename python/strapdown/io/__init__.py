@@ -43,14 +43,14 @@ _WHERE = {"columns": "CSV files", "t_unit": "CSV files", "rate": "CSV files with
           "frame": "CSV files (BROAD is ENU; a bag's frame is its own)", "topic": "ROS bags"}
 
 
-def check_load_args(path: Path, columns, rate, kw: dict | None = None) -> str:
-    """The checks of load()'s arguments before any reading; returns the format. A keyword
-    no format takes is an error listing the valid ones; one of another format (given, not
-    None) says which files it applies to."""
+def check_load_args(path: Path, given: dict) -> str:
+    """The checks of load()'s keywords (given: name -> value) before any reading; returns
+    the format. A keyword no format takes is an error listing the valid ones; one of
+    another format (given, not None) says which files it applies to."""
     if not path.exists():
         raise InputError(f"{path}: no such file")
     fmt = detect_format(path)
-    given = {"columns": columns, "rate": rate, **(kw or {})}
+    rate = given.get("rate")
     known = {k for ks in FORMAT_KEYWORDS.values() for k in ks}
     unknown = sorted(k for k in given if k not in known)
     if unknown:
@@ -75,7 +75,7 @@ def load(path, columns=None, gyr_unit=None, acc_unit=None, mag_unit=None, **kw) 
     file's format does not take is an InputError (FORMAT_KEYWORDS).
     """
     path = Path(path)
-    fmt = check_load_args(path, columns, kw.get("rate"), {k: v for k, v in kw.items() if k != "rate"})
+    fmt = check_load_args(path, {"columns": columns, **kw})
     opts = dict(gyr_unit=gyr_unit, acc_unit=acc_unit, mag_unit=mag_unit, **kw)
     if fmt == "csv":
         from .csvfile import read_csv

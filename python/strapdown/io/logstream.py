@@ -132,6 +132,5 @@ class LogStream:
 def open_log(path, **kw) -> LogStream:
     """The log at `path` in chunks; keywords as io.load's (and chunk: rows per chunk)."""
     from . import check_load_args
-    check_load_args(Path(path), kw.get("columns"), kw.get("rate"),
-                    {k: v for k, v in kw.items() if k not in ("columns", "rate", "chunk")})
+    check_load_args(Path(path), {k: v for k, v in kw.items() if k != "chunk"})
     return LogStream(path, **kw)

@@ -55,6 +55,7 @@ static const sd_mekf_params SD_FLASH mekf_defaults = {
     .tilt_init = SD_C(1.0), /* rad: unknown at a start in motion; leave-one-group-out */
     .heading_init = SD_C(0.2),
     .mag_off_rw = SD_C(0.02),
+    .drift_time = SD_C(40.0), /* s, chosen on simulation (bench/tune_drift_time.py) */
 };
 
 void sd_mekf_default_params(sd_mekf_params *p)
@@ -76,7 +77,7 @@ static int params_ok(const sd_mekf_params *p)
         if (x == &p->latency) /* may be negative (a sensor ahead of its timestamps) */
             continue;
         if (x == &p->gyr_scale || x == &p->bias_rw || x == &p->mag_new_gyr || x == &p->head_rw ||
-            x == &p->sample_delay || x == &p->mag_off_rw) {
+            x == &p->sample_delay || x == &p->mag_off_rw || x == &p->drift_time) {
             if (*x < SD_C(0.0))
                 return 0;
         } else if (!(*x > SD_C(0.0))) {
@@ -767,8 +768,18 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
                  * within seconds. */
                     e = f->nu_lp += (nu - f->nu_lp) * dt;
                     e *= e;
-                    if (ok && e * h2 > n2 && f->P[IX(2, 2)] < e)
+                    if (ok && e * h2 > n2 && f->P[IX(2, 2)] < e) {
                         f->P[IX(2, 2)] += e * dt;
+                        /* and the gyro bias variance by (e / drift_time)^2 per second,
+                         * shared among the body axes by their part of the vertical
+                         * (R_z): an unpredicted heading drift means the bias changed.
+                         * Opened, the tilt updates relearn its horizontal part too. */
+                        if (p->drift_time > SD_C(0.0)) {
+                            e *= dt / (p->drift_time * p->drift_time);
+                            for (i = 0; i < 3; i++)
+                                f->P[IX(3 + i, 3 + i)] += e * R[6 + i] * R[6 + i];
+                        }
+                    }
                     update_heading(f->P, dx, nu, r);
                 }
             } else {

@@ -99,6 +99,9 @@ typedef struct {
     /* fraction of |B| per sqrt(s): how fast a body-fixed magnetometer offset may
      * change (a magnet fixed to the sensor); 0: not tracked (always so on the Uno) */
     sd_real mag_off_rw;
+    /* s: a persistent heading error e (see docs/filters.md) also grows the gyro bias
+     * variance about the vertical by (e / drift_time)^2 per second; 0: heading only */
+    sd_real drift_time;
 } sd_mekf_params;
 
 typedef struct {

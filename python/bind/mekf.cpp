@@ -22,7 +22,7 @@ using M = In2<sd_real>;
     X(acc_tau) X(acc_lp_tau) X(acc_lp_zeta) X(mag_dist) X(mag_tau) X(mag_gate) X(mag_gate_dip) \
     X(mag_ref_tau) X(mag_new_time) X(mag_new_gyr) X(rest_tau) X(rest_gyr) X(rest_acc) \
     X(rest_time) X(latency) X(sample_delay) X(max_gap) X(gyr_hold) X(mag_learn_time) X(head_rw) \
-    X(tilt_init) X(heading_init) X(mag_off_rw)
+    X(tilt_init) X(heading_init) X(mag_off_rw) X(drift_time)
 // clang-format on
 
 static nb::dict params_to_dict(const sd_mekf_params &p)

@@ -12,6 +12,17 @@
 #include "sd_mekf.h"
 #include "sd_quat.h"
 
+/* table-top motion: 30 s at rest, then turns about the vertical with a little
+ * tilt (body z stays within ~10 deg of the vertical: the vertical bias is seen
+ * by the magnetometer only, as on a cart or a slowly carried phone) */
+static void rate_flat(double t, double w[3])
+{
+    double on = t >= 30.0 ? 1.0 : 0.0;
+    w[0] = on * 0.05 * sin(0.5 * t);
+    w[1] = on * 0.05 * sin(0.7 * t + 1.0);
+    w[2] = on * (0.6 * sin(0.2 * t) + 0.3 * sin(0.9 * t + 2.0));
+}
+
 /* motion from t = 0 (no initial rest) */
 static void rate_moving(double t, double w[3])
 {
@@ -42,13 +53,16 @@ typedef struct {
     double gyr_out_from, gyr_out_to; /* s: gyro NaN */
     double gap_at, gap_len;          /* s: no samples at all */
     double gyr_hold;                 /* parameter override when > 0 */
-    double bias_step_at;             /* s: from then on every gyro axis biased 1 deg/s more */
+    double bias_step_at;             /* s: from then on every gyro axis biased more */
+    double bias_step;                /* deg/s of that step (0: 1 deg/s) */
+    int flat;                        /* rate_flat from a level start instead of rate_moving */
 } scen;
 
 typedef struct {
     double conv_t;    /* s after the disturbance ends until the error stays below 2 deg */
     double conv_tilt; /* the same for the tilt alone, below 1 deg */
     double tilt_rms_end, total_rms_end; /* last 30 s */
+    double total_rms_after;             /* from t_end to the end */
     double P_tilt_after_out;            /* P_xx at the end of the gyro outage */
     int finite, flags_or, not_init_after_first;
 } res;
@@ -62,11 +76,18 @@ static res run(const scen *sc, double T)
     double w[3], t_end, last_bad = -1.0, last_bad_tilt = -1.0, s_t = 0.0, s_a = 0.0;
     sd_real mref[3] = {19.5f, -1.2f, 45.0f};
     truth tr = {{0.6, 0.5, -0.3, 0.55}, 0.0};
+    const double step = (sc->bias_step != 0 ? sc->bias_step : 1.0) * 3.14159265358979323846 / 180.0;
+    double s_after = 0.0;
+    int n_after = 0;
     sd_mekf f;
     sd_mekf_params p;
     res o;
     int k = 0, i, n_end = 0;
     double n = sqrt(0.36 + 0.25 + 0.09 + 0.3025);
+    if (sc->flat) { /* level, heading 40 deg */
+        tr.q[0] = cos(0.35), tr.q[1] = tr.q[2] = 0.0, tr.q[3] = sin(0.35);
+        n = 1.0;
+    }
     for (i = 0; i < 4; i++)
         tr.q[i] /= n;
     memset(&o, 0, sizeof o);
@@ -80,6 +101,8 @@ static res run(const scen *sc, double T)
         p.head_rw = (sd_real)atof(getenv("MEKF_HEAD_RW"));
     if (getenv("MEKF_LP_TAU"))
         p.acc_lp_tau = (sd_real)atof(getenv("MEKF_LP_TAU"));
+    if (getenv("MEKF_DRIFT_TIME"))
+        p.drift_time = (sd_real)atof(getenv("MEKF_DRIFT_TIME"));
     if (getenv("MEKF_ACC_TAU"))
         p.acc_tau = (sd_real)atof(getenv("MEKF_ACC_TAU"));
     if (sc->gyr_hold > 0)
@@ -99,12 +122,12 @@ static res run(const scen *sc, double T)
         int fl;
         if (sc->gap_len > 0 && t0 >= sc->gap_at && t0 < sc->gap_at + dt) /* stream stops */
             while (tr.t - t0 < sc->gap_len)
-                truth_step(&tr, dt, w, rate_moving);
-        truth_step(&tr, dt, w, rate_moving);
+                truth_step(&tr, dt, w, sc->flat ? rate_flat : rate_moving);
+        truth_step(&tr, dt, w, sc->flat ? rate_flat : rate_moving);
         dts = (sd_real)(tr.t - t0);
         for (i = 0; i < 3; i++)
             g[i] = (sd_real)(w[i] + bias[i] + 0.002 * check_normal() +
-                             (sc->bias_step_at > 0 && tr.t >= sc->bias_step_at ? DEG : 0.0));
+                             (sc->bias_step_at > 0 && tr.t >= sc->bias_step_at ? step : 0.0));
         truth_body_vec(tr.q, f_nav, 0.02, a);
         truth_body_vec(tr.q, m_nav, 0.3, m);
         if (tr.t < sc->acc_bad_to) { /* motion acceleration along body x */
@@ -127,6 +150,11 @@ static res run(const scen *sc, double T)
             last_bad = tr.t;
         if (tilt_err(tr.q, f.q_out) > 1.0 * DEG)
             last_bad_tilt = tr.t;
+        if (tr.t >= t_end) {
+            double ea = total_err(tr.q, f.q_out);
+            s_after += ea * ea;
+            n_after++;
+        }
         if (tr.t > T - 30.0) {
             double et = tilt_err(tr.q, f.q_out), ea = total_err(tr.q, f.q_out);
             s_t += et * et;
@@ -142,11 +170,20 @@ static res run(const scen *sc, double T)
                (double)f.P[21]);
     o.tilt_rms_end = sqrt(s_t / n_end);
     o.total_rms_end = sqrt(s_a / n_end);
+    o.total_rms_after = sqrt(s_after / (n_after > 0 ? n_after : 1));
     if (getenv("MEKF_TEST_VERBOSE"))
-        printf(
-            "conv_t %.2f s (tilt %.2f s), tilt %.3f deg, total %.3f deg (last 30 s), P_tilt %.3g\n",
-            o.conv_t, o.conv_tilt, o.tilt_rms_end / DEG, o.total_rms_end / DEG, o.P_tilt_after_out);
+        printf("conv_t %.2f s (tilt %.2f s), tilt %.3f deg, total %.3f deg (last 30 s), %.3f deg "
+               "(after), P_tilt %.3g\n",
+               o.conv_t, o.conv_tilt, o.tilt_rms_end / DEG, o.total_rms_end / DEG,
+               o.total_rms_after / DEG, o.P_tilt_after_out);
     return o;
+}
+
+/* the bias steps' size, deg/s: MEKF_STEP overrides it (bench/tune_drift_time.py) */
+static double env_step(double def)
+{
+    const char *s = getenv("MEKF_STEP");
+    return s ? atof(s) : def;
 }
 
 int main(void)
@@ -219,17 +256,35 @@ int main(void)
 
     /* gyro bias step of 1 deg/s on every axis at 90 s, in motion (no rest):
      * the heading drifts from the field until the persistent heading
-     * innovation grows the heading variance and the field pulls it back.
-     * Measured (double): below 2 deg 108 s after the step (tilt below 1 deg
-     * after 115 s: the bias is learned in motion), 1.07 deg total over the
-     * last 30 s; with bias_rw 1e-5 1.82 deg, and the total check fails. */
+     * innovation grows the heading and vertical bias variances and the field
+     * pulls both in. Measured (double, float alike): below 2 deg 58 s after
+     * the step (tilt below 1 deg after 54 s), 0.32 deg total over the last
+     * 30 s; with drift_time 0 108 s and 1.07 deg, and both checks fail. */
     {
         scen sc = base;
         sc.bias_step_at = 90.0;
+        sc.bias_step = env_step(1.0);
         o = run(&sc, 230.0);
         CHECK(o.finite);
-        CHECK(o.conv_t < 130.0);
-        CHECK(o.total_rms_end < 1.45 * DEG);
+        CHECK(o.conv_t < 80.0);
+        CHECK(o.total_rms_end < 0.6 * DEG);
+    }
+
+    /* the same step after 30 s at rest, at the start of table-top motion: the
+     * vertical bias is seen by the magnetometer alone, and the rest left its
+     * variance tiny. Measured: below 2 deg 28 s after the step, 0.15 deg over
+     * the last 30 s, 2.10 deg from the step on; with drift_time 0 180 s (never
+     * within the run), 3.37 and 5.10 deg, and every check below fails. */
+    {
+        scen sc = base;
+        sc.flat = 1;
+        sc.bias_step_at = 30.0;
+        sc.bias_step = env_step(1.0);
+        o = run(&sc, 210.0);
+        CHECK(o.finite);
+        CHECK(o.conv_t < 60.0);
+        CHECK(o.total_rms_end < 0.5 * DEG);
+        CHECK(o.total_rms_after < 3.0 * DEG);
     }
 
     /* every parameter validated: NaN or out of range -> SD_ERR_ARG */

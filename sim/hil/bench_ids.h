@@ -20,7 +20,9 @@
     X(15, fp_add)         /* one float add */                                                      \
     X(16, fp_div)         /* one float divide */                                                   \
     X(17, fp_sqrt)        /* sqrtf */                                                              \
-    X(18, mekf_step)      /* mode table: sd_mekf_step (bench_mekf.elf) */
+    X(18, mekf_step)      /* mode table: sd_mekf_step (bench_mekf.elf) */                          \
+    X(19, mekf_steady)    /* the same after the start phase */                                     \
+    X(20, mekf_drift)     /* the same with the persistent-innovation growth taken */
 
 #define BENCH_MAX_ID 32
 

@@ -146,6 +146,34 @@ int main(void)
 
         sd_kin_step(qt, w, dt);
     }
+#ifdef BENCH_MEKF
+    /* past the start phase (acc_lp_tau = 3 s): the steady step (19), and the
+     * step whose persistent heading innovation grows the heading and bias
+     * variances (20: the innovation mean forced to 0.5 rad, its costliest path) */
+    for (k = 0; k < 200; k++) {
+        sd_real qc[4], acc[3], mag[3], gyr[3], q[4];
+        sd_real g_nav[3] = {SD_C(0.0), SD_C(0.0), SD_C(-9.81)};
+        sd_quat_conj(qt, qc);
+        sd_quat_rotate(qc, g_nav, acc);
+        sd_quat_rotate(qc, mag_ref, mag);
+        for (i = 0; i < 3; i++)
+            gyr[i] = w[i];
+        if (k < 184) {
+            m_mekf->step(&mode_f[0], &ref, gyr, acc, mag, dt, q);
+        } else if (k < 192) {
+            bench_begin(19);
+            m_mekf->step(&mode_f[0], &ref, gyr, acc, mag, dt, q);
+            bench_end(19);
+        } else {
+            mode_f[0].mekf.nu_lp = SD_C(0.5);
+            mode_f[0].mekf.P[14] = SD_C(1e-4);
+            bench_begin(20);
+            m_mekf->step(&mode_f[0], &ref, gyr, acc, mag, dt, q);
+            bench_end(20);
+        }
+        sd_kin_step(qt, w, dt);
+    }
+#endif
     /* sleep with interrupts off: simavr stops here */
     sleep_enable();
     sleep_cpu();

@@ -271,8 +271,11 @@ def main(argv=None) -> int:
             "defaults were chosen\"; for `mag_tau` the two folds differ and its value uses both "
             "groups, so these figures are not held out for it), the online "
             "magnetometer offset (`mag_off_rw`) on simulation, but its switch threshold after "
-            "seeing trials 26 and 32, which are not held out for it (docs/filters.md); every other "
-            "value from the sensor or the physics of the motion.\n\n" + table(s, res) +
+            "seeing trials 26 and 32, which are not held out for it (docs/filters.md); the bias "
+            "variance growth (`drift_time`) on simulation (`bench/tune_drift_time.py`), though "
+            "these trials were also run with two other values of it during development "
+            "(docs/filters.md); every other value from the sensor or the physics of the "
+            "motion.\n\n" + table(s, res) +
             "\nPer trial, mekf (VQF) total RMSE in degrees (6D: inclination):\n\n" +
             per_trial(res, conds))
     print(text)

@@ -86,7 +86,7 @@ def test_float32_agrees_with_float64(results):
         dot = np.abs(np.sum(a[ok] * b[ok], axis=1) / np.linalg.norm(a[ok], axis=1)
                      / np.linalg.norm(b[ok], axis=1))
         worst = np.degrees(2 * np.arccos(np.clip(dot.min(), 0, 1)))
-        assert worst < 0.05, (n, worst)  # measured worst 0.0074 deg (06 fast rotation)
+        assert worst < 0.05, (n, worst)  # measured worst 0.0077 deg (06 fast rotation)
         assert abs(r["rmse"]["float32"]["total_rmse_deg"]
                    - r["rmse"]["float64"]["total_rmse_deg"]) < 0.02, n
 

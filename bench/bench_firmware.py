@@ -32,6 +32,8 @@ REPO = Path(__file__).resolve().parents[1]
 F_CPU = 16e6
 PAPER_MAG_REF = ["17.01406", "-6.55404", "-13.87684"]  # the simulator's default (uT, N E D)
 TARGETS = {"ekf_step": 60000, "ekf_rw_step": 160000}
+# mekf: the issue bounds its worst case at 50 Hz, so its maximum is checked
+TARGETS_MAX = {"mekf_step": 160000, "mekf_steady": 160000, "mekf_drift": 160000}
 
 
 def report() -> dict:
@@ -349,13 +351,16 @@ def main() -> int:
     sec = rep["sections"]
     print("## Cycles on the ATmega328P (simavr, interrupts off, median of the bench ELF)")
     print(f"{'section':<20}{'cycles':>10}{'max':>10}{'ms @16MHz':>11}{'max rate Hz':>12}  target")
-    for name in ["triad", "ekf_step", "ekf_rw_step", "mekf_step", "ekf_predict", "ekf_update",
+    for name in ["triad", "ekf_step", "ekf_rw_step", "mekf_step", "mekf_steady", "mekf_drift",
+                 "ekf_predict", "ekf_update",
                  "ekf_rw_predict", "ekf_rw_update", "kin_transition",
                  "triad_dcm", "dcm_to_quat", "quat_normalize",
                  "fp_mul", "fp_add", "fp_div", "fp_sqrt"]:
         s = sec[name]
-        tgt = TARGETS.get(name)
-        mark = "" if tgt is None else f"<= {tgt}: {'met' if s['median'] <= tgt else 'NOT met'}"
+        tgt, v, what = TARGETS.get(name), s["median"], ""
+        if name in TARGETS_MAX:
+            tgt, v, what = TARGETS_MAX[name], s["max"], "max "
+        mark = "" if tgt is None else f"{what}<= {tgt}: {'met' if v <= tgt else 'NOT met'}"
         print(f"{name:<20}{s['median']:>10.0f}{s['max']:>10.0f}{1e3 * s['median'] / F_CPU:>11.2f}"
               f"{F_CPU / s['median']:>12.0f}  {mark}")
     print()

@@ -42,7 +42,8 @@ def test_other_filters_keys_and_none_are_ignored():
 
 
 @pytest.mark.parametrize("name,value", [("gyr_noise", -1.0), ("acc_lp_tau", 0.0),
-                                        ("sample_delay", 2.0), ("mag_gate", float("nan"))])
+                                        ("sample_delay", 2.0), ("mag_gate", float("nan")),
+                                        ("drift_time", -1.0)])
 def test_out_of_range_value_is_an_input_error(name, value):
     with pytest.raises(InputError, match="out of its range"):
         run(_inputs(*_level()), **{name: value})

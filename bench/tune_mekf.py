@@ -9,8 +9,10 @@ The shared trials fall into BROAD's two top-level groups, undisturbed (01 06
 search, the values of GRID that minimise the mean over CONDITIONS of
 mean(mekf total) / mean(VQF total) on its trials; the other group is scored
 with that choice. The defaults in src/sd_mekf.c are the values both folds
-choose; where they differ, the one whose configuration has the smaller sum
-of the two groups' scores (a tie-break; docs/filters.md gives both).
+choose; where they differ, docs/filters.md ("How the defaults were chosen")
+says how the default was set and what it is not held out for. Every other
+parameter stays at its default (drift_time included, chosen on simulation by
+bench/tune_drift_time.py).
 Conditions and methods: bench/bench_conditions.py."""
 from __future__ import annotations
 

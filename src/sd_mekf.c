@@ -317,8 +317,32 @@ SD_HELPER void hold(sd_mekf *f, sd_real dt)
 SD_HELPER void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
 {
     const sd_mekf_params *p = &f->par;
-    sd_real a = dt / (p->rest_tau + dt), dg = SD_C(0.0), da = SD_C(0.0), gl = SD_C(0.0);
+    sd_real a, dg = SD_C(0.0), da = SD_C(0.0), gl = SD_C(0.0);
     int i;
+#if SD_MEKF_REST_BLOCK
+    sd_real gm[3], am[3];
+    if (f->rb_t > SD_C(0.0) || dt < SD_MEKF_REST_DT) {
+        /* a short step: the block's mean, judged once the block is long enough (the
+         * decision holds meanwhile) */
+        f->rb_t += dt;
+        for (i = 0; i < 3; i++) {
+            f->rb_g[i] += gyr[i] * dt;
+            f->rb_a[i] += acc[i] * dt;
+        }
+        if (f->rb_t < SD_MEKF_REST_DT)
+            return;
+        dt = f->rb_t;
+        for (i = 0; i < 3; i++) {
+            gm[i] = f->rb_g[i] / dt;
+            am[i] = f->rb_a[i] / dt;
+            f->rb_g[i] = f->rb_a[i] = SD_C(0.0);
+        }
+        f->rb_t = SD_C(0.0);
+        gyr = gm;
+        acc = am;
+    }
+#endif
+    a = dt / (p->rest_tau + dt);
     for (i = 0; i < 3; i++) {
         sd_real e;
         f->gyr_lp[i] += a * (gyr[i] - f->gyr_lp[i]);
@@ -483,6 +507,11 @@ SD_HELPER void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int
     f->rest_t = SD_C(0.0);
     f->rest = 0;
     f->rest_axis = 0;
+#if SD_MEKF_REST_BLOCK
+    f->rb_t = SD_C(0.0);
+    for (i = 0; i < 3; i++)
+        f->rb_g[i] = f->rb_a[i] = SD_C(0.0);
+#endif
     if (!f->restart)
         f->have_mref = 0;
     f->restart = 0;
@@ -606,6 +635,11 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             if (acc_ok)
                 for (i = 0; i < 3; i++)
                     f->acc_lp[i] = acc[i];
+#if SD_MEKF_REST_BLOCK
+            f->rb_t = SD_C(0.0);
+            for (i = 0; i < 3; i++)
+                f->rb_g[i] = f->rb_a[i] = SD_C(0.0);
+#endif
         }
         if (acc_ok)
             rest_detect(f, gyr, acc, dt);

@@ -38,6 +38,18 @@
 #endif
 #endif
 
+/* rest judged on means over at least SD_MEKF_REST_DT s: above ~300 Hz the noise per
+ * sample (which grows with the rate) would otherwise break every rest; at lower rates each
+ * sample is its own block (the same test as on the Uno, which has no RAM for the sums) */
+#ifndef SD_MEKF_REST_BLOCK
+#ifdef __AVR__
+#define SD_MEKF_REST_BLOCK 0
+#else
+#define SD_MEKF_REST_BLOCK 1
+#endif
+#endif
+#define SD_MEKF_REST_DT SD_C(0.003)
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -118,6 +130,9 @@ typedef struct {
     sd_real lag[6], lag1[6];
     sd_real rest_t;
     int rest, rest_axis;
+#if SD_MEKF_REST_BLOCK
+    sd_real rb_g[3], rb_a[3], rb_t; /* the rest test's block: sums of gyr dt, acc dt, and dt */
+#endif
     /* magnetic reference, as (horizontal, vertical) components */
     sd_real mh_ref, mv_ref, mh_lp, mv_lp;
     sd_real mh_cand, mv_cand, cand_t;

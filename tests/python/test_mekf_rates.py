@@ -17,14 +17,18 @@ def _jittered(rec, seed):
     return rec.t + rng.uniform(-0.1, 0.1, len(rec.t)) * dt
 
 
-# measured (seed 1, total RMSE after 10 s, deg): 40 Hz 0.38, 100 Hz 0.36, 285.7 Hz 0.36,
-# 1 kHz 0.73 (no rest is detected there: docs/filters.md, "Known limits")
-@pytest.mark.parametrize("rate, bound", [(40.0, 0.6), (100.0, 0.6), (285.7, 0.6), (1000.0, 1.0)])
-def test_accurate_at_board_and_fast_rates(rate, bound):
+# Measured (seed 1, total RMSE after 10 s, deg): 0.38 at 40 Hz, 0.36 at 100 Hz and 285.7 Hz,
+# 0.40 at 1 kHz, rest found in 70 % of the samples at every rate. With the rest test on each
+# sample at 1 kHz (SD_MEKF_REST_BLOCK 0, as on the Uno) no rest is found and the error is 0.73:
+# both checks fail.
+@pytest.mark.parametrize("rate", [40.0, 100.0, 285.7, 1000.0])
+def test_accurate_at_board_and_fast_rates(rate):
     rec = simulate("paper", rate=rate, duration=120, seed=1)
-    q = strapdown.estimate(rec.gyr, rec.acc, rec.mag, t=_jittered(rec, 1), frame=rec.frame,
-                           mag_ref=rec.meta["mag_ref"])
+    r = strapdown.estimate(rec.gyr, rec.acc, rec.mag, t=_jittered(rec, 1), frame=rec.frame,
+                           mag_ref=rec.meta["mag_ref"], return_state=True)
     k = rec.t > rec.t[0] + 10
-    r = ev.rmse(q[k], rec.q_ref[k])
-    assert r["nan_skipped"] == 0
-    assert r["total_rmse_deg"] < bound, r
+    e = ev.rmse(r.q[k], rec.q_ref[k])
+    assert e["nan_skipped"] == 0
+    assert e["total_rmse_deg"] < 0.6, e
+    rest = r.flag("rest").mean()
+    assert rest > 0.6, rest

@@ -314,6 +314,19 @@ SD_HELPER void hold(sd_mekf *f, sd_real dt)
     }
 }
 
+/* the rest test's block starts empty (a (re)start, after a gyro outage) */
+static void rest_block_clear(sd_mekf *f)
+{
+#if SD_MEKF_REST_BLOCK
+    int i;
+    f->rb_t = SD_C(0.0);
+    for (i = 0; i < 3; i++)
+        f->rb_g[i] = f->rb_a[i] = SD_C(0.0);
+#else
+    (void)f;
+#endif
+}
+
 SD_HELPER void rest_detect(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], sd_real dt)
 {
     const sd_mekf_params *p = &f->par;
@@ -507,11 +520,7 @@ SD_HELPER void reset(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], int
     f->rest_t = SD_C(0.0);
     f->rest = 0;
     f->rest_axis = 0;
-#if SD_MEKF_REST_BLOCK
-    f->rb_t = SD_C(0.0);
-    for (i = 0; i < 3; i++)
-        f->rb_g[i] = f->rb_a[i] = SD_C(0.0);
-#endif
+    rest_block_clear(f);
     if (!f->restart)
         f->have_mref = 0;
     f->restart = 0;
@@ -635,11 +644,7 @@ int sd_mekf_step(sd_mekf *f, const sd_real gyr[3], const sd_real acc[3], const s
             if (acc_ok)
                 for (i = 0; i < 3; i++)
                     f->acc_lp[i] = acc[i];
-#if SD_MEKF_REST_BLOCK
-            f->rb_t = SD_C(0.0);
-            for (i = 0; i < 3; i++)
-                f->rb_g[i] = f->rb_a[i] = SD_C(0.0);
-#endif
+            rest_block_clear(f);
         }
         if (acc_ok)
             rest_detect(f, gyr, acc, dt);

@@ -54,7 +54,7 @@ typedef struct {
     double gap_at, gap_len;          /* s: no samples at all */
     double gyr_hold;                 /* parameter override when > 0 */
     double bias_step_at;             /* s: from then on every gyro axis biased more */
-    double bias_step;                /* deg/s of that step (0: 1 deg/s) */
+    double bias_step;                /* deg/s of that step */
     int flat;                        /* rate_flat from a level start instead of rate_moving */
 } scen;
 
@@ -76,7 +76,8 @@ static res run(const scen *sc, double T)
     double w[3], t_end, last_bad = -1.0, last_bad_tilt = -1.0, s_t = 0.0, s_a = 0.0;
     sd_real mref[3] = {19.5f, -1.2f, 45.0f};
     truth tr = {{0.6, 0.5, -0.3, 0.55}, 0.0};
-    const double step = (sc->bias_step != 0 ? sc->bias_step : 1.0) * 3.14159265358979323846 / 180.0;
+    const double step = sc->bias_step * DEG;
+    const truth_rate_fn rate = sc->flat ? rate_flat : rate_moving;
     double s_after = 0.0;
     int n_after = 0;
     sd_mekf f;
@@ -122,8 +123,8 @@ static res run(const scen *sc, double T)
         int fl;
         if (sc->gap_len > 0 && t0 >= sc->gap_at && t0 < sc->gap_at + dt) /* stream stops */
             while (tr.t - t0 < sc->gap_len)
-                truth_step(&tr, dt, w, sc->flat ? rate_flat : rate_moving);
-        truth_step(&tr, dt, w, sc->flat ? rate_flat : rate_moving);
+                truth_step(&tr, dt, w, rate);
+        truth_step(&tr, dt, w, rate);
         dts = (sd_real)(tr.t - t0);
         for (i = 0; i < 3; i++)
             g[i] = (sd_real)(w[i] + bias[i] + 0.002 * check_normal() +

@@ -22,6 +22,15 @@ void __attribute__((noinline, used)) bench_end(uint8_t id)
     __asm__ __volatile__("" ::"r"(id));
 }
 
+/* the specific force and field in the body frame of the true attitude qt (NED) */
+static void observe(const sd_real qt[4], const sd_real mag_ref[3], sd_real acc[3], sd_real mag[3])
+{
+    sd_real qc[4], g_nav[3] = {SD_C(0.0), SD_C(0.0), SD_C(-9.81)};
+    sd_quat_conj(qt, qc);
+    sd_quat_rotate(qc, g_nav, acc);
+    sd_quat_rotate(qc, mag_ref, mag);
+}
+
 /* the sketch's own mode table and filter state (one union per mode).
  * BENCH_MEKF: a second ELF times the mekf mode alone (with the EKFs it
  * would not fit the 32 KB flash). */
@@ -71,12 +80,9 @@ int main(void)
     bench_begin(0);
     bench_end(0);
     for (k = 0; k < N_SAMPLES; k++) {
-        sd_real qc[4], acc[3], mag[3], gyr[3], z[4], R[9], A[16], q[4];
-        sd_real g_nav[3] = {SD_C(0.0), SD_C(0.0), SD_C(-9.81)};
+        sd_real acc[3], mag[3], gyr[3], z[4], R[9], A[16], q[4];
         /* body-frame observations of the true attitude, slightly perturbed */
-        sd_quat_conj(qt, qc);
-        sd_quat_rotate(qc, g_nav, acc);
-        sd_quat_rotate(qc, mag_ref, mag);
+        observe(qt, mag_ref, acc, mag);
         acc[0] += SD_C(0.05) * (sd_real)(k % 3);
         mag[1] += SD_C(0.3) * (sd_real)(k % 5);
         for (i = 0; i < 3; i++)
@@ -151,11 +157,8 @@ int main(void)
      * step whose persistent heading innovation grows the heading and bias
      * variances (20: the innovation mean forced to 0.5 rad, its costliest path) */
     for (k = 0; k < 200; k++) {
-        sd_real qc[4], acc[3], mag[3], gyr[3], q[4];
-        sd_real g_nav[3] = {SD_C(0.0), SD_C(0.0), SD_C(-9.81)};
-        sd_quat_conj(qt, qc);
-        sd_quat_rotate(qc, g_nav, acc);
-        sd_quat_rotate(qc, mag_ref, mag);
+        sd_real acc[3], mag[3], gyr[3], q[4];
+        observe(qt, mag_ref, acc, mag);
         for (i = 0; i < 3; i++)
             gyr[i] = w[i];
         if (k < 184) {
